@@ -1,0 +1,54 @@
+"""The normalised action a = (a0, a1) in [-1, 1]^2 and the push (theta, d) it means.
+
+theta = pi * a0 (rad, world frame, measured from +x toward +y);
+d = d_min + (a1 + 1) / 2 * (d_max - d_min) (m), with push_distance_range = (d_min, d_max).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import SingulationConfig
+
+ACTION_TOLERANCE = 1e-6
+"""How far outside [-1, 1] an action may be (rounding) before it is rejected."""
+
+
+def validate_action(action) -> np.ndarray:
+    """Check an action and return it as a float64 array of shape (2,), clipped to [-1, 1].
+
+    Raises ValueError for the wrong shape, NaN or infinity, or values outside
+    [-1, 1] by more than ACTION_TOLERANCE.
+    """
+    try:
+        a = np.asarray(action, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"action must be two numbers (a0, a1), got {action!r}") from error
+    if a.shape != (2,):
+        raise ValueError(f"action must have shape (2,), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite, got {a.tolist()}")
+    if np.any(np.abs(a) > 1 + ACTION_TOLERANCE):
+        raise ValueError(f"action must lie in [-1, 1]^2, got {a.tolist()}")
+    return np.clip(a, -1.0, 1.0)
+
+
+def action_to_push(action, config: SingulationConfig = SingulationConfig()) -> tuple[float, float]:
+    """(theta in rad, d in m) of a normalised action (validated)."""
+    a0, a1 = validate_action(action)
+    d_min, d_max = config.push_distance_range
+    return math.pi * a0, d_min + (a1 + 1) / 2 * (d_max - d_min)
+
+
+def push_to_action(theta: float, distance: float, config: SingulationConfig = SingulationConfig()) -> np.ndarray:
+    """The normalised action of a push; theta is wrapped to [-pi, pi], d clipped to the range.
+
+    Returns float32 shape (2,).
+    """
+    d_min, d_max = config.push_distance_range
+    a0 = math.remainder(theta, 2 * math.pi) / math.pi
+    d = min(max(distance, d_min), d_max)
+    a1 = 2 * (d - d_min) / (d_max - d_min) - 1 if d_max > d_min else 0.0
+    return np.array([a0, a1], np.float32)

@@ -1,0 +1,653 @@
+"""The convolutional autoencoder that compresses the visual state V into the actor's latent.
+
+Read top to bottom: class codes <-> V, the config, the network, the loss, the
+training loop, the diagnostics (IoU, dead units), the latent scaler, save/load.
+
+Data contract. Every function here takes the visual state as **uint8 class
+codes**, shape (N, H, W) with H = W = 128 by default: 0 = table, 1 = target,
+2 = obstacle. Codes are 1 byte a pixel, so 100 000 scenes take 1.6 GB; they are
+turned into the float network input V = codes / 2 (0 table, 0.5 target,
+1 obstacle, the authors' encoding, one channel) one batch at a time. Where the
+codes come from (a dataset file, the simulator) is not this module's business.
+
+Deviations from the authors' autoencoder (reference-code-notes section 7), all ours:
+
+* latent 256 with no activation instead of 512 with ReLU (358 of the released
+  model's 512 ReLU units are dead; see ``AutoencoderConfig.latent_dim``);
+* a 3-class decoder head (table / target / obstacle) instead of their 5-channel
+  head, whose classes are not documented;
+* the cross-entropy is class-weighted by default (the target covers a few % of
+  the pixels; see ``AutoencoderConfig.class_weighting``).
+
+The file helpers at the bottom (atomic write, loading with a clear error) are
+shared with ``singlib.ddpg``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from tqdm import tqdm
+
+from .observation import OBSTACLE, TABLE, TARGET
+
+CLASS_NAMES = ("table", "target", "obstacle")
+"""Class code -> name: code 0 is the table, 1 the target, 2 an obstacle."""
+
+CLASS_VALUES = np.array([TABLE, TARGET, OBSTACLE], np.float32)
+"""Class code -> value in the visual state V (0, 0.5, 1)."""
+
+AUTOENCODER_FORMAT = "singlib.autoencoder/1"
+"""Format string stored in (and required of) every autoencoder file."""
+
+
+# ------------------------------------------------------------------------------------------------
+# Class codes <-> visual state V
+# ------------------------------------------------------------------------------------------------
+
+def codes_from_visual_state(visual_state) -> np.ndarray:
+    """V (any leading shape, values 0 / 0.5 / 1) -> uint8 class codes of the same shape (0 / 1 / 2).
+
+    Raises ValueError if any value is not one of 0, 0.5, 1 (to within 1e-6), or is NaN.
+    """
+    v = np.asarray(visual_state, dtype=np.float64)
+    doubled = v * 2.0
+    codes = np.rint(doubled)
+    bad = ~((np.abs(doubled - codes) <= 2e-6) & (codes >= 0) & (codes <= 2))
+    if bad.any():
+        examples = np.unique(v[bad])[:5].tolist()
+        raise ValueError(f"visual state values must be 0 (table), 0.5 (target) or 1 (obstacle); "
+                         f"found {int(bad.sum())} other values, e.g. {examples}")
+    return codes.astype(np.uint8)
+
+
+def visual_state_from_codes(codes) -> np.ndarray:
+    """uint8 (or any integer) class codes 0 / 1 / 2, any shape -> float32 V of the same shape (0 / 0.5 / 1).
+
+    Raises ValueError for non-integer dtypes or values outside {0, 1, 2}.
+    """
+    codes = np.asarray(codes)
+    _check_codes(codes, "codes")
+    return CLASS_VALUES[codes]
+
+
+def _check_codes(codes: np.ndarray, name: str, image_size: int | None = None) -> None:
+    """Raise ValueError unless ``codes`` is an integer array with values in {0, 1, 2} (and (N, s, s) if asked)."""
+    if not np.issubdtype(codes.dtype, np.integer):
+        raise ValueError(f"{name} must be an integer array of class codes 0/1/2, got dtype {codes.dtype} "
+                         f"(use codes_from_visual_state to convert a float V)")
+    if image_size is not None and (codes.ndim != 3 or codes.shape[1:] != (image_size, image_size)):
+        raise ValueError(f"{name} must have shape (N, {image_size}, {image_size}), got {codes.shape}")
+    if codes.size and (codes.min() < 0 or codes.max() > 2):
+        raise ValueError(f"{name} values must be 0 (table), 1 (target) or 2 (obstacle); "
+                         f"found values in [{codes.min()}, {codes.max()}]")
+
+
+# ------------------------------------------------------------------------------------------------
+# Config
+# ------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class AutoencoderConfig:
+    """Everything that defines an autoencoder and its training. Saved inside every model file."""
+
+    image_size: int = 128
+    """Side of V (px). paper: 128. Must be a multiple of 16 (four stride-2 convolutions)."""
+    channels: tuple = (16, 32, 64, 128)
+    """Output channels of the 4 encoder convolutions; the decoder mirrors them. code: 16-32-64-128."""
+    latent_dim: int = 256
+    """Size of the latent vector. code: 512. ours: 256 -- the released 512-unit ReLU latent had only
+    154 live units, so 256 is still well above what the authors' model used, and a smaller actor input."""
+    latent_activation: str = "none"
+    """'none' | 'relu' | 'tanh' | 'layernorm', applied after the encoder's last Linear. code: 'relu'.
+    ours: 'none' -- a linear unit cannot die (ReLU units whose input is negative for every image get no
+    gradient and stay at 0 for good, 358 of 512 in the released model), and non-negativity buys nothing
+    because the latent is standardised by ``LatentScaler`` before the actor sees it."""
+    lr: float = 1e-3
+    """Adam learning rate. code (predecessor regression AE): 1e-3."""
+    batch_size: int = 32
+    """Images per gradient step. code (predecessor): 32. Throughput on one CPU thread barely changes
+    with the batch size (see benchmarks/bench_learning.py), so the authors' value is kept."""
+    epochs: int = 10
+    """Passes over the training images. code: >= 91 run, epoch 35 kept. ours: 10, a CPU budget (one
+    thread trains ~130 images/s, so 10 epochs of 100 000 images take ~2 h); the best-validation epoch
+    is kept, so look at history['val_loss'] to see whether more would help."""
+    class_weighting: str = "inverse_sqrt_frequency"
+    """'inverse_sqrt_frequency' | 'none' | 'w_table,w_target,w_obstacle' (e.g. '1,5,2'). Weights of the
+    per-pixel cross-entropy. ours: inverse square root of each class's pixel frequency in the training
+    set, normalised so the average pixel weight is 1. The target is ~2 % of the pixels; unweighted, the
+    loss barely cares whether it is reconstructed, while full inverse frequency (x50) makes it bleed
+    into its neighbours. The square root (x5-x7 for the target) is the usual compromise."""
+    val_fraction: float = 0.1
+    """Fraction of the images held out for validation by ``split_train_val``. code (predecessor): 0.2
+    ordered split. ours: 0.1, random by group (episode) when groups are given."""
+    seed: int = 0
+    """Seeds the weight initialisation (torch) and the per-epoch shuffles (numpy). ours."""
+
+    def __post_init__(self):
+        if self.image_size <= 0 or self.image_size % 16:
+            raise ValueError(f"image_size must be a positive multiple of 16, got {self.image_size!r}")
+        if len(self.channels) != 4 or any(int(c) != c or c <= 0 for c in self.channels):
+            raise ValueError(f"channels must be 4 positive integers, got {self.channels!r}")
+        if self.latent_dim <= 0:
+            raise ValueError(f"latent_dim must be > 0, got {self.latent_dim!r}")
+        if self.latent_activation not in ("none", "relu", "tanh", "layernorm"):
+            raise ValueError(f"latent_activation must be 'none', 'relu', 'tanh' or 'layernorm', "
+                             f"got {self.latent_activation!r}")
+        if not (self.lr > 0 and self.batch_size > 0 and self.epochs >= 0):
+            raise ValueError("lr and batch_size must be > 0 and epochs >= 0")
+        if not 0 < self.val_fraction < 1:
+            raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction!r}")
+        _parse_fixed_weights(self.class_weighting)  # raises on a malformed string
+
+    def to_dict(self) -> dict:
+        """The config as plain JSON-able values."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, values: dict) -> AutoencoderConfig:
+        """Inverse of ``to_dict``; unknown keys raise ValueError."""
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown autoencoder config fields: {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
+def _parse_fixed_weights(spec: str):
+    """None for the named schemes, else the 3 explicit weights of a 'a,b,c' string."""
+    if spec in ("inverse_sqrt_frequency", "none"):
+        return None
+    try:
+        weights = [float(w) for w in spec.split(",")]
+    except (AttributeError, ValueError):
+        weights = []
+    if len(weights) != 3 or not all(math.isfinite(w) and w > 0 for w in weights):
+        raise ValueError(f"class_weighting must be 'inverse_sqrt_frequency', 'none' or three positive numbers "
+                         f"'w_table,w_target,w_obstacle', got {spec!r}")
+    return weights
+
+
+def class_frequencies(codes: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """Fraction of pixels of each class over a set of codes (N, H, W) -> float64 (3,), sums to 1."""
+    counts = np.zeros(3, np.int64)
+    for start in range(0, len(codes), chunk):   # chunked: bincount on 1.6 G pixels would need 13 GB of int64
+        counts += np.bincount(codes[start:start + chunk].ravel(), minlength=3)[:3]
+    return counts / max(counts.sum(), 1)
+
+
+def class_weights(codes_train: np.ndarray, config: AutoencoderConfig) -> np.ndarray:
+    """The cross-entropy weight of each class (table, target, obstacle), float32 (3,).
+
+    'inverse_sqrt_frequency': w_c proportional to 1 / sqrt(f_c), scaled so that sum_c f_c w_c = 1
+    (the average weight of a training pixel is 1, so the loss stays on the unweighted scale).
+    A class absent from the training set gets weight 0 ... it has nothing to teach.
+    """
+    fixed = _parse_fixed_weights(config.class_weighting)
+    if fixed is not None:
+        return np.array(fixed, np.float32)
+    if config.class_weighting == "none":
+        return np.ones(3, np.float32)
+    f = class_frequencies(codes_train)
+    w = np.where(f > 0, 1.0 / np.sqrt(np.maximum(f, 1e-12)), 0.0)
+    return (w / (f * w).sum()).astype(np.float32)
+
+
+def split_train_val(codes: np.ndarray, config: AutoencoderConfig = AutoencoderConfig(), groups=None):
+    """Random train / validation split of a set of codes (N, H, W) -> (codes_train, codes_val).
+
+    groups: optional (N,) ints, e.g. the episode id of each image. Images of one episode are near
+    copies of each other, so splitting by episode keeps the validation loss honest. A fraction
+    ``config.val_fraction`` of the groups (or of the images, without groups) goes to validation.
+    Seeded by ``config.seed``.
+    """
+    rng = np.random.default_rng([config.seed, 7])
+    if groups is None:
+        groups = np.arange(len(codes))
+    groups = np.asarray(groups)
+    if groups.shape != (len(codes),):
+        raise ValueError(f"groups must have shape ({len(codes)},), got {groups.shape}")
+    unique = np.unique(groups)
+    n_val = max(1, round(config.val_fraction * len(unique)))
+    if n_val >= len(unique):
+        raise ValueError(f"cannot split {len(unique)} groups into train and validation")
+    is_val = np.isin(groups, rng.choice(unique, n_val, replace=False))
+    return codes[~is_val], codes[is_val]
+
+
+# ------------------------------------------------------------------------------------------------
+# The network
+# ------------------------------------------------------------------------------------------------
+
+class ConvAutoencoder(nn.Module):
+    """V (B, 1, s, s) float -> latent (B, latent_dim) -> 3 class logits (B, 3, s, s).
+
+    Encoder: 4 x [Conv2d(kernel 4, stride 2, padding 1) + ReLU], 1 -> 16 -> 32 -> 64 -> 128 channels,
+    s -> s/16 (128 -> 8), flatten (128 * 8 * 8 = 8192) -> Linear -> latent activation.
+    Decoder: Linear(latent -> 8192), reshape (128, 8, 8), 3 x [ConvTranspose2d(4, 2, 1) + ReLU]
+    128 -> 64 -> 32 -> 16, then ConvTranspose2d(16 -> 3) giving raw logits at s x s.
+    """
+
+    def __init__(self, config: AutoencoderConfig = AutoencoderConfig()):
+        super().__init__()
+        self.config = config
+        c1, c2, c3, c4 = config.channels
+        self.bottleneck = (c4, config.image_size // 16, config.image_size // 16)
+        flat = c4 * self.bottleneck[1] * self.bottleneck[2]
+        self.encoder = nn.Sequential(
+            nn.Conv2d(1, c1, 4, 2, 1), nn.ReLU(),
+            nn.Conv2d(c1, c2, 4, 2, 1), nn.ReLU(),
+            nn.Conv2d(c2, c3, 4, 2, 1), nn.ReLU(),
+            nn.Conv2d(c3, c4, 4, 2, 1), nn.ReLU(),
+            nn.Flatten(),
+            nn.Linear(flat, config.latent_dim),
+        )
+        self.latent_activation = {
+            "none": nn.Identity(), "relu": nn.ReLU(), "tanh": nn.Tanh(),
+            "layernorm": nn.LayerNorm(config.latent_dim),
+        }[config.latent_activation]
+        self.decoder_linear = nn.Linear(config.latent_dim, flat)   # no activation (code)
+        self.decoder = nn.Sequential(
+            nn.ConvTranspose2d(c4, c3, 4, 2, 1), nn.ReLU(),
+            nn.ConvTranspose2d(c3, c2, 4, 2, 1), nn.ReLU(),
+            nn.ConvTranspose2d(c2, c1, 4, 2, 1), nn.ReLU(),
+            nn.ConvTranspose2d(c1, 3, 4, 2, 1),                    # logits: no softmax, cross_entropy applies it
+        )
+        # channels_last is ~10-30 % faster for these convolutions on CPU (oneDNN); same maths.
+        self.to(memory_format=torch.channels_last)
+
+    def encode(self, v: torch.Tensor) -> torch.Tensor:
+        """(B, 1, s, s) float V -> (B, latent_dim) latent."""
+        return self.latent_activation(self.encoder(v.contiguous(memory_format=torch.channels_last)))
+
+    def decode(self, z: torch.Tensor) -> torch.Tensor:
+        """(B, latent_dim) -> (B, 3, s, s) class logits (table, target, obstacle)."""
+        return self.decoder(self.decoder_linear(z).view(-1, *self.bottleneck))
+
+    def forward(self, v: torch.Tensor) -> torch.Tensor:
+        """(B, 1, s, s) float V -> (B, 3, s, s) class logits."""
+        return self.decode(self.encode(v))
+
+
+def _network_input(codes_batch: np.ndarray) -> torch.Tensor:
+    """uint8 codes (B, s, s) -> float V (B, 1, s, s): code / 2 gives 0, 0.5, 1 (the authors' input)."""
+    return torch.from_numpy(np.ascontiguousarray(codes_batch)).unsqueeze(1).float().mul_(0.5)
+
+
+def _batches(n: int, batch_size: int):
+    for start in range(0, n, batch_size):
+        yield slice(start, min(start + batch_size, n))
+
+
+# ------------------------------------------------------------------------------------------------
+# Training
+# ------------------------------------------------------------------------------------------------
+
+def _evaluate(model: ConvAutoencoder, codes: np.ndarray, weights: torch.Tensor, batch_size: int = 128):
+    """Weighted cross-entropy over a whole set, and the per-class intersections and unions.
+
+    Returns (loss, intersection (3,), union (3,)). The loss is the weighted mean over every pixel of
+    the set (sum of w[c] * CE / sum of w[c]), not the mean of batch means.
+    """
+    model.eval()
+    total, weight_sum = 0.0, 0.0
+    inter, union = np.zeros(3, np.int64), np.zeros(3, np.int64)
+    with torch.no_grad():
+        for sl in _batches(len(codes), batch_size):
+            truth = torch.from_numpy(codes[sl]).long()
+            logits = model(_network_input(codes[sl]))
+            total += F.cross_entropy(logits, truth, weight=weights, reduction="sum").item()
+            weight_sum += weights[truth].sum().item()
+            pred = logits.argmax(1)
+            for c in range(3):
+                p, t = pred == c, truth == c
+                inter[c] += (p & t).sum().item()
+                union[c] += (p | t).sum().item()
+    return total / max(weight_sum, 1e-12), inter, union
+
+
+def _iou(inter: np.ndarray, union: np.ndarray) -> dict:
+    # A class absent from both truth and prediction has no defined IoU: NaN, not a flattering 1.
+    return {name: (float(inter[c] / union[c]) if union[c] else float("nan")) for c, name in enumerate(CLASS_NAMES)}
+
+
+def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
+                      config: AutoencoderConfig = AutoencoderConfig(), progress: bool = True,
+                      log_path=None):
+    """Train an autoencoder with per-pixel class-weighted cross-entropy; keep the best-validation weights.
+
+    codes_train: uint8 (N_train, s, s) class codes. codes_val: uint8 (N_val, s, s), held out.
+    progress: show a tqdm bar over all gradient steps. log_path: optional CSV, rewritten atomically
+    after every epoch with one row per epoch.
+
+    Returns (model, history). model: the ConvAutoencoder of the epoch with the lowest validation
+    loss, in eval mode. history: dict of per-epoch lists 'epoch' (1-based), 'train_loss' (mean over
+    the epoch's batches), 'val_loss', 'val_iou_table', 'val_iou_target', 'val_iou_obstacle',
+    'seconds', plus 'best_epoch' (int, 0 if epochs == 0) and 'class_weights' (list of 3).
+
+    Deterministic given config.seed: torch.manual_seed fixes the initial weights and the epoch-e
+    shuffle comes from numpy.random.default_rng([seed, e]), so a rerun in a new process gives the
+    same numbers (on the same machine and torch thread count; float reductions depend on both).
+    """
+    codes_train, codes_val = np.asarray(codes_train), np.asarray(codes_val)
+    _check_codes(codes_train, "codes_train", config.image_size)
+    _check_codes(codes_val, "codes_val", config.image_size)
+    if len(codes_train) == 0 or len(codes_val) == 0:
+        raise ValueError("codes_train and codes_val must each hold at least one image")
+
+    with torch.random.fork_rng(devices=[]):          # seed the init without disturbing the caller's RNG
+        torch.manual_seed(config.seed)
+        model = ConvAutoencoder(config)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    weights = torch.from_numpy(class_weights(codes_train, config))
+
+    keys = ("epoch", "train_loss", "val_loss", "val_iou_table", "val_iou_target", "val_iou_obstacle", "seconds")
+    history = {k: [] for k in keys}
+    best_loss, best_state, best_epoch = math.inf, None, 0
+    steps_per_epoch = math.ceil(len(codes_train) / config.batch_size)
+    bar = tqdm(total=steps_per_epoch * config.epochs, desc="autoencoder", disable=not progress, unit="step")
+    for epoch in range(1, config.epochs + 1):
+        start = time.perf_counter()
+        model.train()
+        order = np.random.default_rng([config.seed, epoch]).permutation(len(codes_train))
+        losses = []
+        for sl in _batches(len(codes_train), config.batch_size):
+            idx = np.sort(order[sl])                    # sorted: faster gather, same set of images
+            batch = codes_train[idx]
+            logits = model(_network_input(batch))
+            loss = F.cross_entropy(logits, torch.from_numpy(batch).long(), weight=weights)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.item())
+            bar.update(1)
+        val_loss, inter, union = _evaluate(model, codes_val, weights)
+        iou = _iou(inter, union)
+        row = [epoch, float(np.mean(losses)), val_loss, iou["table"], iou["target"], iou["obstacle"],
+               time.perf_counter() - start]
+        for k, v in zip(keys, row, strict=False):
+            history[k].append(v)
+        bar.set_postfix(epoch=epoch, train=f"{row[1]:.4f}", val=f"{val_loss:.4f}", iou_target=f"{iou['target']:.3f}")
+        if val_loss < best_loss:    # keep a copy: state_dict() returns views of the live, still-training weights
+            best_loss, best_epoch = val_loss, epoch
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        if log_path is not None:
+            atomic_write_csv(log_path, keys, zip(*(history[k] for k in keys), strict=False))
+    bar.close()
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    model.eval()
+    history["best_epoch"] = best_epoch
+    history["class_weights"] = weights.tolist()
+    return model, history
+
+
+# ------------------------------------------------------------------------------------------------
+# Using a trained model
+# ------------------------------------------------------------------------------------------------
+
+def _as_batch(codes, model: ConvAutoencoder):
+    codes = np.asarray(codes)
+    single = codes.ndim == 2
+    codes = codes[None] if single else codes
+    _check_codes(codes, "codes", model.config.image_size)
+    return codes, single
+
+
+def encode(model: ConvAutoencoder, codes, batch_size: int = 256) -> np.ndarray:
+    """uint8 codes (N, s, s) -> float32 latents (N, latent_dim); a single (s, s) image -> (latent_dim,).
+
+    Runs in eval mode without gradients. The latent is raw: standardise it with a LatentScaler
+    before giving it to the actor.
+    """
+    codes, single = _as_batch(codes, model)
+    model.eval()
+    out = np.empty((len(codes), model.config.latent_dim), np.float32)
+    with torch.no_grad():
+        for sl in _batches(len(codes), batch_size):
+            out[sl] = model.encode(_network_input(codes[sl])).numpy()
+    return out[0] if single else out
+
+
+def reconstruct(model: ConvAutoencoder, codes, batch_size: int = 128) -> np.ndarray:
+    """uint8 codes (N, s, s) -> uint8 codes (N, s, s): the argmax class of the decoder's logits."""
+    codes, single = _as_batch(codes, model)
+    model.eval()
+    out = np.empty(codes.shape, np.uint8)
+    with torch.no_grad():
+        for sl in _batches(len(codes), batch_size):
+            out[sl] = model(_network_input(codes[sl])).argmax(1).numpy().astype(np.uint8)
+    return out[0] if single else out
+
+
+def iou_per_class(model: ConvAutoencoder, codes, batch_size: int = 128) -> dict:
+    """Reconstruction IoU of each class over a held-out set of codes (N, s, s).
+
+    Intersection and union of (argmax reconstruction == c) and (truth == c), summed over every
+    pixel of the set before dividing. Returns {'table', 'target', 'obstacle': float in [0, 1]},
+    NaN for a class absent from both truth and reconstruction.
+    """
+    codes, _ = _as_batch(codes, model)
+    _, inter, union = _evaluate(model, codes, torch.ones(3), batch_size)
+    return _iou(inter, union)
+
+
+def dead_units(latents, tol: float = 1e-6) -> np.ndarray:
+    """Which latent units are dead over a set: (N, latent_dim) -> bool (latent_dim,), True where std < tol.
+
+    A dead ReLU unit is exactly 0 for every image (std 0). ``dead_units(z).sum()`` is the count
+    (358 of 512 for the authors' released model).
+    """
+    latents = np.asarray(latents, np.float64)
+    if latents.ndim != 2 or len(latents) < 2:
+        raise ValueError(f"latents must have shape (N >= 2, latent_dim), got {latents.shape}")
+    return latents.std(0) < tol
+
+
+class LatentScaler:
+    """Per-unit standardiser of latents: (z - mean) / std, fitted on the training latents only.
+
+    std is floored at ``std_floor`` so a dead (constant) unit maps to 0 instead of dividing by 0.
+    mean, std: float32 arrays (latent_dim,).
+    """
+
+    def __init__(self, mean, std, std_floor: float = 1e-6):
+        self.mean = np.asarray(mean, np.float32).copy()
+        self.std = np.maximum(np.asarray(std, np.float32), np.float32(std_floor))
+        if self.mean.ndim != 1 or self.mean.shape != self.std.shape:
+            raise ValueError(f"mean and std must be equal 1-D shapes, got {self.mean.shape} and {self.std.shape}")
+
+    @classmethod
+    def fit(cls, latents, std_floor: float = 1e-6) -> LatentScaler:
+        """Fit on training latents (N, latent_dim), N >= 2."""
+        latents = np.asarray(latents, np.float64)
+        if latents.ndim != 2 or len(latents) < 2:
+            raise ValueError(f"latents must have shape (N >= 2, latent_dim), got {latents.shape}")
+        return cls(latents.mean(0), latents.std(0), std_floor)
+
+    def transform(self, latents) -> np.ndarray:
+        """(..., latent_dim) -> float32 (..., latent_dim) standardised."""
+        latents = np.asarray(latents, np.float32)
+        if latents.shape[-1:] != self.mean.shape:
+            raise ValueError(f"latents must end in dimension {self.mean.shape[0]}, got shape {latents.shape}")
+        return (latents - self.mean) / self.std
+
+    def inverse_transform(self, standardised) -> np.ndarray:
+        """Inverse of transform (dead units come back as their mean)."""
+        return np.asarray(standardised, np.float32) * self.std + self.mean
+
+    def state_dict(self) -> dict:
+        return {"mean": torch.from_numpy(self.mean.copy()), "std": torch.from_numpy(self.std.copy())}
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> LatentScaler:
+        return cls(state["mean"].numpy(), state["std"].numpy(), std_floor=0.0)
+
+
+# ------------------------------------------------------------------------------------------------
+# Save / load
+# ------------------------------------------------------------------------------------------------
+
+class LoadedAutoencoder(NamedTuple):
+    """What load_autoencoder returns; unpacks as (model, scaler, config, extra)."""
+
+    model: ConvAutoencoder
+    scaler: LatentScaler
+    config: AutoencoderConfig
+    extra: dict
+
+
+def save_autoencoder(path, model: ConvAutoencoder, scaler: LatentScaler, config: AutoencoderConfig | None = None,
+                     extra: dict | None = None) -> Path:
+    """Write model weights, scaler, config and metadata to one file, atomically. Returns the path.
+
+    extra: JSON-like metadata (str, numbers, bool, None, lists, dicts; numpy scalars/arrays are
+    converted), e.g. the training history, the dataset name, IoU. The file loads with
+    torch.load(weights_only=True): it holds only tensors and plain Python values.
+    """
+    config = model.config if config is None else config
+    if config != model.config:
+        raise ValueError("config does not match the model's config")
+    payload = {
+        "format": AUTOENCODER_FORMAT,
+        "config": config.to_dict(),
+        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "scaler": scaler.state_dict(),
+        "extra": plain(extra or {}),
+        "torch_version": torch.__version__,
+    }
+    return atomic_torch_save(payload, path)
+
+
+def load_autoencoder(path) -> LoadedAutoencoder:
+    """Read a file written by save_autoencoder -> LoadedAutoencoder(model (eval mode), scaler, config, extra).
+
+    Raises FileNotFoundError if the file is missing and ValueError (naming the file) if it is not
+    a singlib autoencoder file, has another format version, or its config does not fit its weights.
+    """
+    payload = load_torch_file(path, AUTOENCODER_FORMAT, "autoencoder")
+    try:
+        config = AutoencoderConfig.from_dict(payload["config"])
+        model = ConvAutoencoder(config)
+        model.load_state_dict(payload["state_dict"])
+        scaler = LatentScaler.from_state_dict(payload["scaler"])
+        if scaler.mean.shape != (config.latent_dim,):
+            raise ValueError(f"scaler has {scaler.mean.shape[0]} units, latent_dim is {config.latent_dim}")
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise ValueError(f"{path}: autoencoder file is inconsistent: {_short(error)}") from None
+    model.eval()
+    return LoadedAutoencoder(model, scaler, config, payload.get("extra", {}))
+
+
+# --- file helpers shared with singlib.ddpg ----------------------------------------------------------
+
+def _short(error: BaseException, limit: int = 300) -> str:
+    text = f"{type(error).__name__}: {error}".replace("\n", " ")
+    return text if len(text) <= limit else text[:limit] + " ..."
+
+
+def plain(value):
+    """Recursively turn metadata into plain Python (dict, list, str, int, float, bool, None); TypeError otherwise.
+
+    numpy scalars and arrays become Python numbers and lists, tuples become lists, dict keys must be str.
+    """
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, dict):
+        if not all(isinstance(k, str) for k in value):
+            raise TypeError("metadata dict keys must be strings")
+        return {k: plain(v) for k, v in value.items()}
+    raise TypeError(f"metadata must be plain values (str, numbers, lists, dicts), got {type(value).__name__}")
+
+
+@contextlib.contextmanager
+def _atomic_open(path, mode: str):
+    """Open a temp file beside ``path``; on success fsync it and os.replace it onto ``path``.
+
+    If anything fails before the replace, the temp file is deleted and ``path`` is untouched,
+    so a crash (or Ctrl-C) mid-write never leaves a truncated model where a good one was.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)         # mkstemp makes the file 0600
+        os.replace(tmp, path)        # atomic on POSIX and Windows when both are on the same filesystem
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_torch_save(obj, path) -> Path:
+    """torch.save(obj) to ``path`` atomically (temp file in the same directory, then os.replace)."""
+    with _atomic_open(path, "wb") as f:
+        torch.save(obj, f)
+    return Path(path)
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Write a text file atomically."""
+    with _atomic_open(path, "w") as f:
+        f.write(text)
+    return Path(path)
+
+
+def atomic_write_csv(path, header, rows) -> Path:
+    """Write a CSV file (header + rows) atomically; floats are written with repr precision."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    return atomic_write_text(path, buffer.getvalue())
+
+
+def atomic_write_json(path, obj) -> Path:
+    """Write JSON (indented, sorted keys) atomically."""
+    return atomic_write_text(path, json.dumps(plain(obj), indent=2, sort_keys=True) + "\n")
+
+
+def load_torch_file(path, expected_format: str, kind: str) -> dict:
+    """torch.load(weights_only=True) a singlib file and check its format string.
+
+    Raises FileNotFoundError (missing file) or ValueError naming the file: unreadable or
+    corrupt, not a dict with a 'format' key, or another format version than ``expected_format``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{kind} file not found: {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:   # corrupt, truncated, not a torch file, or holds non-plain objects
+        raise ValueError(f"{path}: not a readable singlib {kind} file ({_short(error)})") from None
+    if not isinstance(payload, dict) or "format" not in payload:
+        raise ValueError(f"{path}: not a singlib {kind} file (no format string)")
+    if payload["format"] != expected_format:
+        raise ValueError(f"{path}: file format is {payload['format']!r}, this version of singlib reads "
+                         f"{expected_format!r}")
+    return payload

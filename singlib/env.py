@@ -1,0 +1,152 @@
+"""The Gymnasium environment ``singlib/Singulation-v0``.
+
+## Description
+A target box lies among 8-13 obstacle boxes on a 0.5 m x 0.5 m table. Each
+step is one push of the target by a robot finger; the goal is to *singulate*
+the target: to leave more than 3 cm between it and every other box.
+
+## Action Space
+``Box(-1, 1, (2,), float32)``: a = (a0, a1), theta = pi * a0 (direction of the
+push in the world frame, from +x toward +y) and d = 0.02 + (a1 + 1) / 2 * 0.08 m.
+NaN, infinity, a wrong shape or values outside [-1, 1] raise ValueError.
+
+## Observation Space
+``Dict``: ``visual_state`` (128 x 128 float32 in {0, 0.5, 1}: table, target,
+obstacle), ``edge_distances`` (4 float32, target centre to the right, left,
+top and bottom table edges / 0.5 m) and ``full_state`` (144 float32, the
+critic's ground-truth input). This is what an asymmetric actor-critic needs:
+the actor sees the image and the edges, the critic the full state.
+``info`` also carries ``heightmap`` (m), ``target_mask`` and more.
+
+## Rewards
+``reward="sparse"`` (the paper's RL): +1 singulated, -1 fell, else -1/15.
+
+## Starting State
+A random scene of SPEC 1 (``reset(seed=...)``), or an explicit one
+(``reset(options={"objects": [...]})``, the first object the target).
+
+## Episode End
+Terminated when singulated, fell (target centre off the table) or invalid
+(finger landing on an object); truncated after 15 pushes.
+
+## Arguments
+``config`` (``SingulationConfig``), ``reward`` (a scheme name), ``render_mode``
+(``None`` or ``"rgb_array"``), ``render_size`` (pixels of the rendered image).
+
+## Version History
+* v0: first version.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import rewards
+from .actions import action_to_push, validate_action
+from .config import SingulationConfig
+from .observation import observe
+from .push import finger_lands_on_object, plan_push
+from .scene import explicit_scene, random_scene
+from .terminal import terminal_reason
+
+TERMINATING = ("singulated", "fell", "invalid")
+
+
+class SingulationEnv(gym.Env):
+    """Push a target box out of clutter until it is singulated. See the module docstring for the env card."""
+
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, config: SingulationConfig | None = None, reward: str = "sparse",
+                 render_mode: str | None = None, render_size: int = 384):
+        self.config = config if config is not None else SingulationConfig()
+        if not isinstance(self.config, SingulationConfig):
+            raise ValueError(f"config must be a SingulationConfig, got {type(self.config).__name__}")
+        self.reward_fn = rewards.reward_function(reward, self.config)
+        self.reward_scheme = reward
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.render_size = int(render_size)
+        n = self.config.image_size
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = spaces.Dict({
+            "visual_state": spaces.Box(0.0, 1.0, shape=(n, n), dtype=np.float32),
+            "edge_distances": spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32),
+            "full_state": spaces.Box(-np.inf, np.inf, shape=(self.config.max_objects * 10 + 4,), dtype=np.float32),
+        })
+        self.sim = None
+        self.pushes = 0
+        self.terminal = None
+        self.last_plan = None
+        self._views = None
+
+    # --- the Gymnasium API ------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"objects"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; the only option is 'objects'")
+        if "objects" in options:
+            self.sim, facts = explicit_scene(options["objects"], self.config)
+        else:
+            self.sim, facts = random_scene(self.np_random, self.config)
+        self.pushes, self.terminal, self.last_plan = 0, None, None
+        self._views = observe(self.sim.boxes(), self.config)
+        return self._observation(), self._info(scene=facts)
+
+    def step(self, action):
+        if self.sim is None:
+            raise RuntimeError("call reset() before step()")
+        if self.terminal is not None:
+            raise RuntimeError(f"the episode has ended ({self.terminal}); call reset()")
+        action = validate_action(action)
+        theta, distance = action_to_push(action, self.config)
+        before = self._views
+        boxes = self.sim.boxes()
+        plan = plan_push(boxes, theta, distance, self.config)
+        invalid = finger_lands_on_object(boxes, plan, self.config)
+        steps_before = self.sim.steps
+        settled = True
+        if not invalid:
+            self.sim.push(plan.p1, plan.p2)
+            settled = self.sim.settle()
+        self.pushes += 1
+        self.last_plan = plan
+        boxes = self.sim.boxes()
+        self.terminal = terminal_reason(boxes, self.sim.target_fell(), invalid, self.pushes,
+                                        self.config.singulation_distance, self.config.max_steps)
+        self._views = observe(boxes, self.config)
+        reward = self.reward_fn(before["visual_state"], action, self.terminal)
+        info = self._info(push=plan.as_dict(), settled=settled, sim_steps=self.sim.steps - steps_before)
+        return self._observation(), float(reward), self.terminal in TERMINATING, self.terminal == "max_steps", info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from .render import render_scene
+        return render_scene(self.sim.boxes(), self.config, plan=self.last_plan, size=self.render_size)
+
+    # --- helpers ---------------------------------------------------------------------------
+    def _observation(self) -> dict:
+        return {k: self._views[k].copy() for k in ("visual_state", "edge_distances", "full_state")}
+
+    def _info(self, **extra) -> dict:
+        views = self._views
+        return {
+            "visual_state": views["visual_state"].copy(),
+            "heightmap": views["heightmap"].copy(),
+            "target_mask": views["target_mask"].copy(),
+            "full_state": views["full_state"].copy(),
+            "edge_distances": views["edge_distances"].copy(),
+            "terminal": self.terminal,
+            "pushes": self.pushes,
+            "obstacles": len(self.sim.obstacle_indices()),
+            "boxes": [(b.x, b.y, b.yaw, b.half_length, b.half_width, b.half_height) for b in self.sim.boxes()],
+            **extra,
+        }

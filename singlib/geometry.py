@@ -1,0 +1,156 @@
+"""Boxes and their footprints: corners, overlap depth and exact distances.
+
+A box is described by its centre (x, y) on the table, its yaw and its
+**half-extents** (half-length along its own x axis, half-width, half-height),
+all in metres and radians. Every object rests on the table, so its centre
+height is its half-height.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box resting on the table.
+
+    x, y: centre (m, world frame); yaw: rotation about z (rad);
+    half_length >= half_width > 0 and half_height > 0 (m) are HALF-extents.
+    """
+
+    x: float
+    y: float
+    yaw: float
+    half_length: float
+    half_width: float
+    half_height: float
+
+    @property
+    def height(self) -> float:
+        """Full height (m)."""
+        return 2 * self.half_height
+
+    def corners(self) -> np.ndarray:
+        """Footprint corners, shape (4, 2), metres, counter-clockwise."""
+        return box_corners(np.array([[self.x, self.y, self.yaw]]),
+                           np.array([[self.half_length, self.half_width]]))[0]
+
+    def moved(self, x: float, y: float, yaw: float) -> Box:
+        """The same box at another pose."""
+        return Box(float(x), float(y), float(yaw), self.half_length, self.half_width, self.half_height)
+
+
+def box_corners(poses: np.ndarray, half_sizes: np.ndarray) -> np.ndarray:
+    """Corners of many footprints.
+
+    poses: (n, 3) rows (x, y, yaw); half_sizes: (n, 2) rows (half-length, half-width).
+    Returns (n, 4, 2) corners, counter-clockwise, in the same units as the input.
+    """
+    poses = np.asarray(poses, dtype=float)
+    half_sizes = np.asarray(half_sizes, dtype=float)
+    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)  # CCW
+    local = local[None] * half_sizes[:, None, :]                            # (n, 4, 2)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)      # (n, 2, 2)
+    return np.einsum("nij,nkj->nki", rot, local) + poses[:, None, :2]
+
+
+def corners_of(boxes: list[Box]) -> np.ndarray:
+    """Footprint corners of a list of boxes, shape (len(boxes), 4, 2), metres."""
+    if not boxes:
+        return np.empty((0, 4, 2))
+    return box_corners(np.array([[b.x, b.y, b.yaw] for b in boxes]),
+                       np.array([[b.half_length, b.half_width] for b in boxes]))
+
+
+def rectangles_of(boxes: list[Box]) -> np.ndarray:
+    """Footprints as rows (x, y, yaw, half-length, half-width), shape (len(boxes), 5)."""
+    return np.array([[b.x, b.y, b.yaw, b.half_length, b.half_width] for b in boxes], dtype=float).reshape(-1, 5)
+
+
+def penetration_depths(rects_a: np.ndarray, rects_b: np.ndarray) -> np.ndarray:
+    """Overlap depth of every rectangle in a with every rectangle in b.
+
+    rects_a: (k, 5), rects_b: (n, 5), rows (x, y, yaw, half-length, half-width).
+    Returns (k, n): by the separating axis theorem, the smallest overlap of the
+    two projections over the four edge directions. Positive = overlapping by
+    that much (the shortest move that separates them); zero or negative = apart
+    (touching at 0; a negative value is a lower bound on the gap).
+    """
+    a = np.asarray(rects_a, dtype=float)[:, None, :]                # (k, 1, 5)
+    b = np.asarray(rects_b, dtype=float)[None, :, :]                # (1, n, 5)
+    ua = np.stack([np.cos(a[..., 2]), np.sin(a[..., 2])], -1)       # a's length axis, (k, 1, 2)
+    ub = np.stack([np.cos(b[..., 2]), np.sin(b[..., 2])], -1)
+    va, vb = ua[..., ::-1] * [-1, 1], ub[..., ::-1] * [-1, 1]       # width axes (perpendicular)
+    between = b[..., :2] - a[..., :2]                               # centre to centre, (k, n, 2)
+    depth = None
+    for axis in (ua, va, ub, vb):
+        # Half-widths of both projections onto this axis, minus the distance of the projected centres.
+        ra = a[..., 3] * np.abs((ua * axis).sum(-1)) + a[..., 4] * np.abs((va * axis).sum(-1))
+        rb = b[..., 3] * np.abs((ub * axis).sum(-1)) + b[..., 4] * np.abs((vb * axis).sum(-1))
+        overlap = ra + rb - np.abs((between * axis).sum(-1))
+        depth = overlap if depth is None else np.minimum(depth, overlap)
+    return depth
+
+
+def first_free_along_ray(start: np.ndarray, direction: np.ndarray, distances: np.ndarray, yaw: float,
+                         half_length: float, half_width: float, obstacles: np.ndarray, clearance: float = 0.0,
+                         chunk: int = 32) -> int | None:
+    """Slide a rectangle along a ray and return the index of the first free spot, or None.
+
+    The rectangle (half_length, half_width, turned by yaw) is centred at
+    start + distances[i] * direction for increasing i; a spot is free when its
+    SAT overlap with every rectangle in ``obstacles`` (rows as in
+    ``penetration_depths``) is <= -clearance. Spots are tested ``chunk`` at a
+    time because the first few are usually free.
+    """
+    for first in range(0, len(distances), chunk):
+        d = distances[first:first + chunk]
+        centres = start[None, :] + d[:, None] * direction[None, :]
+        rects = np.column_stack([centres, np.tile([yaw, half_length, half_width], (len(d), 1))])
+        if len(obstacles) == 0:
+            return first
+        free = np.all(penetration_depths(rects, obstacles) <= -clearance, axis=1)
+        if free.any():
+            return first + int(np.argmax(free))
+    return None
+
+
+def footprint_polygons(boxes: list[Box]) -> np.ndarray:
+    """Shapely polygons of the footprints, an object array of length len(boxes)."""
+    if not boxes:
+        return np.empty(0, dtype=object)
+    return shapely.polygons(corners_of(boxes))
+
+
+def footprint_distances(target: Box, others: list[Box]) -> np.ndarray:
+    """Exact Euclidean distance (m) from the target's footprint to each other footprint.
+
+    Zero when they touch or overlap. Shape (len(others),).
+    """
+    if not others:
+        return np.empty(0)
+    polygons = footprint_polygons([target, *list(others)])
+    return shapely.distance(polygons[0], polygons[1:])
+
+
+def effective_friction_radius(half_length: float, half_width: float, samples: int = 64) -> float:
+    """Mean distance (m) of a rectangle's area from its centre.
+
+    A box pressing on the table with uniform pressure and spinning about its
+    centre feels a friction torque mu * m * g * r_eff with this r_eff.
+    Computed by the midpoint rule on a samples x samples grid (error < 0.1 %).
+    """
+    u = (np.arange(samples) + 0.5) / samples * 2 - 1
+    gx, gy = np.meshgrid(u * half_length, u * half_width)
+    return float(np.mean(np.hypot(gx, gy)))
+
+
+def wrap_angle(angle):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi

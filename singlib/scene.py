@@ -1,0 +1,213 @@
+"""Scenes: the random clutter of SPEC 1, and scenes written by hand.
+
+A random scene is drawn in this order (the authors' generator, in 2D):
+
+1. hug or not (probability 0.5);
+2. the target: half-height, half-length, half-width, then a position at a
+   half-normal fraction of the free distance along a random direction, then a yaw;
+3. 8-13 obstacles (exactly 13 with probability 0.2), each at an exponential
+   gap from the target (mean 1 cm) along a random direction, with a random yaw;
+4. placement without overlap: in PyBullet overlapping boxes were dropped and
+   pushed apart by the solver; a 2D solver explodes on large overlaps, so here
+   an obstacle that would land on the target (enter its footprint shrunk by
+   3 mm) is dropped, as the authors' clean-up drops it, and one that overlaps
+   another box slides outward along its ray until it is free;
+5. hug: every obstacle pulled toward the target with 20 N for 1.25 s; settle;
+6. clean-up of obstacles over the target or off the table, and rejection of a
+   scene whose target is already singulated or was shoved off the table
+   (drawn again from the same stream).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+from .config import SingulationConfig
+from .geometry import Box, first_free_along_ray, footprint_distances, penetration_depths, rectangles_of
+from .sim import Simulator
+
+OVERLAP_TOLERANCE = 1e-4
+"""Explicit scenes may not overlap by more than this (m)."""
+
+
+def shrunk(box: Box, inset: float) -> Box:
+    """The same footprint with every side moved inward by ``inset`` (m)."""
+    return Box(box.x, box.y, box.yaw, max(box.half_length - inset, 1e-6), max(box.half_width - inset, 1e-6),
+               box.half_height)
+
+
+def _draw_size(rng: np.random.Generator, config: SingulationConfig) -> tuple[float, float, float]:
+    half_height = rng.uniform(*config.half_height_range)
+    half_length = rng.uniform(*config.half_length_range)
+    half_width = rng.uniform(config.half_width_min, half_length)
+    return half_length, half_width, half_height
+
+
+def draw_target(rng: np.random.Generator, config: SingulationConfig = SingulationConfig()) -> Box:
+    """The target box: size, then position (a half-normal share of the free distance along a direction), yaw."""
+    half_length, half_width, half_height = _draw_size(rng, config)
+    phi = rng.uniform(0, 2 * math.pi)
+    to_border = config.half_workspace / max(abs(math.cos(phi)), abs(math.sin(phi)))
+    free = to_border - math.hypot(half_length, half_width)
+    radius = min(1.0, abs(rng.normal(0.0, config.target_radius_sigma))) * free
+    yaw = rng.uniform(0, 2 * math.pi)
+    return Box(radius * math.cos(phi), radius * math.sin(phi), yaw, half_length, half_width, half_height)
+
+
+def place_obstacle(placed: list[Box], size: tuple[float, float, float], gap: float, angle: float, yaw: float,
+                   config: SingulationConfig = SingulationConfig()) -> Box | None:
+    """Place one obstacle along a ray from the target (placed[0]) without overlapping ``placed``.
+
+    It starts at distance gap + target half-length + its own half-length from
+    the target's centre. If it would enter the target's footprint shrunk by
+    target_inset it is dropped (None): in 3D it would have landed on the target.
+    Otherwise it slides outward in placement_step steps to the first spot that
+    keeps placement_clearance from every placed box; None if that spot is off the table.
+    """
+    target = placed[0]
+    half_length, half_width, _half_height = size
+    start = gap + target.half_length + max(half_length, half_width)
+    direction = np.array([math.cos(angle), math.sin(angle)])
+    first = Box(target.x + start * direction[0], target.y + start * direction[1], yaw, *size)
+    if penetration_depths(rectangles_of([first]), rectangles_of([shrunk(target, config.target_inset)]))[0, 0] > 0:
+        return None
+    # Only spots whose centre is on the table: an obstacle beyond the edge would fall.
+    if max(abs(first.x), abs(first.y)) > config.half_workspace:
+        return None
+    to_edge = min((math.copysign(config.half_workspace, d) - p) / d if d else math.inf
+                  for p, d in ((first.x, direction[0]), (first.y, direction[1])))
+    radii = start + config.placement_step * np.arange(int(max(to_edge, 0) / config.placement_step) + 1)
+    index = first_free_along_ray(np.array([target.x, target.y]), direction, radii, yaw, half_length, half_width,
+                                 rectangles_of(placed), config.placement_clearance)
+    if index is None:
+        return None
+    x, y = np.array([target.x, target.y]) + radii[index] * direction
+    return Box(float(x), float(y), yaw, *size)
+
+
+def draw_scene(rng: np.random.Generator, config: SingulationConfig = SingulationConfig()) -> tuple[list[Box], bool]:
+    """Draw one random scene's boxes (target first) and whether to hug. No physics yet."""
+    hug = bool(rng.random() < config.hug_probability)
+    target = draw_target(rng, config)
+    low, high = config.n_obstacles_range
+    max_count = bool(rng.random() < config.prob_max_obstacles)
+    count = int(high) if max_count else int(rng.integers(low, high + 1))
+    gap_mean = config.obstacle_gap_mean_spread if (max_count and hug) else config.obstacle_gap_mean
+    boxes = [target]
+    for _ in range(count):
+        size = _draw_size(rng, config)
+        gap = rng.exponential(gap_mean)
+        angle = rng.uniform(0, 2 * math.pi)
+        yaw = rng.uniform(0, 2 * math.pi)
+        obstacle = place_obstacle(boxes, size, gap, angle, yaw, config)
+        if obstacle is not None:
+            boxes.append(obstacle)
+    return boxes, hug
+
+
+def is_singulated(boxes: list[Box], distance: float) -> bool:
+    """True when the target (boxes[0]) is farther than ``distance`` (m) from every other footprint."""
+    return bool(np.all(footprint_distances(boxes[0], boxes[1:]) > distance))
+
+
+def clean_up(sim: Simulator, config: SingulationConfig = SingulationConfig()) -> list[int]:
+    """Remove obstacles off the table or over the target (its footprint shrunk by target_inset)."""
+    removed = sim.remove_fallen()
+    indices = sim.obstacle_indices()
+    if indices:
+        inner = rectangles_of([shrunk(sim.objects[0].box(), config.target_inset)])
+        depth = penetration_depths(rectangles_of([sim.objects[i].box() for i in indices]), inner)[:, 0]
+        for i, d in zip(indices, depth, strict=False):
+            if d > 0:
+                sim.remove(i)
+                removed.append(i)
+    return removed
+
+
+def build_simulator(boxes: list[Box], config: SingulationConfig = SingulationConfig()) -> Simulator:
+    """A simulator holding these boxes (boxes[0] the target), with the finger at the target's mid-height."""
+    sim = Simulator(config)
+    sim.set_push_height(boxes[0].half_height)  # h = target height / 2 = its half-height
+    for box in boxes:
+        sim.add_box(box)
+    return sim
+
+
+def random_scene(rng: np.random.Generator, config: SingulationConfig = SingulationConfig()) -> tuple[Simulator, dict]:
+    """A settled random scene whose target is not yet singulated.
+
+    Returns the simulator and facts about the draw: attempts, hugged, settled, removed.
+    Raises RuntimeError if max_scene_attempts draws were all singulated.
+    """
+    for attempt in range(1, config.max_scene_attempts + 1):
+        boxes, hug = draw_scene(rng, config)
+        sim = build_simulator(boxes, config)
+        if hug:
+            sim.hug(config.hug_force, config.hug_duration)
+        settled = sim.settle()
+        removed = clean_up(sim, config)
+        # A hug can shove the target off the table: such a scene is drawn again, like a singulated one.
+        if not sim.target_fell() and not is_singulated(sim.boxes(), config.singulation_distance):
+            return sim, {"attempts": attempt, "hugged": hug, "settled": settled, "removed": len(removed)}
+    raise RuntimeError(f"no unsingulated scene in {config.max_scene_attempts} draws; check the scene config")
+
+
+SCENE_FIELDS = ("x", "y", "yaw", "half_extents")
+
+
+def boxes_from_dicts(objects, config: SingulationConfig = SingulationConfig()) -> list[Box]:
+    """Validate an explicit scene and turn it into boxes.
+
+    objects: a list of dicts ``{"x", "y", "yaw", "half_extents": (l, w, h)}`` in
+    metres and radians, the first one the target. Raises ValueError naming the
+    object and field for missing fields, non-finite or non-positive sizes,
+    centres off the table, or footprints overlapping by more than 0.1 mm.
+    """
+    if isinstance(objects, dict) or not hasattr(objects, "__len__") or len(objects) == 0:
+        raise ValueError("options['objects'] must be a non-empty list of object dicts, the first one the target")
+    if len(objects) > config.max_objects:
+        raise ValueError(f"options['objects'] has {len(objects)} objects; at most max_objects = {config.max_objects}")
+    boxes = []
+    for i, obj in enumerate(objects):
+        name = "target" if i == 0 else f"object {i}"
+        if not isinstance(obj, dict):
+            raise ValueError(f"{name} must be a dict with fields {SCENE_FIELDS}, got {type(obj).__name__}")
+        missing = [f for f in SCENE_FIELDS if f not in obj]
+        if missing:
+            raise ValueError(f"{name} is missing field(s) {missing}")
+        unknown = sorted(set(obj) - set(SCENE_FIELDS))
+        if unknown:
+            raise ValueError(f"{name} has unknown field(s) {unknown}; allowed: {SCENE_FIELDS}")
+        for f in ("x", "y", "yaw"):
+            if not isinstance(obj[f], numbers.Real) or not math.isfinite(obj[f]):
+                raise ValueError(f"{name}: field {f!r} must be a finite number, got {obj[f]!r}")
+        half = obj["half_extents"]
+        if (not hasattr(half, "__len__") or len(half) != 3
+                or not all(isinstance(h, numbers.Real) and math.isfinite(h) for h in half)):
+            raise ValueError(f"{name}: field 'half_extents' must be three finite numbers (l, w, h) in m, got {half!r}")
+        if min(half) <= 0:
+            raise ValueError(f"{name}: field 'half_extents' must be positive (half-sizes in m), got {tuple(half)}")
+        if max(half) > config.half_workspace:
+            raise ValueError(f"{name}: field 'half_extents' {tuple(half)} is larger than the table")
+        if abs(obj["x"]) > config.half_workspace or abs(obj["y"]) > config.half_workspace:
+            raise ValueError(f"{name}: its centre ({obj['x']}, {obj['y']}) is off the table "
+                             f"[-{config.half_workspace}, {config.half_workspace}]^2")
+        boxes.append(Box(float(obj["x"]), float(obj["y"]), float(obj["yaw"]), *map(float, half)))
+    if len(boxes) > 1:
+        depth = penetration_depths(rectangles_of(boxes), rectangles_of(boxes))
+        np.fill_diagonal(depth, -np.inf)
+        i, j = np.unravel_index(np.argmax(depth), depth.shape)
+        if depth[i, j] > OVERLAP_TOLERANCE:
+            raise ValueError(f"objects {i} and {j} overlap by {depth[i, j] * 1000:.1f} mm; "
+                             f"footprints may not overlap (index 0 is the target)")
+    return boxes
+
+
+def explicit_scene(objects, config: SingulationConfig = SingulationConfig()) -> tuple[Simulator, dict]:
+    """A simulator holding a scene written by hand (validated; no rejection, no hug)."""
+    sim = build_simulator(boxes_from_dicts(objects, config), config)
+    settled = sim.settle()
+    return sim, {"attempts": 1, "hugged": False, "settled": settled, "removed": 0}

@@ -1,0 +1,260 @@
+"""The world: a top-down pymunk table with boxes that have heights, and a finger.
+
+Seen from above, the table is a plane without gravity; what gravity does in 3D
+is done here by *table friction*: every box is tied to the static body by a
+``PivotJoint`` (linear) and a ``GearJoint`` (angular) with ``max_bias = 0``
+(they only ever brake, never pull back) and a ``max_force`` equal to the
+Coulomb friction ``mu * m * g`` (torque ``mu * m * g * r_eff``).
+
+**Height layers.** Every box has a height. The finger pushes at a height h
+(half the target's height); pymunk shape filters make it collide with the
+target and with obstacles taller than h only. Boxes always collide with each
+other.
+
+**Units.** The public interface is in metres, seconds, kilograms and radians.
+pymunk works in millimetres internally (``MM`` per metre), because its
+tolerances (``collision_slop`` = 0.1) assume numbers of order one or more.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from .config import SingulationConfig
+from .geometry import Box, effective_friction_radius
+
+MM = 1000.0
+"""pymunk length units per metre."""
+
+# Collision categories (bit masks) of the height layers.
+TARGET_LAYER, TALL_LAYER, SHORT_LAYER, FINGER_LAYER = 1, 2, 4, 8
+ALL_OBJECTS = TARGET_LAYER | TALL_LAYER | SHORT_LAYER
+
+
+def quintic(tau: float) -> float:
+    """Minimum-jerk time law s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1], zero speed at both ends."""
+    return tau * tau * tau * (10 + tau * (-15 + 6 * tau))
+
+
+@dataclass
+class SimObject:
+    """A box in the simulator: its pymunk parts and its (constant) half-extents in metres."""
+
+    body: pymunk.Body
+    shape: pymunk.Poly
+    joints: tuple
+    half_length: float
+    half_width: float
+    half_height: float
+    on_table: bool = True
+
+    def box(self) -> Box:
+        """The object's current footprint pose as a Box (metres, radians)."""
+        x, y = self.body.position
+        return Box(x / MM, y / MM, self.body.angle, self.half_length, self.half_width, self.half_height)
+
+
+class Simulator:
+    """A table with boxes; objects[0] is the target.
+
+    All positions are metres in the world frame (origin at the table centre,
+    x right, y up).
+    """
+
+    def __init__(self, config: SingulationConfig = SingulationConfig()):
+        self.config = config
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.iterations = config.solver_iterations
+        self.objects: list[SimObject] = []
+        self.time = 0.0
+        self.steps = 0
+        self.push_height = math.inf
+        self.finger_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        side = config.finger_size * MM
+        self.finger = pymunk.Poly.create_box(self.finger_body, (side, side))
+        self.finger.friction = config.shape_friction
+        self.finger.filter = pymunk.ShapeFilter(categories=FINGER_LAYER, mask=TARGET_LAYER | TALL_LAYER)
+        self.max_speed_seen = 0.0
+        """The highest linear speed (m/s) any box has had when looked at: an explosion watch."""
+
+    # --- building ------------------------------------------------------------------
+    def add_box(self, box: Box) -> SimObject:
+        """Put a box on the table (the first one added is the target)."""
+        cfg = self.config
+        mass = cfg.object_mass
+        size = (2 * box.half_length * MM, 2 * box.half_width * MM)
+        body = pymunk.Body(mass, pymunk.moment_for_box(mass, size))
+        body.position = (box.x * MM, box.y * MM)
+        body.angle = box.yaw
+        shape = pymunk.Poly.create_box(body, size)
+        shape.friction = cfg.shape_friction
+        shape.elasticity = 0.0
+        normal_force = mass * cfg.gravity * MM                  # m g, in kg mm / s^2
+        slide = pymunk.PivotJoint(self.space.static_body, body, (0, 0), (0, 0))
+        slide.max_bias = 0.0                                    # brake only, never pull back
+        slide.max_force = cfg.table_friction * normal_force
+        spin = pymunk.GearJoint(self.space.static_body, body, 0.0, 1.0)
+        spin.max_bias = 0.0
+        r_eff = effective_friction_radius(box.half_length, box.half_width) * MM
+        spin.max_force = cfg.table_friction * normal_force * r_eff
+        self.space.add(body, shape, slide, spin)
+        obj = SimObject(body, shape, (slide, spin), box.half_length, box.half_width, box.half_height)
+        self.objects.append(obj)
+        self._set_filter(obj, len(self.objects) - 1)
+        return obj
+
+    def _set_filter(self, obj: SimObject, index: int):
+        if index == 0:
+            category = TARGET_LAYER
+        elif 2 * obj.half_height > self.push_height:
+            category = TALL_LAYER
+        else:
+            category = SHORT_LAYER
+        mask = ALL_OBJECTS | (FINGER_LAYER if category != SHORT_LAYER else 0)
+        obj.shape.filter = pymunk.ShapeFilter(categories=category, mask=mask)
+
+    def set_push_height(self, height: float):
+        """The finger's height (m) above the table: it will hit the target and boxes taller than this."""
+        self.push_height = float(height)
+        for index, obj in enumerate(self.objects):
+            self._set_filter(obj, index)
+
+    def remove(self, index: int):
+        """Take object ``index`` off the table (it fell, or the scene's clean-up removed it)."""
+        obj = self.objects[index]
+        if obj.on_table:
+            self.space.remove(obj.body, obj.shape, *obj.joints)
+            obj.on_table = False
+
+    # --- state -----------------------------------------------------------------------
+    def boxes(self) -> list[Box]:
+        """Every object still on the table, target first (the target is always included)."""
+        return [o.box() for i, o in enumerate(self.objects) if i == 0 or o.on_table]
+
+    def obstacle_indices(self) -> list[int]:
+        """Indices in ``objects`` of the obstacles still on the table."""
+        return [i for i, o in enumerate(self.objects) if i > 0 and o.on_table]
+
+    def speeds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Linear (m/s) and angular (rad/s) speed of every object on the table."""
+        live = [o.body for o in self.objects if o.on_table]
+        linear = np.array([b.velocity.length / MM for b in live])
+        angular = np.array([abs(b.angular_velocity) for b in live])
+        self.max_speed_seen = max(self.max_speed_seen, float(linear.max(initial=0.0)))  # explosion watch
+        return linear, angular
+
+    def is_settled(self) -> bool:
+        """True when every body is slower than settle_speed and turns slower than settle_angular_speed."""
+        linear, angular = self.speeds()
+        return bool(np.all(linear <= self.config.settle_speed) and np.all(angular <= self.config.settle_angular_speed))
+
+    def _off_table(self, obj: SimObject) -> bool:
+        x, y = obj.body.position
+        half = self.config.half_workspace * MM
+        return abs(x) > half or abs(y) > half
+
+    def remove_fallen(self) -> list[int]:
+        """Remove obstacles whose centre has left the table (they fall off); returns their indices.
+
+        The target is never removed here: the episode's end test looks at it.
+        """
+        fallen = [i for i in self.obstacle_indices() if self._off_table(self.objects[i])]
+        for i in fallen:
+            self.remove(i)
+        return fallen
+
+    def target_fell(self) -> bool:
+        """True when the target's centre is off the table."""
+        return self._off_table(self.objects[0])
+
+    # --- time ------------------------------------------------------------------------------
+    def step(self, n: int = 1):
+        """Advance the physics by n steps of time_step."""
+        dt = self.config.time_step
+        for _ in range(n):
+            self.space.step(dt)
+        self.time += n * dt
+        self.steps += n
+
+    def settle(self, timeout: float | None = None) -> bool:
+        """Step until everything is still or ``timeout`` seconds (default settle_timeout) have passed.
+
+        Obstacles that leave the table on the way are removed. Returns True if the scene settled.
+        """
+        cfg = self.config
+        timeout = cfg.settle_timeout if timeout is None else timeout
+        max_steps = math.ceil(timeout / cfg.time_step)
+        done = 0
+        while True:
+            self.remove_fallen()
+            if self.is_settled():
+                return True
+            if done >= max_steps:
+                return False
+            self.step(cfg.settle_check_every)
+            done += cfg.settle_check_every
+
+    def hug(self, force: float, duration: float):
+        """Pull every obstacle toward the target's centre with ``force`` newtons for ``duration`` seconds.
+
+        The pull points at where the target's centre is when the hug starts (as
+        in the released code). It is made by springs, one per obstacle, anchored
+        at that point: a spring of stiffness k = F / L whose rest length is -L
+        pulls with k (L + distance), which is F to within distance / L (0.02 %
+        for L = 1 km); pymunk then applies it without a Python loop per step.
+        """
+        cfg = self.config
+        long = 1000.0 * MM
+        anchor = tuple(self.objects[0].body.position)
+        springs = []
+        for i in self.obstacle_indices():
+            spring = pymunk.DampedSpring(self.space.static_body, self.objects[i].body, anchor, (0, 0),
+                                         rest_length=-long, stiffness=force * MM / long, damping=0.0)
+            springs.append(spring)
+        self.space.add(*springs)
+        try:
+            steps = round(duration / cfg.time_step)
+            for done in range(0, steps, cfg.settle_check_every):
+                self.step(min(cfg.settle_check_every, steps - done))
+                self.speeds()  # records the peak speed
+        finally:
+            self.space.remove(*springs)
+        self.remove_fallen()
+
+    def push(self, p1, p2) -> int:
+        """Drive the finger from p1 to p2 (metres) with a quintic time law at push_speed mean speed.
+
+        The finger is a kinematic square aligned with the push; it is on the
+        table only during the stroke. Returns the number of physics steps taken.
+        """
+        cfg = self.config
+        p1 = np.asarray(p1, dtype=float) * MM
+        p2 = np.asarray(p2, dtype=float) * MM
+        stroke = p2 - p1
+        length = float(np.hypot(*stroke))
+        n = max(1, math.ceil(length / (cfg.push_speed * MM) / cfg.time_step))
+        body = self.finger_body
+        body.position = tuple(p1)
+        body.angle = math.atan2(stroke[1], stroke[0]) if length > 0 else 0.0
+        body.angular_velocity = 0.0
+        self.space.add(body, self.finger)
+        (x1, y1), (dx, dy), dt = p1, stroke, cfg.time_step
+        try:
+            for k in range(n):
+                s = quintic((k + 1) / n)
+                x, y = body.position
+                # A kinematic body moves by its velocity: aim to be exactly on the path after this step.
+                body.velocity = ((x1 + s * dx - x) / dt, (y1 + s * dy - y) / dt)
+                self.step()
+                if k % cfg.settle_check_every == 0:
+                    self.remove_fallen()
+                    self.speeds()  # records the peak speed
+        finally:
+            body.velocity = (0.0, 0.0)
+            self.space.remove(body, self.finger)
+        return n
