@@ -1,0 +1,63 @@
+"""The ``singlib`` command: ``singlib demo``, ``singlib bench``, ``singlib config``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _demo(args):
+    from .demo import run_demo
+    run_demo(episodes=args.episodes, seed=args.seed, policy=args.policy, out=args.out)
+
+
+def _bench(args):
+    from .bench import format_benchmark, run_benchmark
+    figures = run_benchmark(resets=args.resets, pushes=args.pushes, seed=args.seed, progress=not args.quiet)
+    print(format_benchmark(figures))
+    if args.json:
+        print(json.dumps(figures, indent=2))
+
+
+def _config(args):
+    from .config import SingulationConfig
+    print(SingulationConfig.describe())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="singlib", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    demo = sub.add_parser("demo", help="run a few episodes and save a picture of every push")
+    demo.add_argument("--episodes", type=int, default=3)
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--policy", default="random", choices=["random", "es", "les"])
+    demo.add_argument("--out", default="out", help="folder for demo_<policy>.png")
+    demo.set_defaults(func=_demo)
+
+    bench = sub.add_parser("bench", help="time resets, pushes, raw physics and the empty space map")
+    bench.add_argument("--resets", type=int, default=200)
+    bench.add_argument("--pushes", type=int, default=500)
+    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--json", action="store_true", help="also print the figures as JSON")
+    bench.add_argument("--quiet", action="store_true", help="no progress bars")
+    bench.set_defaults(func=_bench)
+
+    config = sub.add_parser("config", help="print every constant with its default, unit and source")
+    config.set_defaults(func=_config)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    for name in ("episodes", "resets", "pushes"):
+        if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
+            print(f"singlib {args.command}: --{name} must be at least 1", file=sys.stderr)
+            return 2
+    args.func(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""Policies: anything with ``act(visual_state, info) -> action``.
+
+visual_state: (128, 128) float32 V; info: the env's info dict (full state,
+edge distances, ...); action: float32 (2,) in [-1, 1]^2. ``reset(seed)`` is
+called at the start of every episode, so a random policy is reproducible per
+episode, whatever ran before.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import SingulationConfig
+from .heuristics import es_action, les_action
+
+
+class Policy:
+    """The interface; ``name`` labels results."""
+
+    name = "policy"
+
+    def reset(self, seed: int | None = None) -> None:
+        """Called before each episode with that episode's seed."""
+
+    def act(self, visual_state: np.ndarray, info: dict) -> np.ndarray:
+        raise NotImplementedError
+
+
+class RandomPolicy(Policy):
+    """Uniformly random pushes, a ~ U(-1, 1)^2 (the dataset's behaviour policy)."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0):
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, seed=None):
+        if seed is not None:
+            self.rng = np.random.default_rng([seed, 0x5EED])
+
+    def act(self, visual_state, info):
+        return self.rng.uniform(-1, 1, 2).astype(np.float32)
+
+
+class ESPolicy(Policy):
+    """The Empty Space heuristic: toward the nearest pixel in the top 10 % of the global map."""
+
+    name = "es"
+
+    def __init__(self, config: SingulationConfig = SingulationConfig()):
+        self.config = config
+
+    def act(self, visual_state, info):
+        return es_action(visual_state, self.config)
+
+
+class LESPolicy(Policy):
+    """The Local Empty Space heuristic: the same on a window of 1/4 of the table around the target."""
+
+    name = "les"
+
+    def __init__(self, config: SingulationConfig = SingulationConfig()):
+        self.config = config
+
+    def act(self, visual_state, info):
+        return les_action(visual_state, self.config)
+
+
+HEURISTIC_POLICIES = {"random": RandomPolicy, "es": ESPolicy, "les": LESPolicy}
+
+
+def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed: int = 0) -> Policy:
+    """A policy by name: 'random', 'es' or 'les'."""
+    if name == "random":
+        return RandomPolicy(seed)
+    if name in ("es", "les"):
+        return HEURISTIC_POLICIES[name](config)
+    raise ValueError(f"unknown policy {name!r}; choose from {sorted(HEURISTIC_POLICIES)}")
