@@ -20,6 +20,21 @@ def _bench(args):
         print(json.dumps(figures, indent=2))
 
 
+def _evaluate(args):
+    from .evaluation import evaluate, format_summary, save_results
+    from .policies import ModelNotFoundError
+    try:
+        results = evaluate(args.policy, episodes=args.episodes, seed=args.seed, scene_set=args.scenes,
+                           workers=args.workers, model=args.model, progress=not args.quiet)
+    except ModelNotFoundError as error:
+        print(f"singlib evaluate: {error}", file=sys.stderr)
+        return 2
+    print(format_summary(results))
+    if args.out:
+        print(f"wrote {save_results(results, args.out)}")
+    return 0
+
+
 def _config(args):
     from .config import SingulationConfig
     print(SingulationConfig.describe())
@@ -44,6 +59,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
     bench.set_defaults(func=_bench)
 
+    ev = sub.add_parser("evaluate", help="run a policy on the fixed evaluation scenes and write JSON")
+    ev.add_argument("--policy", required=True, choices=["random", "es", "les", "rl", "rl-es", "rl-les"])
+    ev.add_argument("--episodes", type=int, default=200)
+    ev.add_argument("--seed", type=int, default=1, help="the scene set's seed (the code's default: 1)")
+    ev.add_argument("--scenes", default="evaluation", choices=["evaluation", "validation"])
+    ev.add_argument("--workers", type=int, default=2, help="processes; results do not depend on it")
+    ev.add_argument("--model", default=None, help="a trained actor for rl* policies")
+    ev.add_argument("--out", default=None, help="JSON file for the results and every episode's record")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.set_defaults(func=_evaluate)
+
     config = sub.add_parser("config", help="print every constant with its default, unit and source")
     config.set_defaults(func=_config)
     return parser
@@ -51,12 +77,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    for name in ("episodes", "resets", "pushes"):
+    for name in ("episodes", "resets", "pushes", "workers"):
         if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
             print(f"singlib {args.command}: --{name} must be at least 1", file=sys.stderr)
             return 2
-    args.func(args)
-    return 0
+    return args.func(args) or 0
 
 
 if __name__ == "__main__":

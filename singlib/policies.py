@@ -67,12 +67,23 @@ class LESPolicy(Policy):
 
 
 HEURISTIC_POLICIES = {"random": RandomPolicy, "es": ESPolicy, "les": LESPolicy}
+LEARNED_POLICIES = ("rl", "rl-es", "rl-les")
+POLICY_NAMES = (*HEURISTIC_POLICIES, *LEARNED_POLICIES)
 
 
-def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed: int = 0) -> Policy:
-    """A policy by name: 'random', 'es' or 'les'."""
+class ModelNotFoundError(FileNotFoundError):
+    """A learned policy was asked for but no trained model exists (yet)."""
+
+
+def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed: int = 0,
+                model: str | None = None) -> Policy:
+    """A policy by name: 'random', 'es', 'les', or a learned 'rl', 'rl-es', 'rl-les' (from ``model``)."""
     if name == "random":
         return RandomPolicy(seed)
     if name in ("es", "les"):
         return HEURISTIC_POLICIES[name](config)
-    raise ValueError(f"unknown policy {name!r}; choose from {sorted(HEURISTIC_POLICIES)}")
+    if name in LEARNED_POLICIES:
+        raise ModelNotFoundError(f"no trained model yet for policy {name!r}"
+                                 + (f" (looked for {model})" if model else "")
+                                 + ": the learning pipeline (singlib train) is not built yet")
+    raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")

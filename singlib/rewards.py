@@ -1,8 +1,17 @@
-"""The paper's rewards (SPEC 5), as plain functions of (state before the push, action, ending).
+"""The paper's three rewards (SPEC 5), as plain functions of (state before the push, action, ending).
 
-RL (``"sparse"``): +1 singulated, -1 fell, otherwise -1 / T_max. Invalid and
-max-steps pushes get the ordinary step reward. Because a reward depends only on
-these three things, a stored dataset can be relabelled without re-simulating.
+* ``"sparse"`` (RL): +1 singulated, -1 fell, otherwise -1 / T_max.
+* ``"es"`` (RL-ES) and ``"les"`` (RL-LES): +1 singulated, -1 fell, otherwise
+  (-1 - e) / (2 T_max), with e(theta_p, theta_h) = (1 - cos|theta_h - theta_p|) / 2
+  in [0, 1] and theta_h the ES (or LES) direction **in the state before the push**.
+
+Invalid and max-steps pushes get the ordinary step reward. A reward depends
+only on these three things, so a stored dataset (which keeps the pre-push
+heuristic angles) is relabelled without re-simulating:
+``shaped_reward(theta_p, theta_h, terminal, T_max)``.
+
+(The released code's shaped path silently gives 0 to every transition; see
+``environment.md``.)
 """
 
 from __future__ import annotations
@@ -11,12 +20,18 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .actions import action_to_push
 from .config import SingulationConfig
 
-REWARD_SCHEMES = ("sparse",)
+REWARD_SCHEMES = ("sparse", "es", "les")
 
 RewardFunction = Callable[[np.ndarray, np.ndarray, "str | None"], float]
 """reward(visual_state_before (n, n) float32, action (2,), terminal) -> float."""
+
+
+def angle_error(theta_p, theta_h):
+    """e = (1 - cos|theta_h - theta_p|) / 2: 0 for the same direction, 1 for opposite ones. Works on arrays."""
+    return 0.5 * (1.0 - np.cos(np.abs(np.asarray(theta_h) - np.asarray(theta_p))))
 
 
 def sparse_reward(terminal: str | None, max_steps: int) -> float:
@@ -28,8 +43,30 @@ def sparse_reward(terminal: str | None, max_steps: int) -> float:
     return -1.0 / max_steps
 
 
+def shaped_reward(theta_p: float, theta_h: float, terminal: str | None, max_steps: int) -> float:
+    """The RL-ES / RL-LES reward: the terminal rewards of RL, else (-1 - e) / (2 T_max)."""
+    if terminal in ("singulated", "fell"):
+        return sparse_reward(terminal, max_steps)
+    return float((-1.0 - angle_error(theta_p, theta_h)) / (2 * max_steps))
+
+
+def heuristic_angle(scheme: str, visual_state: np.ndarray, config: SingulationConfig = SingulationConfig()) -> float:
+    """theta_h (rad) of the ES ("es") or LES ("les") decision on a visual state."""
+    from .heuristics import es_decision, les_decision
+
+    decision = es_decision(visual_state, config) if scheme == "es" else les_decision(visual_state, config)
+    return decision.theta
+
+
 def reward_function(scheme: str, config: SingulationConfig = SingulationConfig()) -> RewardFunction:
     """The reward function of a scheme name; ValueError for an unknown name."""
     if scheme == "sparse":
         return lambda visual_state, action, terminal: sparse_reward(terminal, config.max_steps)
+    if scheme in ("es", "les"):
+        def reward(visual_state, action, terminal):
+            if terminal in ("singulated", "fell"):
+                return sparse_reward(terminal, config.max_steps)  # no need for the heuristic
+            theta_p = action_to_push(action, config)[0]
+            return shaped_reward(theta_p, heuristic_angle(scheme, visual_state, config), terminal, config.max_steps)
+        return reward
     raise ValueError(f"reward must be one of {REWARD_SCHEMES}, got {scheme!r}")

@@ -1,0 +1,222 @@
+"""The evaluation harness: fixed scenes, episodes on both cores, rates with Wilson intervals.
+
+* **Scenes.** ``scene_seeds("evaluation", n, seed)`` are the evaluation
+  scenes: n episode seeds drawn from ``seed``, all in [0, 2^31). Validation
+  scenes (for model selection) come from the same seed but lie in
+  [2^31, 2^32), so the two sets can never share a scene.
+* **Episodes.** An episode is fully determined by its scene seed and the
+  policy (a random policy is reseeded from the scene seed), so running them in
+  worker processes gives exactly the numbers of one process.
+* **Records.** Every episode keeps its scene seed, pushes, ending, the actions
+  taken, and the ES and LES actions on every state it visited (for the
+  decision-similarity analysis).
+* **Metrics** (SPEC 8): success rate = singulated / all episodes, with a Wilson
+  95 % interval; the released code's rate (invalid endings left out of the
+  denominator); fell rate; mean and standard deviation of the number of pushes
+  over successful episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from .config import SingulationConfig
+from .env import SingulationEnv
+from .heuristics import es_action, les_action
+
+SCENE_SET_OFFSETS = {"evaluation": 0, "validation": 2 ** 31}
+DEFAULT_EVALUATION_SEED = 1
+"""The released code evaluates on seed + 1 = 1 by default."""
+
+
+def scene_seeds(kind: str = "evaluation", n: int = 200, seed: int = DEFAULT_EVALUATION_SEED) -> list[int]:
+    """n episode seeds of a scene set ('evaluation' in [0, 2^31), 'validation' in [2^31, 2^32))."""
+    if kind not in SCENE_SET_OFFSETS:
+        raise ValueError(f"scene set must be one of {sorted(SCENE_SET_OFFSETS)}, got {kind!r}")
+    if n < 0:
+        raise ValueError(f"the number of scenes must be >= 0, got {n}")
+    rng = np.random.default_rng([seed, 0 if kind == "evaluation" else 1])
+    return [int(s) + SCENE_SET_OFFSETS[kind] for s in rng.integers(0, 2 ** 31, n)]
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval (95 % by default) of a binomial proportion; (0, 1) for no trials."""
+    if trials == 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denominator = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denominator
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def run_episode(env: SingulationEnv, policy, scene_seed: int, record_heuristics: bool = True) -> dict:
+    """Run one episode of ``policy`` from scene ``scene_seed``; returns its record.
+
+    The record: scene_seed, pushes, terminal, actions (list of [a0, a1]),
+    rewards, and, with record_heuristics, es_actions and les_actions on every
+    state the policy visited (the state before each push).
+    """
+    policy.reset(scene_seed)
+    _, info = env.reset(seed=scene_seed)
+    actions, rewards, es, les = [], [], [], []
+    done = False
+    while not done:
+        v = info["visual_state"]
+        if record_heuristics:
+            es.append(es_action(v, env.config).tolist())
+            les.append(les_action(v, env.config).tolist())
+        action = np.asarray(policy.act(v, info), dtype=np.float32)
+        _, reward, terminated, truncated, info = env.step(action)
+        actions.append(action.tolist())
+        rewards.append(reward)
+        done = terminated or truncated
+    record = {"scene_seed": scene_seed, "pushes": info["pushes"], "terminal": info["terminal"],
+              "actions": actions, "rewards": rewards}
+    if record_heuristics:
+        record.update(es_actions=es, les_actions=les)
+    return record
+
+
+def summarize(records: list[dict]) -> dict:
+    """Rates and push statistics of a list of episode records."""
+    n = len(records)
+    endings = [r["terminal"] for r in records]
+    counts = {t: endings.count(t) for t in ("singulated", "fell", "invalid", "max_steps")}
+    success = counts["singulated"]
+    pushes = np.array([r["pushes"] for r in records if r["terminal"] == "singulated"], dtype=float)
+    valid = n - counts["invalid"]
+    return {
+        "episodes": n,
+        "success_rate": success / n if n else 0.0,
+        "success_ci": list(wilson_interval(success, n)),
+        "success_rate_code": success / valid if valid else 0.0,
+        "success_ci_code": list(wilson_interval(success, valid)),
+        "fell_rate": counts["fell"] / n if n else 0.0,
+        "fell_ci": list(wilson_interval(counts["fell"], n)),
+        "max_steps_rate": counts["max_steps"] / n if n else 0.0,
+        "invalid_rate": counts["invalid"] / n if n else 0.0,
+        "terminal_counts": counts,
+        "mean_pushes": float(pushes.mean()) if len(pushes) else math.nan,
+        "std_pushes": float(pushes.std(ddof=1)) if len(pushes) > 1 else math.nan,
+        "sem_pushes": float(pushes.std(ddof=1) / math.sqrt(len(pushes))) if len(pushes) > 1 else math.nan,
+    }
+
+
+# --- running many episodes ------------------------------------------------------------------
+def _worker_run(job: tuple) -> list[tuple[int, dict]]:
+    policy_name, model, config_dict, reward, chunk = job
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from .policies import make_policy
+
+    config = SingulationConfig.from_dict(config_dict)
+    env = SingulationEnv(config, reward=reward)
+    policy = make_policy(policy_name, config, model=model)
+    return [(index, run_episode(env, policy, seed)) for index, seed in chunk]
+
+
+def evaluate(policy: str, episodes: int = 200, seed: int = DEFAULT_EVALUATION_SEED, *, scene_set: str = "evaluation",
+             workers: int = 2, config: SingulationConfig | None = None, model: str | None = None,
+             reward: str = "sparse", progress: bool = True) -> dict:
+    """Evaluate a named policy on ``episodes`` scenes of a scene set; returns the results dict.
+
+    workers: processes (1 runs in this process). The results do not depend on it.
+    The dict holds policy, episodes, seed, scene_set, the summary of ``summarize``,
+    the config, and ``records`` (one per episode, in scene order).
+    """
+    from tqdm.auto import tqdm
+
+    from .policies import make_policy
+
+    config = config or SingulationConfig()
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    make_policy(policy, config, model=model)  # fail here, clearly, before any worker starts
+    seeds = scene_seeds(scene_set, episodes, seed)
+    indexed = list(enumerate(seeds))
+    start = time.perf_counter()
+    records: list[dict | None] = [None] * episodes
+    bar = tqdm(total=episodes, desc=f"evaluate {policy}", disable=not progress)
+    if workers == 1:
+        for index, record in _worker_run((policy, model, config.to_dict(), reward, indexed)):
+            records[index] = record
+            bar.update()
+    else:
+        # Small interleaved chunks keep both cores busy to the end and the bar moving.
+        size = max(1, min(10, episodes // (4 * workers)))
+        chunks = [indexed[i:i + size] for i in range(0, episodes, size)]
+        jobs = [(policy, model, config.to_dict(), reward, chunk) for chunk in chunks]
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            for done in pool.map(_worker_run, jobs):
+                for index, record in done:
+                    records[index] = record
+                bar.update(len(done))
+    bar.close()
+    from . import __version__
+
+    return {
+        "policy": policy,
+        "model": model,
+        "episodes": episodes,
+        "seed": seed,
+        "scene_set": scene_set,
+        **summarize(records),
+        "seconds": time.perf_counter() - start,
+        "workers": workers,
+        "singlib_version": __version__,
+        "config": config.to_dict(),
+        "records": records,
+    }
+
+
+def format_summary(results: dict) -> str:
+    """One screen of text: success with its interval, the code's rate, fell rate, pushes, time."""
+    lo, hi = results["success_ci"]
+    counts = results["terminal_counts"]
+    return "\n".join([
+        f"policy {results['policy']} on {results['episodes']} {results['scene_set']} scenes (seed {results['seed']})",
+        f"  success        {100 * results['success_rate']:5.1f} %   95 % CI [{100 * lo:.1f}, {100 * hi:.1f}]",
+        f"  (code's rate)  {100 * results['success_rate_code']:5.1f} %   invalid endings left out",
+        f"  fell           {100 * results['fell_rate']:5.1f} %   max steps {100 * results['max_steps_rate']:.1f} %"
+        f"   invalid {counts['invalid']}",
+        f"  pushes         {results['mean_pushes']:.2f} +- {results['std_pushes']:.2f} (mean +- std, successes)",
+        f"  endings        {counts}",
+        f"  time           {results['seconds']:.1f} s with {results['workers']} worker(s)",
+    ])
+
+
+def save_results(results: dict, path: str | Path) -> Path:
+    """Write results as JSON atomically (a temporary file, then a rename): an old file is never half-written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(results, f, indent=1, allow_nan=True)
+    os.replace(tmp, path)
+    return path
+
+
+def load_results(path: str | Path) -> dict:
+    """Read results written by ``save_results``; a clear error for a missing or broken file."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no evaluation results at {path}")
+    try:
+        with open(path) as f:
+            results = json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{path} is not a valid evaluation JSON file: {error}") from error
+    missing = {"policy", "episodes", "success_rate", "records"} - set(results)
+    if missing:
+        raise ValueError(f"{path} is missing {sorted(missing)}: not singlib evaluation results")
+    return results

@@ -1,0 +1,98 @@
+"""The evaluation harness: scene sets, Wilson intervals, worker independence, records, JSON, the CLI."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from singlib.evaluation import (evaluate, load_results, run_episode, save_results, scene_seeds, summarize,
+                                wilson_interval)
+from singlib.env import SingulationEnv
+from singlib.policies import ESPolicy, ModelNotFoundError, make_policy
+
+
+def test_scene_sets_are_fixed_and_disjoint():
+    evaluation = scene_seeds("evaluation", 200, 1)
+    assert evaluation == scene_seeds("evaluation", 200, 1)
+    assert evaluation[:50] == scene_seeds("evaluation", 50, 1)
+    validation = scene_seeds("validation", 1000, 1)
+    assert not set(evaluation) & set(validation)
+    assert max(evaluation) < 2 ** 31 <= min(validation)
+    assert scene_seeds("evaluation", 200, 2) != evaluation
+    with pytest.raises(ValueError, match="scene set"):
+        scene_seeds("test", 3)
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    lo, hi = wilson_interval(198, 200)
+    assert lo == pytest.approx(0.9643, abs=1e-3) and hi == pytest.approx(0.9972, abs=1e-3)
+    lo, hi = wilson_interval(50, 100)
+    assert 0.5 - lo == pytest.approx(hi - 0.5)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_summarize_counts_and_pushes():
+    records = [{"terminal": t, "pushes": p} for t, p in
+               [("singulated", 2), ("singulated", 4), ("fell", 1), ("invalid", 3), ("max_steps", 15)]]
+    s = summarize(records)
+    assert s["success_rate"] == pytest.approx(0.4)
+    assert s["success_rate_code"] == pytest.approx(0.5)      # invalid left out of the denominator
+    assert s["fell_rate"] == pytest.approx(0.2)
+    assert s["mean_pushes"] == pytest.approx(3.0) and s["std_pushes"] == pytest.approx(math.sqrt(2))
+    assert s["terminal_counts"] == {"singulated": 2, "fell": 1, "invalid": 1, "max_steps": 1}
+
+
+def test_records_hold_heuristic_actions_on_every_visited_state():
+    record = run_episode(SingulationEnv(), ESPolicy(), scene_seeds("evaluation", 1)[0])
+    assert len(record["actions"]) == len(record["es_actions"]) == len(record["les_actions"]) == record["pushes"]
+    np.testing.assert_allclose(record["actions"], record["es_actions"])  # ES's own actions
+    assert record["terminal"] in ("singulated", "fell", "invalid", "max_steps")
+
+
+def test_two_workers_give_the_same_results_as_one():
+    one = evaluate("random", episodes=6, workers=1, progress=False)
+    two = evaluate("random", episodes=6, workers=2, progress=False)
+    assert one["records"] == two["records"]
+    assert one["success_rate"] == two["success_rate"]
+
+
+def test_learned_policies_without_a_model_fail_cleanly():
+    with pytest.raises(ModelNotFoundError, match="no trained model yet"):
+        make_policy("rl-es")
+    with pytest.raises(ValueError, match="unknown policy"):
+        make_policy("greedy")
+
+
+def test_save_and_load(tmp_path):
+    results = evaluate("es", episodes=3, workers=1, progress=False)
+    path = save_results(results, tmp_path / "es.json")
+    assert load_results(path)["records"] == json.loads(json.dumps(results["records"]))
+    assert not list(tmp_path.glob("*.tmp"))
+    (tmp_path / "bad.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"bad\.json"):
+        load_results(tmp_path / "bad.json")
+    with pytest.raises(FileNotFoundError, match=r"nothing\.json"):
+        load_results(tmp_path / "nothing.json")
+
+
+def test_cli_evaluate_writes_the_documented_json(tmp_path):
+    out = tmp_path / "les.json"
+    run = subprocess.run([sys.executable, "-m", "singlib.cli", "evaluate", "--policy", "les", "--episodes", "4",
+                          "--seed", "3", "--workers", "1", "--out", str(out), "--quiet"],
+                         capture_output=True, text=True, check=True)
+    assert "success" in run.stdout
+    results = json.loads(out.read_text())
+    for key in ("policy", "episodes", "seed", "success_rate", "success_ci", "success_rate_code", "fell_rate",
+                "mean_pushes", "std_pushes", "config", "records"):
+        assert key in results
+    assert results["policy"] == "les" and results["episodes"] == 4 and results["seed"] == 3
+    assert 0 <= results["success_rate"] <= 1 and len(results["records"]) == 4
+    assert {"scene_seed", "pushes", "terminal", "actions", "es_actions", "les_actions"} <= set(results["records"][0])
+    rl = subprocess.run([sys.executable, "-m", "singlib.cli", "evaluate", "--policy", "rl", "--episodes", "2"],
+                        capture_output=True, text=True)
+    assert rl.returncode == 2 and "no trained model yet" in rl.stderr
