@@ -77,25 +77,28 @@ def penetration_depths(rects_a: np.ndarray, rects_b: np.ndarray) -> np.ndarray:
     """Overlap depth of every rectangle in a with every rectangle in b.
 
     rects_a: (k, 5), rects_b: (n, 5), rows (x, y, yaw, half-length, half-width).
-    Returns (k, n): by the separating axis theorem, the smallest overlap of the
-    two projections over the four edge directions. Positive = overlapping by
-    that much (the shortest move that separates them); zero or negative = apart
-    (touching at 0; a negative value is a lower bound on the gap).
+    Returns (k, n): by the separating axis theorem, the shortest move along one
+    of the four edge normals that separates the two (on each axis: the two
+    projected half-widths minus the projected centre distance; then the
+    minimum over axes). Positive = overlapping that deeply; zero or negative =
+    apart (touching at 0; a negative value is a lower bound on the gap).
     """
-    a = np.asarray(rects_a, dtype=float)[:, None, :]                # (k, 1, 5)
-    b = np.asarray(rects_b, dtype=float)[None, :, :]                # (1, n, 5)
-    ua = np.stack([np.cos(a[..., 2]), np.sin(a[..., 2])], -1)       # a's length axis, (k, 1, 2)
-    ub = np.stack([np.cos(b[..., 2]), np.sin(b[..., 2])], -1)
-    va, vb = ua[..., ::-1] * [-1, 1], ub[..., ::-1] * [-1, 1]       # width axes (perpendicular)
-    between = b[..., :2] - a[..., :2]                               # centre to centre, (k, n, 2)
-    depth = None
-    for axis in (ua, va, ub, vb):
-        # Half-widths of both projections onto this axis, minus the distance of the projected centres.
-        ra = a[..., 3] * np.abs((ua * axis).sum(-1)) + a[..., 4] * np.abs((va * axis).sum(-1))
-        rb = b[..., 3] * np.abs((ub * axis).sum(-1)) + b[..., 4] * np.abs((vb * axis).sum(-1))
-        overlap = ra + rb - np.abs((between * axis).sum(-1))
-        depth = overlap if depth is None else np.minimum(depth, overlap)
-    return depth
+    a = np.asarray(rects_a, dtype=float)
+    b = np.asarray(rects_b, dtype=float)
+    ca, sa = np.cos(a[:, 2])[:, None], np.sin(a[:, 2])[:, None]        # a's length axis (ca, sa), (k, 1)
+    cb, sb = np.cos(b[:, 2])[None, :], np.sin(b[:, 2])[None, :]        # b's length axis, (1, n)
+    la, wa = a[:, 3:4], a[:, 4:5]
+    lb, wb = b[None, :, 3], b[None, :, 4]
+    dx = b[None, :, 0] - a[:, 0:1]                                     # centre to centre, (k, n)
+    dy = b[None, :, 1] - a[:, 1:2]
+    cos_ab = np.abs(ca * cb + sa * sb)      # |cos| and |sin| of the angle between the two boxes
+    sin_ab = np.abs(sa * cb - ca * sb)
+    # On each axis: half-width of a's projection + half-width of b's - distance of the projected centres.
+    on_a_length = la + lb * cos_ab + wb * sin_ab - np.abs(dx * ca + dy * sa)
+    on_a_width = wa + lb * sin_ab + wb * cos_ab - np.abs(dy * ca - dx * sa)
+    on_b_length = lb + la * cos_ab + wa * sin_ab - np.abs(dx * cb + dy * sb)
+    on_b_width = wb + la * sin_ab + wa * cos_ab - np.abs(dy * cb - dx * sb)
+    return np.minimum(np.minimum(on_a_length, on_a_width), np.minimum(on_b_length, on_b_width))
 
 
 def first_free_along_ray(start: np.ndarray, direction: np.ndarray, distances: np.ndarray, yaw: float,
@@ -139,16 +142,17 @@ def footprint_distances(target: Box, others: list[Box]) -> np.ndarray:
     return shapely.distance(polygons[0], polygons[1:])
 
 
-def effective_friction_radius(half_length: float, half_width: float, samples: int = 64) -> float:
+def effective_friction_radius(half_length: float, half_width: float) -> float:
     """Mean distance (m) of a rectangle's area from its centre.
 
     A box pressing on the table with uniform pressure and spinning about its
-    centre feels a friction torque mu * m * g * r_eff with this r_eff.
-    Computed by the midpoint rule on a samples x samples grid (error < 0.1 %).
+    centre feels a friction torque mu * m * g * r_eff with this r_eff. For half
+    sides a, b and half-diagonal d the mean of sqrt(x^2 + y^2) over the area is
+    (d + a^2 / (2 b) ln((b + d) / a) + b^2 / (2 a) ln((a + d) / b)) / 3.
     """
-    u = (np.arange(samples) + 0.5) / samples * 2 - 1
-    gx, gy = np.meshgrid(u * half_length, u * half_width)
-    return float(np.mean(np.hypot(gx, gy)))
+    a, b = float(half_length), float(half_width)
+    d = math.hypot(a, b)
+    return (d + a * a / (2 * b) * math.log((b + d) / a) + b * b / (2 * a) * math.log((a + d) / b)) / 3
 
 
 def wrap_angle(angle):

@@ -140,19 +140,6 @@ class Simulator:
         """Indices in ``objects`` of the obstacles still on the table."""
         return [i for i, o in enumerate(self.objects) if i > 0 and o.on_table]
 
-    def speeds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Linear (m/s) and angular (rad/s) speed of every object on the table."""
-        live = [o.body for o in self.objects if o.on_table]
-        linear = np.array([b.velocity.length / MM for b in live])
-        angular = np.array([abs(b.angular_velocity) for b in live])
-        self.max_speed_seen = max(self.max_speed_seen, float(linear.max(initial=0.0)))  # explosion watch
-        return linear, angular
-
-    def is_settled(self) -> bool:
-        """True when every body is slower than settle_speed and turns slower than settle_angular_speed."""
-        linear, angular = self.speeds()
-        return bool(np.all(linear <= self.config.settle_speed) and np.all(angular <= self.config.settle_angular_speed))
-
     def _off_table(self, obj: SimObject) -> bool:
         x, y = obj.body.position
         half = self.config.half_workspace * MM
@@ -167,6 +154,29 @@ class Simulator:
         for i in fallen:
             self.remove(i)
         return fallen
+
+    def check(self) -> bool:
+        """One look at the bodies: remove fallen obstacles, record the peak speed, and say whether all are still.
+
+        Still means every body slower than settle_speed and turning slower than settle_angular_speed.
+        """
+        cfg = self.config
+        half = cfg.half_workspace * MM
+        still_linear, still_angular = cfg.settle_speed * MM, cfg.settle_angular_speed
+        settled, peak = True, 0.0
+        for i, obj in enumerate(self.objects):
+            if not obj.on_table:
+                continue
+            body = obj.body
+            x, y = body.position
+            if i > 0 and (abs(x) > half or abs(y) > half):
+                self.remove(i)
+                continue
+            speed = math.hypot(*body.velocity)
+            peak = max(peak, speed)
+            settled = settled and speed <= still_linear and abs(body.angular_velocity) <= still_angular
+        self.max_speed_seen = max(self.max_speed_seen, peak / MM)
+        return settled
 
     def target_fell(self) -> bool:
         """True when the target's centre is off the table."""
@@ -191,8 +201,7 @@ class Simulator:
         max_steps = math.ceil(timeout / cfg.time_step)
         done = 0
         while True:
-            self.remove_fallen()
-            if self.is_settled():
+            if self.check():
                 return True
             if done >= max_steps:
                 return False
@@ -221,7 +230,7 @@ class Simulator:
             steps = round(duration / cfg.time_step)
             for done in range(0, steps, cfg.settle_check_every):
                 self.step(min(cfg.settle_check_every, steps - done))
-                self.speeds()  # records the peak speed
+                self.check()
         finally:
             self.space.remove(*springs)
         self.remove_fallen()
@@ -252,8 +261,7 @@ class Simulator:
                 body.velocity = ((x1 + s * dx - x) / dt, (y1 + s * dy - y) / dt)
                 self.step()
                 if k % cfg.settle_check_every == 0:
-                    self.remove_fallen()
-                    self.speeds()  # records the peak speed
+                    self.check()
         finally:
             body.velocity = (0.0, 0.0)
             self.space.remove(body, self.finger)
