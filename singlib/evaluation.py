@@ -195,6 +195,18 @@ def format_summary(results: dict) -> str:
     ])
 
 
+def results_table(results_list: list[dict]) -> str:
+    """A Markdown table of several evaluations: success with its CI, the code's rate, fell, pushes."""
+    rows = ["| policy | episodes | success % | 95 % CI | code's rate % | fell % | pushes (mean +- std) |",
+            "|---|---|---|---|---|---|---|"]
+    for r in results_list:
+        lo, hi = r["success_ci"]
+        rows.append(f"| {r['policy']} | {r['episodes']} | {100 * r['success_rate']:.1f} | "
+                    f"[{100 * lo:.1f}, {100 * hi:.1f}] | {100 * r['success_rate_code']:.1f} | "
+                    f"{100 * r['fell_rate']:.1f} | {r['mean_pushes']:.2f} +- {r['std_pushes']:.2f} |")
+    return "\n".join(rows)
+
+
 def save_results(results: dict, path: str | Path) -> Path:
     """Write results as JSON atomically (a temporary file, then a rename): an old file is never half-written."""
     path = Path(path)
