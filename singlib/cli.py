@@ -35,6 +35,18 @@ def _evaluate(args):
     return 0
 
 
+def _collect(args):
+    from .dataset import collect
+    m = collect(args.transitions, args.out, seed=args.seed, workers=args.workers,
+                episodes_per_chunk=args.episodes_per_chunk, progress=not args.quiet)
+    counts = ", ".join(f"{k} {v}" for k, v in m["terminal_counts"].items())
+    print(f"dataset {args.out}: {m['transitions']} transitions in {m['episodes']} episodes ({m['states']} states)\n"
+          f"  endings: {counts}\n"
+          f"  on disk: {m['bytes_on_disk'] / 1e6:.1f} MB; this run took {m['seconds']:.1f} s with {args.workers} "
+          "worker(s)")
+    return 0
+
+
 def _config(args):
     from .config import SingulationConfig
     print(SingulationConfig.describe())
@@ -70,6 +82,15 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_evaluate)
 
+    co = sub.add_parser("collect", help="collect the offline dataset of random pushes (resumable)")
+    co.add_argument("--transitions", type=int, required=True)
+    co.add_argument("--out", required=True, help="dataset folder (manifest.json + chunk_*.npz)")
+    co.add_argument("--seed", type=int, default=0)
+    co.add_argument("--workers", type=int, default=2, help="processes; the data do not depend on it")
+    co.add_argument("--episodes-per-chunk", type=int, default=100)
+    co.add_argument("--quiet", action="store_true", help="no progress bar")
+    co.set_defaults(func=_collect)
+
     config = sub.add_parser("config", help="print every constant with its default, unit and source")
     config.set_defaults(func=_config)
     return parser
@@ -77,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    for name in ("episodes", "resets", "pushes", "workers"):
+    for name in ("episodes", "resets", "pushes", "workers", "transitions", "episodes_per_chunk"):
         if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
             print(f"singlib {args.command}: --{name} must be at least 1", file=sys.stderr)
             return 2

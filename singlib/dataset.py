@@ -1,0 +1,343 @@
+"""The offline dataset (SPEC 7): random pushes, stored once, relabelled for every reward.
+
+``collect(n_transitions, out, seed, workers)`` runs episodes of up to T_max
+uniformly random pushes from random scenes and stores every transition with
+what both networks and every reward need, so nothing is ever re-simulated:
+
+* per **state** (every state an episode visits, its last one included):
+  ``v`` the visual state as uint8 codes (0 table, 1 target, 2 obstacle),
+  ``full_state`` (144 float32), ``es_theta`` / ``les_theta`` (rad, float32),
+  the ES and LES directions in that state (NaN where the target has left the
+  picture: only ever a final state, never a state a push starts from);
+* per **transition**: ``state`` and ``next_state`` (indices into the state
+  arrays), ``action`` (2 float32), ``terminal`` (a code of ``TERMINAL_CODES``),
+  ``episode`` (global episode number) and ``step``.
+
+Layout on disk: ``DIR/manifest.json`` and ``DIR/chunk_00000.npz``, ... Chunk
+k holds episodes [k E, (k + 1) E) (E = ``episodes_per_chunk``); episode i's
+scene and actions come from the seed sequence (seed, i) alone. So a chunk's
+content does not depend on which worker made it or when: any number of
+workers gives the same bytes, an interrupted collection resumes by skipping
+the chunks already on disk, and the dataset is the first N transitions of the
+chunks in order. Every file is written to a temporary name and renamed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import zipfile
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from .config import SingulationConfig
+
+DATASET_FORMAT = "singlib.dataset/1"
+TERMINAL_CODES = {None: 0, "singulated": 1, "fell": 2, "invalid": 3, "max_steps": 4}
+TERMINAL_NAMES = {code: name for name, code in TERMINAL_CODES.items()}
+STATE_ARRAYS = ("v", "full_state", "es_theta", "les_theta")
+TRANSITION_ARRAYS = ("state", "next_state", "action", "terminal", "episode", "step")
+
+
+def codes_of(visual_state: np.ndarray) -> np.ndarray:
+    """V (0 / 0.5 / 1) -> uint8 codes (0 / 1 / 2), any shape."""
+    return np.rint(np.asarray(visual_state) * 2).astype(np.uint8)
+
+
+def visual_state_of(codes: np.ndarray) -> np.ndarray:
+    """uint8 codes (0 / 1 / 2) -> V as float32 (0 / 0.5 / 1), any shape."""
+    return np.asarray(codes, dtype=np.float32) / 2
+
+
+def _episode_rngs(seed: int, episode: int) -> tuple[int, np.random.Generator]:
+    """The scene seed and the action generator of one episode, from (seed, episode) only."""
+    sequence = np.random.SeedSequence([seed, episode])
+    scene_seed = int(sequence.generate_state(1)[0] & 0x7FFFFFFF)
+    return scene_seed, np.random.default_rng(sequence.spawn(1)[0])
+
+
+def collect_chunk(seed: int, chunk: int, episodes_per_chunk: int, config_dict: dict) -> dict:
+    """Run the episodes of one chunk; returns its arrays (see the module docstring)."""
+    from .env import SingulationEnv
+    from .heuristics import es_decision, les_decision
+
+    config = SingulationConfig.from_dict(config_dict)
+    env = SingulationEnv(config)
+    states = {name: [] for name in STATE_ARRAYS}
+    moves = {name: [] for name in TRANSITION_ARRAYS}
+    scene_seeds = []
+
+    def add_state(info) -> int:
+        v = info["visual_state"]
+        states["v"].append(codes_of(v))
+        states["full_state"].append(info["full_state"])
+        visible = bool(np.any(v == 0.5))  # a target that fell off is out of the picture: no heuristic angle
+        states["es_theta"].append(es_decision(v, config).theta if visible else np.nan)
+        states["les_theta"].append(les_decision(v, config).theta if visible else np.nan)
+        return len(states["v"]) - 1
+
+    for episode in range(chunk * episodes_per_chunk, (chunk + 1) * episodes_per_chunk):
+        scene_seed, rng = _episode_rngs(seed, episode)
+        scene_seeds.append(scene_seed)
+        _, info = env.reset(seed=scene_seed)
+        current = add_state(info)
+        for step in range(config.max_steps):
+            action = rng.uniform(-1, 1, 2).astype(np.float32)
+            _, _, terminated, truncated, info = env.step(action)
+            following = add_state(info)
+            for name, value in (("state", current), ("next_state", following), ("action", action),
+                                ("terminal", TERMINAL_CODES[info["terminal"]]), ("episode", episode),
+                                ("step", step)):
+                moves[name].append(value)
+            current = following
+            if terminated or truncated:
+                break
+    return {
+        "v": np.stack(states["v"]).astype(np.uint8),
+        "full_state": np.stack(states["full_state"]).astype(np.float32),
+        "es_theta": np.array(states["es_theta"], np.float32),
+        "les_theta": np.array(states["les_theta"], np.float32),
+        "state": np.array(moves["state"], np.int32),
+        "next_state": np.array(moves["next_state"], np.int32),
+        "action": np.stack(moves["action"]).astype(np.float32),
+        "terminal": np.array(moves["terminal"], np.int8),
+        "episode": np.array(moves["episode"], np.int32),
+        "step": np.array(moves["step"], np.int8),
+        "scene_seed": np.array(scene_seeds, np.int64),
+        "format": np.array(DATASET_FORMAT),
+    }
+
+
+def _chunk_path(folder: Path, chunk: int) -> Path:
+    return folder / f"chunk_{chunk:05d}.npz"
+
+
+def _write_chunk(path: Path, arrays: dict):
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    os.replace(tmp, path)
+
+
+def _read_chunk(path: Path) -> dict:
+    """A chunk's arrays; ValueError naming the file if it is corrupt or of another format."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
+        raise ValueError(f"dataset chunk {path} is corrupt or unreadable: {error}") from error
+    if str(arrays.get("format", "")) != DATASET_FORMAT:
+        raise ValueError(f"dataset chunk {path} has format {str(arrays.get('format', 'none'))!r}; "
+                         f"this singlib reads {DATASET_FORMAT!r} (collect it again)")
+    missing = set(STATE_ARRAYS + TRANSITION_ARRAYS) - set(arrays)
+    if missing:
+        raise ValueError(f"dataset chunk {path} lacks arrays {sorted(missing)}")
+    return arrays
+
+
+def _write_json(path: Path, content: dict):
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(content, indent=1))
+    os.replace(tmp, path)
+
+
+def _read_manifest(folder: Path) -> dict:
+    path = folder / "manifest.json"
+    if not path.exists():
+        raise FileNotFoundError(f"no dataset at {folder}: {path} is missing (run `singlib collect`)")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is not valid JSON: {error}") from error
+    if manifest.get("format") != DATASET_FORMAT:
+        raise ValueError(f"{path} has format {manifest.get('format')!r}; this singlib reads {DATASET_FORMAT!r}")
+    return manifest
+
+
+def collect(n_transitions: int, out: str | Path, seed: int = 0, workers: int = 2, episodes_per_chunk: int = 100,
+            config: SingulationConfig | None = None, progress: bool = True) -> dict:
+    """Collect (or finish collecting) a dataset of at least ``n_transitions`` random-push transitions.
+
+    Chunks already in ``out`` are kept (resume); a dataset made with another
+    seed, chunk size or config is refused with a ValueError rather than mixed.
+    Returns the manifest (also written to out/manifest.json).
+    """
+    from tqdm.auto import tqdm
+
+    config = config or SingulationConfig()
+    if n_transitions < 1:
+        raise ValueError(f"the number of transitions must be >= 1, got {n_transitions}")
+    if workers < 1 or episodes_per_chunk < 1:
+        raise ValueError("workers and episodes_per_chunk must be >= 1")
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    settings = {"format": DATASET_FORMAT, "seed": seed, "episodes_per_chunk": episodes_per_chunk,
+                "config": config.to_dict()}
+    manifest_path = folder / "manifest.json"
+    if manifest_path.exists():
+        old = _read_manifest(folder)
+        clash = [k for k in settings if old.get(k) != settings[k]]
+        if clash:
+            raise ValueError(f"{manifest_path} was collected with other {clash}; use another --out folder "
+                             "(nothing was overwritten)")
+        chunk_sizes = {int(k): v for k, v in old.get("chunk_transitions", {}).items()
+                       if _chunk_path(folder, int(k)).exists()}
+    else:
+        chunk_sizes = {}
+    # Chunks on disk but not in the manifest (an interrupted run): read them to learn their size.
+    for path in sorted(folder.glob("chunk_*.npz")):
+        k = int(path.stem.split("_")[1])
+        if k not in chunk_sizes:
+            chunk_sizes[k] = len(_read_chunk(path)["state"])
+
+    def have() -> int:
+        total, k = 0, 0
+        while k in chunk_sizes:
+            total += chunk_sizes[k]
+            k += 1
+        return total
+
+    start = time.perf_counter()
+    bar = tqdm(total=n_transitions, initial=min(have(), n_transitions), desc="collect", unit="transition",
+               disable=not progress)
+
+    def save(k: int, arrays: dict):
+        _write_chunk(_chunk_path(folder, k), arrays)
+        chunk_sizes[k] = len(arrays["state"])
+        _write_json(manifest_path, {**settings, "chunk_transitions": {str(i): n for i, n in sorted(
+            chunk_sizes.items())}, "complete": False})
+        bar.n = min(have(), n_transitions)
+        bar.refresh()
+
+    # Chunks are handed out in order; the dataset is complete once chunks 0..k hold n transitions.
+    pending_chunks = (k for k in range(10 ** 7) if k not in chunk_sizes)
+    if workers == 1:
+        while have() < n_transitions:
+            k = next(pending_chunks)
+            save(k, collect_chunk(seed, k, episodes_per_chunk, config.to_dict()))
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            running = {}
+            while True:
+                while len(running) < workers and have() < n_transitions:
+                    k = next(pending_chunks)
+                    running[pool.submit(collect_chunk, seed, k, episodes_per_chunk, config.to_dict())] = k
+                if not running:
+                    break
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    save(running.pop(future), future.result())
+    bar.close()
+    manifest = summarize_chunks(folder, chunk_sizes, n_transitions)
+    manifest.update(settings, chunk_transitions={str(i): n for i, n in sorted(chunk_sizes.items())},
+                    complete=True, requested_transitions=n_transitions,
+                    seconds=time.perf_counter() - start, workers=workers)
+    _write_json(manifest_path, manifest)
+    return manifest
+
+
+def summarize_chunks(folder: Path, chunk_sizes: dict, n_transitions: int) -> dict:
+    """Counts of the first n transitions: episodes, endings, size on disk."""
+    dataset = load_dataset(folder, n_transitions, _manifest={"chunk_transitions": chunk_sizes})
+    counts = {TERMINAL_NAMES[c]: int(n) for c, n in zip(*np.unique(dataset.terminal, return_counts=True),
+                                                         strict=True)}
+    counts["ongoing"] = counts.pop(None, 0)
+    size = sum(p.stat().st_size for p in folder.glob("chunk_*.npz"))
+    return {"transitions": len(dataset), "episodes": len(np.unique(dataset.episode)), "terminal_counts": counts,
+            "bytes_on_disk": int(size), "states": len(dataset.v)}
+
+
+@dataclass
+class Dataset:
+    """The first N transitions of a collection, as arrays (see the module docstring for each field).
+
+    ``v``, ``full_state``, ``es_theta``, ``les_theta`` are per state; ``state``
+    and ``next_state`` index them. ``__len__`` is the number of transitions.
+    """
+
+    v: np.ndarray
+    full_state: np.ndarray
+    es_theta: np.ndarray
+    les_theta: np.ndarray
+    state: np.ndarray
+    next_state: np.ndarray
+    action: np.ndarray
+    terminal: np.ndarray
+    episode: np.ndarray
+    step: np.ndarray
+    config: SingulationConfig
+
+    def __len__(self) -> int:
+        return len(self.state)
+
+    def done(self) -> np.ndarray:
+        """True for real terminal transitions (singulated, fell, invalid); max-steps is a time limit: False."""
+        return np.isin(self.terminal, [TERMINAL_CODES["singulated"], TERMINAL_CODES["fell"],
+                                       TERMINAL_CODES["invalid"]])
+
+    def rewards(self, scheme: str) -> np.ndarray:
+        """The reward of every transition under 'sparse', 'es' or 'les', from the stored pre-push angles."""
+        from .rewards import REWARD_SCHEMES, angle_error
+
+        if scheme not in REWARD_SCHEMES:
+            raise ValueError(f"reward must be one of {REWARD_SCHEMES}, got {scheme!r}")
+        t_max = self.config.max_steps
+        if scheme == "sparse":
+            step = np.full(len(self), -1.0 / t_max)
+        else:
+            theta_h = (self.es_theta if scheme == "es" else self.les_theta)[self.state]
+            theta_p = np.pi * self.action[:, 0].astype(np.float64)
+            step = (-1.0 - angle_error(theta_p, theta_h)) / (2 * t_max)
+        rewards = np.where(self.terminal == TERMINAL_CODES["singulated"], 1.0,
+                           np.where(self.terminal == TERMINAL_CODES["fell"], -1.0, step))
+        return rewards.astype(np.float32)
+
+    def episode_split(self, validation_fraction: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Transition indices of a train / validation split by whole episodes (held-out scenes)."""
+        episodes = np.unique(self.episode)
+        rng = np.random.default_rng(seed)
+        held_out = set(rng.choice(episodes, round(validation_fraction * len(episodes)), replace=False).tolist())
+        is_val = np.array([e in held_out for e in self.episode])
+        return np.flatnonzero(~is_val), np.flatnonzero(is_val)
+
+
+def load_dataset(folder: str | Path, n_transitions: int | None = None, _manifest: dict | None = None) -> Dataset:
+    """Load the first ``n_transitions`` (default: as many as requested at collection) of a dataset folder.
+
+    Clear errors: FileNotFoundError for a missing folder, manifest or chunk;
+    ValueError (naming the file) for a corrupt chunk or another format.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"no dataset folder at {folder}")
+    manifest = _manifest or _read_manifest(folder)
+    sizes = {int(k): int(v) for k, v in manifest["chunk_transitions"].items()}
+    if n_transitions is None:
+        n_transitions = int(manifest.get("requested_transitions", sum(sizes.values())))
+    parts, total, k = [], 0, 0
+    while total < n_transitions:
+        path = _chunk_path(folder, k)
+        if not path.exists():
+            raise FileNotFoundError(f"dataset chunk {path} is missing ({total} of {n_transitions} transitions "
+                                    "found); run `singlib collect` again with the same arguments to finish it")
+        parts.append(_read_chunk(path))
+        total += len(parts[-1]["state"])
+        k += 1
+    # Concatenate, shifting each chunk's state indices by the states before it.
+    offset, shifted = 0, []
+    for part in parts:
+        shifted.append({**part, "state": part["state"] + offset, "next_state": part["next_state"] + offset})
+        offset += len(part["v"])
+    joined = {name: np.concatenate([p[name] for p in shifted]) for name in STATE_ARRAYS + TRANSITION_ARRAYS}
+    for name in TRANSITION_ARRAYS:
+        joined[name] = joined[name][:n_transitions]
+    used_states = int(joined["next_state"].max()) + 1 if n_transitions else 0
+    for name in STATE_ARRAYS:  # drop the states of the last chunk's unused episodes
+        joined[name] = joined[name][:used_states]
+    config = SingulationConfig.from_dict(manifest["config"]) if "config" in manifest else SingulationConfig()
+    return Dataset(config=config, **joined)
