@@ -42,31 +42,20 @@ class RandomPolicy(Policy):
         return self.rng.uniform(-1, 1, 2).astype(np.float32)
 
 
-class ESPolicy(Policy):
-    """The Empty Space heuristic: toward the nearest pixel in the top 10 % of the global map."""
+class HeuristicPolicy(Policy):
+    """ES (local=False): toward the nearest pixel in the top 10 % of the global empty space map.
+    LES (local=True): the same on a window of 1/4 of the table around the target."""
 
-    name = "es"
-
-    def __init__(self, config: SingulationConfig = SingulationConfig()):
+    def __init__(self, local: bool, config: SingulationConfig = SingulationConfig()):
+        self.local = local
         self.config = config
+        self.name = "les" if local else "es"
 
     def act(self, visual_state, info):
-        return es_action(visual_state, self.config)
+        return (les_action if self.local else es_action)(visual_state, self.config)
 
 
-class LESPolicy(Policy):
-    """The Local Empty Space heuristic: the same on a window of 1/4 of the table around the target."""
-
-    name = "les"
-
-    def __init__(self, config: SingulationConfig = SingulationConfig()):
-        self.config = config
-
-    def act(self, visual_state, info):
-        return les_action(visual_state, self.config)
-
-
-HEURISTIC_POLICIES = {"random": RandomPolicy, "es": ESPolicy, "les": LESPolicy}
+HEURISTIC_POLICIES = ("random", "es", "les")
 LEARNED_POLICIES = ("rl", "rl-es", "rl-les")
 POLICY_NAMES = (*HEURISTIC_POLICIES, *LEARNED_POLICIES)
 
@@ -81,7 +70,7 @@ def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed
     if name == "random":
         return RandomPolicy(seed)
     if name in ("es", "les"):
-        return HEURISTIC_POLICIES[name](config)
+        return HeuristicPolicy(name == "les", config)
     if name in LEARNED_POLICIES:
         raise ModelNotFoundError(f"no trained model yet for policy {name!r}"
                                  + (f" (looked for {model})" if model else "")

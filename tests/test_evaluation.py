@@ -11,7 +11,7 @@ import pytest
 from singlib.evaluation import (evaluate, load_results, run_episode, save_results, scene_seeds, summarize,
                                 wilson_interval)
 from singlib.env import SingulationEnv
-from singlib.policies import ESPolicy, ModelNotFoundError, make_policy
+from singlib.policies import ModelNotFoundError, make_policy
 
 
 def test_scene_sets_are_fixed_and_disjoint():
@@ -48,7 +48,7 @@ def test_summarize_counts_and_pushes():
 
 
 def test_records_hold_heuristic_actions_on_every_visited_state():
-    record = run_episode(SingulationEnv(), ESPolicy(), scene_seeds("evaluation", 1)[0])
+    record = run_episode(SingulationEnv(), make_policy("es"), scene_seeds("evaluation", 1)[0])
     assert len(record["actions"]) == len(record["es_actions"]) == len(record["les_actions"]) == record["pushes"]
     np.testing.assert_allclose(record["actions"], record["es_actions"])  # ES's own actions
     assert record["terminal"] in ("singulated", "fell", "invalid", "max_steps")
