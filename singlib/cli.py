@@ -47,6 +47,31 @@ def _collect(args):
     return 0
 
 
+def _train_ae(args):
+    from .autoencoder import AutoencoderConfig
+    from .learning import train_autoencoder_on_dataset
+    config = AutoencoderConfig(epochs=args.epochs, seed=args.seed, latent_dim=args.latent_dim)
+    report = train_autoencoder_on_dataset(args.dataset, args.out, max_images=args.images, ae_config=config,
+                                          progress=not args.quiet)
+    iou = ", ".join(f"{k} {v:.3f}" for k, v in report["iou_val"].items())
+    print(f"autoencoder {args.out}: {report['images_train']} training / {report['images_val']} held-out images, "
+          f"{report['seconds'] / 60:.1f} min\n  held-out IoU: {iou}\n"
+          f"  dead latent units: {report['dead_units']} of {report['latent_dim']}")
+    return 0
+
+
+def _train(args):
+    from .learning import train_agent
+    overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
+                                   ("polyak_convention", args.polyak)) if v is not None}
+    out = args.out or f"runs/{args.reward}_seed{args.seed}"
+    report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed, ddpg_overrides=overrides,
+                         validation_scenes=args.validation_scenes, progress=not args.quiet)
+    print(f"agent {out}/actor.pt ({report['policy']}, seed {args.seed}): best validation success "
+          f"{report['best_validation']:.3f} at epoch {report['best_epoch']}, {report['seconds'] / 60:.1f} min")
+    return 0
+
+
 def _config(args):
     from .config import SingulationConfig
     print(SingulationConfig.describe())
@@ -90,6 +115,29 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument("--episodes-per-chunk", type=int, default=100)
     co.add_argument("--quiet", action="store_true", help="no progress bar")
     co.set_defaults(func=_collect)
+
+    ae = sub.add_parser("train-ae", help="train the cross-entropy autoencoder on a dataset's visual states")
+    ae.add_argument("--dataset", required=True)
+    ae.add_argument("--out", required=True, help="model file, e.g. runs/autoencoder.pt")
+    ae.add_argument("--images", type=int, default=30000, help="at most this many states, by whole episodes")
+    ae.add_argument("--epochs", type=int, default=10)
+    ae.add_argument("--latent-dim", type=int, default=256)
+    ae.add_argument("--seed", type=int, default=0)
+    ae.add_argument("--quiet", action="store_true")
+    ae.set_defaults(func=_train_ae)
+
+    tr = sub.add_parser("train", help="train one asymmetric DDPG agent offline (resumes from its last checkpoint)")
+    tr.add_argument("--reward", required=True, choices=["sparse", "es", "les"])
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--dataset", required=True)
+    tr.add_argument("--autoencoder", required=True)
+    tr.add_argument("--out", default=None, help="checkpoint folder (default runs/<reward>_seed<seed>)")
+    tr.add_argument("--epochs", type=int, default=None, help="default 50 (paper)")
+    tr.add_argument("--batch-size", type=int, default=None, help="default 32 (paper)")
+    tr.add_argument("--polyak", choices=["conventional", "authors"], default=None)
+    tr.add_argument("--validation-scenes", type=int, default=50)
+    tr.add_argument("--quiet", action="store_true")
+    tr.set_defaults(func=_train)
 
     config = sub.add_parser("config", help="print every constant with its default, unit and source")
     config.set_defaults(func=_config)

@@ -125,3 +125,59 @@ def global_vs_local_figure(visual_state: np.ndarray, config: SingulationConfig =
                       label=f"theta {math.degrees(les.theta):.0f} deg, d {100 * les.distance:.1f} cm")
         fig.tight_layout()
     return fig
+
+
+def environment_figure(seed: int = 7, action=(0.2, 0.2), config: SingulationConfig = SingulationConfig()):
+    """The paper's environment figure: a scene from above with the world frame, the finger and one push.
+
+    The push of ``action`` is planned on the scene of ``seed`` and drawn with
+    p1 (where the finger comes down), the direction theta from +x, and d (from
+    the target centre to p2); nothing is simulated.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Arc, Polygon, Rectangle
+
+    from .actions import action_to_push
+    from .env import SingulationEnv
+    from .geometry import box_corners
+    from .push import plan_push
+    from .render import height_colour
+
+    env = SingulationEnv(config)
+    env.reset(seed=seed)
+    boxes = env.sim.boxes()
+    theta, distance = action_to_push(action, config)
+    plan = plan_push(boxes, theta, distance, config)
+    half = config.half_workspace
+    with paper_style():
+        fig, ax = plt.subplots(figsize=(5.2, 5.2))
+        ax.add_patch(Rectangle((-half, -half), 2 * half, 2 * half, facecolor="#ece8de", edgecolor="black"))
+        for b in sorted(boxes[1:], key=lambda b: b.height):
+            ax.add_patch(Polygon(b.corners(), facecolor=np.array(height_colour(b.height, config)) / 255,
+                                 edgecolor="black", linewidth=0.6))
+        ax.add_patch(Polygon(boxes[0].corners(), facecolor="#f4b6b6", edgecolor="red", linewidth=2))
+        finger = box_corners(np.array([[*plan.p1, theta]]), np.full((1, 2), config.finger_size / 2))[0]
+        ax.add_patch(Polygon(finger, facecolor="#1f77b4", edgecolor="black", linewidth=0.6))
+        ax.annotate("", xy=tuple(plan.p2), xytext=tuple(plan.p1),
+                    arrowprops={"arrowstyle": "-|>", "color": "#1f77b4", "lw": 2})
+        ax.text(*(plan.p1 + [0.008, -0.018]), r"$p_1$", color="#1f77b4", fontsize=11)
+        c = np.array([boxes[0].x, boxes[0].y])
+        ax.plot([c[0], c[0] + 0.06], [c[1], c[1]], color="black", lw=0.8, ls="--")
+        ax.add_patch(Arc(tuple(c), 0.07, 0.07, theta1=0, theta2=math.degrees(theta) % 360, color="black"))
+        ax.text(c[0] + 0.04, c[1] + 0.012, r"$\theta$", fontsize=11)
+        normal = np.array([-math.sin(theta), math.cos(theta)]) * 0.012
+        ax.annotate("", xy=tuple(plan.p2 + normal), xytext=tuple(c + normal),
+                    arrowprops={"arrowstyle": "<->", "color": "black", "lw": 0.8})
+        ax.text(*((c + plan.p2) / 2 + 2.2 * normal), r"$d$", fontsize=11)
+        for vec, name in (((0.05, 0), "x"), ((0, 0.05), "y")):
+            ax.annotate("", xy=vec, xytext=(0, 0), arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.2})
+            ax.text(vec[0] * 1.15 - 0.004, vec[1] * 1.15 - 0.004, name, fontsize=9)
+        ax.text(-0.018, -0.02, r"$T_w$", fontsize=10)
+        ax.set_xlim(-half - 0.01, half + 0.01)
+        ax.set_ylim(-half - 0.01, half + 0.01)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title("target (red), obstacles (darker = taller), finger and push")
+        fig.tight_layout()
+    return fig

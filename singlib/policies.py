@@ -8,6 +8,8 @@ episode, whatever ran before.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from .config import SingulationConfig
@@ -72,7 +74,11 @@ def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed
     if name in ("es", "les"):
         return HeuristicPolicy(name == "les", config)
     if name in LEARNED_POLICIES:
-        raise ModelNotFoundError(f"no trained model yet for policy {name!r}"
-                                 + (f" (looked for {model})" if model else "")
-                                 + ": the learning pipeline (singlib train) is not built yet")
+        from .learning import LearnedPolicy, shipped_model
+
+        path = Path(model) if model else shipped_model(name)
+        if not path.exists():
+            raise ModelNotFoundError(f"no trained model for policy {name!r} at {path}: train one with "
+                                     "`singlib train` and pass --model, or regenerate the shipped ones")
+        return LearnedPolicy.load(path, name=name)
     raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")

@@ -62,8 +62,8 @@ def test_two_workers_give_the_same_results_as_one():
 
 
 def test_learned_policies_without_a_model_fail_cleanly():
-    with pytest.raises(ModelNotFoundError, match="no trained model yet"):
-        make_policy("rl-es")
+    with pytest.raises(ModelNotFoundError, match="no trained model for policy 'rl-es'"):
+        make_policy("rl-es", model="no/such/actor.pt")
     with pytest.raises(ValueError, match="unknown policy"):
         make_policy("greedy")
 
@@ -93,6 +93,6 @@ def test_cli_evaluate_writes_the_documented_json(tmp_path):
     assert results["policy"] == "les" and results["episodes"] == 4 and results["seed"] == 3
     assert 0 <= results["success_rate"] <= 1 and len(results["records"]) == 4
     assert {"scene_seed", "pushes", "terminal", "actions", "es_actions", "les_actions"} <= set(results["records"][0])
-    rl = subprocess.run([sys.executable, "-m", "singlib.cli", "evaluate", "--policy", "rl", "--episodes", "2"],
-                        capture_output=True, text=True)
-    assert rl.returncode == 2 and "no trained model yet" in rl.stderr
+    rl = subprocess.run([sys.executable, "-m", "singlib.cli", "evaluate", "--policy", "rl", "--episodes", "2",
+                         "--model", str(tmp_path / "missing.pt")], capture_output=True, text=True)
+    assert rl.returncode == 2 and "no trained model for policy 'rl'" in rl.stderr

@@ -1,0 +1,197 @@
+"""The learning pipeline glued together: dataset -> autoencoder -> three DDPG agents -> policies.
+
+* ``train_autoencoder_on_dataset``: V images of the dataset's states, split by
+  episode (held-out scenes), the cross-entropy autoencoder, per-class IoU on the
+  held-out scenes, a latent scaler fitted on the training images only.
+* ``training_arrays``: the dataset relabelled for one reward ("sparse", "es",
+  "les") in the form ``singlib.ddpg.train_ddpg`` takes, with the actor's input
+  (standardised latent + 4 edge distances) computed once per state.
+* ``train_agent``: one agent, choosing its checkpoint by the success rate on
+  *validation* scenes (never the evaluation scenes).
+* ``LearnedPolicy``: autoencoder + scaler + actor as a policy ``act(V, info)``.
+
+The reward schemes map to the paper's agents: sparse -> RL, es -> RL-ES, les -> RL-LES.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .config import SingulationConfig
+from .dataset import codes_of, load_dataset
+from .policies import Policy
+
+MODEL_DIR = Path(__file__).parent / "models"
+"""Where the shipped models live (inside the package)."""
+SCHEME_OF_POLICY = {"rl": "sparse", "rl-es": "es", "rl-les": "les"}
+POLICY_OF_SCHEME = {v: k for k, v in SCHEME_OF_POLICY.items()}
+
+
+def shipped_model(name: str) -> Path:
+    """Path of a shipped model: 'autoencoder' or a policy name 'rl', 'rl-es', 'rl-les'."""
+    return MODEL_DIR / ("autoencoder.pt" if name == "autoencoder" else f"actor_{name}.pt")
+
+
+def file_digest(path: str | Path) -> str:
+    """A short SHA-256 of a file's bytes: ties an actor to the autoencoder it was trained with."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def _state_episodes(dataset) -> np.ndarray:
+    episodes = np.full(len(dataset.v), -1, np.int64)
+    episodes[dataset.state] = dataset.episode
+    episodes[dataset.next_state] = dataset.episode
+    return episodes
+
+
+def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int = 30000, ae_config=None,
+                                 progress: bool = True) -> dict:
+    """Train the autoencoder on up to ``max_images`` states of a dataset; save model + scaler to out_path.
+
+    Images are taken by whole episodes (a seeded draw), then split by episode
+    into training and held-out scenes. Returns a report: images, IoU per class
+    on the held-out scenes, dead latent units, the history, seconds.
+    """
+    from .autoencoder import (AutoencoderConfig, LatentScaler, dead_units, encode, iou_per_class,
+                              save_autoencoder, split_train_val, train_autoencoder)
+
+    config = ae_config or AutoencoderConfig()
+    start = time.perf_counter()
+    dataset = load_dataset(dataset_dir)
+    episodes = _state_episodes(dataset)
+    rng = np.random.default_rng([config.seed, 11])
+    chosen, count = [], 0
+    sizes = np.bincount(episodes[episodes >= 0])
+    for e in rng.permutation(np.flatnonzero(sizes)):
+        if count + sizes[e] > max_images and chosen:
+            break
+        chosen.append(e)
+        count += sizes[e]
+    keep = np.isin(episodes, chosen)
+    codes, groups = dataset.v[keep], episodes[keep]
+    codes_train, codes_val = split_train_val(codes, config, groups=groups)
+    model, history = train_autoencoder(codes_train, codes_val, config, progress=progress)
+    latents = encode(model, codes_train)
+    scaler = LatentScaler.fit(latents)
+    iou = iou_per_class(model, codes_val)
+    dead = int(dead_units(latents).sum())
+    report = {"dataset": str(dataset_dir), "images_train": len(codes_train), "images_val": len(codes_val),
+              "iou_val": iou, "dead_units": dead, "latent_dim": config.latent_dim, "history": history,
+              "seconds": time.perf_counter() - start}
+    save_autoencoder(out_path, model, scaler, config, extra=report)
+    return report
+
+
+class ActorInput:
+    """Turns visual states into the actor's input: standardised latent (L) + 4 edge distances -> (L + 4,)."""
+
+    def __init__(self, autoencoder_path):
+        from .autoencoder import load_autoencoder
+
+        self.path = Path(autoencoder_path)
+        self.model, self.scaler, self.config, self.extra = load_autoencoder(self.path)
+
+    def __call__(self, codes: np.ndarray, edge_distances: np.ndarray) -> np.ndarray:
+        """codes (N, 128, 128) uint8 and edges (N, 4) -> float32 (N, L + 4)."""
+        from .autoencoder import encode
+
+        latents = self.scaler.transform(encode(self.model, codes))
+        return np.concatenate([latents, np.asarray(edge_distances, np.float32)], axis=1).astype(np.float32)
+
+
+def training_arrays(dataset, actor_input: ActorInput, scheme: str) -> dict:
+    """The arrays ``train_ddpg`` takes, for one reward scheme; actor inputs are computed once per state."""
+    per_state = actor_input(dataset.v, dataset.full_state[:, -4:])
+    return {
+        "actor_obs": per_state[dataset.state],
+        "full_state": dataset.full_state[dataset.state],
+        "action": dataset.action,
+        "reward": dataset.rewards(scheme),
+        # Max-steps transitions are time-limit cuts: done = False, so the target bootstraps through them.
+        "done": dataset.done(),
+        "next_actor_obs": per_state[dataset.next_state],
+        "next_full_state": dataset.full_state[dataset.next_state],
+    }
+
+
+class LearnedPolicy(Policy):
+    """A trained actor behind the autoencoder: V -> latent -> standardised -> + edges -> actor -> action."""
+
+    def __init__(self, actor, actor_input: ActorInput, name: str = "rl"):
+        self.actor = actor
+        self.actor_input = actor_input
+        self.name = name
+
+    @classmethod
+    def load(cls, actor_path, autoencoder_path=None, name: str = "rl") -> LearnedPolicy:
+        """From files; the autoencoder defaults to the one the actor file names, else the shipped one."""
+        from .ddpg import load_actor
+
+        actor, _, extra = load_actor(actor_path)
+        if autoencoder_path is None:
+            recorded = extra.get("autoencoder_path")
+            autoencoder_path = recorded if recorded and Path(recorded).exists() else shipped_model("autoencoder")
+        actor_input = ActorInput(autoencoder_path)
+        expected = extra.get("autoencoder_digest")
+        if expected and expected != file_digest(autoencoder_path):
+            raise ValueError(f"actor {actor_path} was trained with another autoencoder than {autoencoder_path} "
+                             f"(digest {expected}); pass the matching --autoencoder")
+        return cls(actor, actor_input, name)
+
+    def act(self, visual_state, info):
+        obs = self.actor_input(codes_of(visual_state)[None], np.asarray(info["edge_distances"])[None])
+        return self.actor.act(obs[0])
+
+
+def validation_callback(actor_input: ActorInput, scenes: int = 50, seed: int = 1,
+                        config: SingulationConfig | None = None):
+    """``validate(agent, epoch)``: the agent's success rate on ``scenes`` validation scenes (one process)."""
+    from .env import SingulationEnv
+    from .evaluation import run_episode, scene_seeds
+
+    env = SingulationEnv(config or SingulationConfig())
+    seeds = scene_seeds("validation", scenes, seed)
+
+    def validate(agent, epoch) -> float:
+        policy = LearnedPolicy(agent.actor, actor_input)
+        wins = sum(run_episode(env, policy, s, record_heuristics=False)["terminal"] == "singulated" for s in seeds)
+        return wins / len(seeds)
+
+    return validate
+
+
+def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int = 0, ddpg_overrides: dict | None = None,
+                validation_scenes: int = 50, progress: bool = True) -> dict:
+    """Train one agent (reward ``scheme``) and write out_dir/{last,best}.pt, log.csv, config.json, actor.pt.
+
+    Resumes from out_dir/last.pt. Returns a report with the best epoch and its validation success.
+    """
+    from .ddpg import DDPGConfig, load_agent, save_actor, train_ddpg
+
+    if scheme not in POLICY_OF_SCHEME:
+        raise ValueError(f"reward must be one of {sorted(POLICY_OF_SCHEME)}, got {scheme!r}")
+    start = time.perf_counter()
+    actor_input = ActorInput(autoencoder_path)
+    dataset = load_dataset(dataset_dir)
+    data = training_arrays(dataset, actor_input, scheme)
+    config = DDPGConfig(**{"actor_dim": data["actor_obs"].shape[1], "seed": seed, **(ddpg_overrides or {})})
+    out_dir = Path(out_dir)
+    validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
+    _, history = train_ddpg(data, config, validate=validate, checkpoint_dir=out_dir, progress=progress)
+    best = load_agent(out_dir / "best.pt")
+    scores = history["validation"]
+    best_epoch = int(best.extra.get("epoch", len(scores)))
+    report = {"reward": scheme, "policy": POLICY_OF_SCHEME[scheme], "seed": seed, "best_epoch": best_epoch,
+              "best_validation": best.extra.get("validation", math.nan), "validation_scenes": validation_scenes,
+              "epochs": config.epochs, "transitions": len(dataset), "dataset": str(dataset_dir),
+              "autoencoder_path": str(autoencoder_path), "autoencoder_digest": file_digest(autoencoder_path),
+              "seconds": time.perf_counter() - start}
+    save_actor(out_dir / "actor.pt", best, extra=report)
+    (out_dir / "report.json").write_text(json.dumps(report, indent=1))
+    return report
