@@ -16,7 +16,7 @@ Deviations from the authors' autoencoder (reference-code-notes section 7), all o
   model's 512 ReLU units are dead; see ``AutoencoderConfig.latent_dim``);
 * a 3-class decoder head (table / target / obstacle) instead of their 5-channel
   head, whose classes are not documented;
-* the cross-entropy is class-weighted by default (the target covers a few % of
+* the cross-entropy is class-weighted by default (the target covers ~0.5 % of
   the pixels; see ``AutoencoderConfig.class_weighting``).
 
 The file helpers at the bottom (atomic write, loading with a clear error) are
@@ -116,23 +116,28 @@ class AutoencoderConfig:
     latent_activation: str = "none"
     """'none' | 'relu' | 'tanh' | 'layernorm', applied after the encoder's last Linear. code: 'relu'.
     ours: 'none' -- a linear unit cannot die (ReLU units whose input is negative for every image get no
-    gradient and stay at 0 for good, 358 of 512 in the released model), and non-negativity buys nothing
-    because the latent is standardised by ``LatentScaler`` before the actor sees it."""
+    gradient and stay at 0 for good: 358 of 512 in the released model, 288 of 512 after 4 epochs on
+    our scenes, against 0 of 256 linear ones), and non-negativity buys nothing because the latent is
+    standardised by ``LatentScaler`` before the actor sees it."""
     lr: float = 1e-3
     """Adam learning rate. code (predecessor regression AE): 1e-3."""
     batch_size: int = 32
-    """Images per gradient step. code (predecessor): 32. Throughput on one CPU thread barely changes
-    with the batch size (see benchmarks/bench_learning.py), so the authors' value is kept."""
+    """Images per gradient step. code (predecessor): 32. Throughput on one CPU thread is the same from
+    32 to 128 (~180 images/s, benchmarks/bench_learning.py), so the authors' value is kept."""
     epochs: int = 10
     """Passes over the training images. code: >= 91 run, epoch 35 kept. ours: 10, a CPU budget (one
-    thread trains ~130 images/s, so 10 epochs of 100 000 images take ~2 h); the best-validation epoch
+    thread trains ~180 images/s, so 10 epochs of 100 000 images take ~1.5 h); the best-validation epoch
     is kept, so look at history['val_loss'] to see whether more would help."""
     class_weighting: str = "inverse_sqrt_frequency"
     """'inverse_sqrt_frequency' | 'none' | 'w_table,w_target,w_obstacle' (e.g. '1,5,2'). Weights of the
     per-pixel cross-entropy. ours: inverse square root of each class's pixel frequency in the training
-    set, normalised so the average pixel weight is 1. The target is ~2 % of the pixels; unweighted, the
-    loss barely cares whether it is reconstructed, while full inverse frequency (x50) makes it bleed
-    into its neighbours. The square root (x5-x7 for the target) is the usual compromise."""
+    set, normalised so the average pixel weight is 1. In our scenes the target is ~0.5 % of the pixels
+    and obstacles ~5 % (weights ~0.8 / 11 / 3.7). Unweighted, predicting "no target anywhere" costs
+    almost nothing: on 3 000 scenes from singlib.scene.draw_scene (300 more held out), after 4 epochs,
+    the target IoU was 0.00 unweighted (either latent choice) and 0.19 weighted (0.44 after 12
+    epochs). Full inverse frequency (weights
+    0.35 / 66 / 7) reached the same target IoU after 12 epochs but lower obstacle (0.36 vs 0.46) and
+    table (0.91 vs 0.94) IoU, so the square root is the default."""
     val_fraction: float = 0.1
     """Fraction of the images held out for validation by ``split_train_val``. code (predecessor): 0.2
     ordered split. ours: 0.1, random by group (episode) when groups are given."""
@@ -529,7 +534,7 @@ def save_autoencoder(path, model: ConvAutoencoder, scaler: LatentScaler, config:
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
         "scaler": scaler.state_dict(),
         "extra": plain(extra or {}),
-        "torch_version": torch.__version__,
+        "torch_version": str(torch.__version__),
     }
     return atomic_torch_save(payload, path)
 
@@ -557,7 +562,11 @@ def load_autoencoder(path) -> LoadedAutoencoder:
 # --- file helpers shared with singlib.ddpg ----------------------------------------------------------
 
 def _short(error: BaseException, limit: int = 300) -> str:
-    text = f"{type(error).__name__}: {error}".replace("\n", " ")
+    text = f"{type(error).__name__}: {error}"
+    if "WeightsUnpickler error:" in text:   # torch's long weights_only message: keep the line that says why
+        text = "file holds objects other than tensors and plain values: " + \
+            text.split("WeightsUnpickler error:")[1].strip().split(". ")[0]
+    text = text.replace("\n", " ")
     return text if len(text) <= limit else text[:limit] + " ..."
 
 
@@ -566,8 +575,11 @@ def plain(value):
 
     numpy scalars and arrays become Python numbers and lists, tuples become lists, dict keys must be str.
     """
-    if value is None or isinstance(value, (bool, int, float, str)):
+    if value is None or isinstance(value, bool):
         return value
+    for kind in (int, float, str):      # exact types: a str subclass (e.g. torch.__version__) won't unpickle
+        if isinstance(value, kind):
+            return kind(value)
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):

@@ -160,7 +160,7 @@ def environment_figure(seed: int = 7, action=(0.2, 0.2), config: SingulationConf
         ax.add_patch(Polygon(finger, facecolor="#1f77b4", edgecolor="black", linewidth=0.6))
         ax.annotate("", xy=tuple(plan.p2), xytext=tuple(plan.p1),
                     arrowprops={"arrowstyle": "-|>", "color": "#1f77b4", "lw": 2})
-        ax.text(*(plan.p1 + [0.008, -0.018]), r"$p_1$", color="#1f77b4", fontsize=11)
+        ax.text(*np.add(plan.p1, [0.008, -0.018]), r"$p_1$", color="#1f77b4", fontsize=11)
         c = np.array([boxes[0].x, boxes[0].y])
         ax.plot([c[0], c[0] + 0.06], [c[1], c[1]], color="black", lw=0.8, ls="--")
         ax.add_patch(Arc(tuple(c), 0.07, 0.07, theta1=0, theta2=math.degrees(theta) % 360, color="black"))

@@ -1,0 +1,626 @@
+"""Asymmetric, offline DDPG: the actor sees the image latent, the critic sees the simulator's full state.
+
+Read top to bottom: the config, the networks, the three easy-to-get-wrong pieces (critic target,
+pre-activation penalty, soft update), one gradient step, the training loop with checkpoints and
+resume, the agent files, the learning-curve plot.
+
+Offline: the agent learns from a fixed dataset of uniformly random pushes (SPEC 7) and never
+collects new transitions, so there is no exploration noise and no replay buffer. An "epoch" is one
+pass over the dataset in a fresh random order.
+
+Asymmetric (Pinto et al. 2018): the actor mu(o) gets o = the standardised AE latent of V followed by
+the 4 edge distances (what a robot could observe); the critic Q(s, a) gets s = the 144-d full state
+(poses and sizes from the simulator), which is only needed at training time. The shipped models are
+actors only.
+
+Differences from the authors' code (reference-code-notes section 8), and why:
+
+* polyak: the default is the paper's wording read conventionally, theta' <- 0.999 theta' + 0.001 theta.
+  The released code gives 0.999 to the *online* weights (effectively no target network); that is
+  ``polyak_convention="authors"``.
+* The target networks start as exact copies of the online ones (the code builds them separately
+  with their own random weights and never copies them).
+* batch 32 and 50 epochs as in the paper (the code ran its defaults: batch 8, 100 epochs).
+* The dataset is reshuffled every epoch (the code's DataLoader used one fixed order).
+* The checkpoint is chosen on a validation callback, which should run scenes that are not the
+  evaluation scenes (the code appears to have picked on the test scenes).
+
+Weight initialisation is PyTorch's default, U(+-1/sqrt(fan_in)) for weights and biases, which is
+what the code's explicit init of layers 2-4 amounts to.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import hashlib
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from tqdm import tqdm
+
+from .autoencoder import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain
+
+CHECKPOINT_FORMAT = "singlib.ddpg-checkpoint/1"
+"""Format of last.pt: everything needed to resume training (networks, optimisers, history)."""
+AGENT_FORMAT = "singlib.ddpg-agent/1"
+"""Format of best.pt / save_agent: actor, critic and their targets, no optimiser state."""
+ACTOR_FORMAT = "singlib.actor/1"
+"""Format of save_actor: the actor alone (what is shipped)."""
+
+LOG_COLUMNS = ("epoch", "critic_loss", "actor_loss", "mean_q", "validation", "seconds", "penalty",
+               "preactivation")
+"""Columns of log.csv and keys of the history dict, one entry per epoch."""
+
+DATA_KEYS = ("actor_obs", "full_state", "action", "reward", "done", "next_actor_obs", "next_full_state")
+"""The arrays a training dataset must hold (more keys are ignored)."""
+
+
+# ------------------------------------------------------------------------------------------------
+# Config
+# ------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class DDPGConfig:
+    """Networks, losses and training schedule. Saved beside every checkpoint and inside every agent file."""
+
+    actor_dim: int = 260
+    """Actor input size = AE latent + 4 edge distances. code: 512 + 4 = 516. ours: 256 + 4 (our AE default)."""
+    full_state_dim: int = 144
+    """Critic state size = 14 objects x 10 + 4 edge distances. code."""
+    action_dim: int = 2
+    """(a0, a1) in [-1, 1]^2: push direction and distance. paper."""
+    hidden: tuple = (512, 512, 512)
+    """Hidden layer widths of both actor and critic (ReLU). paper / code: 3 x 512."""
+    gamma: float = 0.9
+    """Discount factor. paper / code."""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor. paper / code."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critic. paper / code."""
+    batch_size: int = 32
+    """Transitions per gradient step. paper: 32 (code ran 8). On one CPU thread batch 32 runs ~130 steps/s,
+    ~20 min for 50 epochs of 100 000 transitions; batch 128 takes ~12 min (benchmarks/bench_learning.py)."""
+    epochs: int = 50
+    """Passes over the fixed dataset. paper: 50 (code ran 100)."""
+    polyak: float = 0.999
+    """Polyak coefficient of the target-network update. paper / code: 0.999; see polyak_convention."""
+    polyak_convention: str = "conventional"
+    """'conventional': theta' <- polyak theta' + (1 - polyak) theta, a slowly trailing target (the paper's
+    wording, ours). 'authors': theta' <- polyak theta + (1 - polyak) theta', the released code, a target
+    that is almost the online network (no target network in effect)."""
+    preactivation_weight: float = 0.05
+    """Weight of the penalty on the actor's pre-tanh output, keeping it out of tanh's flat tails. code."""
+    preactivation_threshold: float = 1.0
+    """The penalty is weight * (m - threshold)^2 when m = mean |pre-tanh| > threshold, else 0. code: 1."""
+    seed: int = 0
+    """Seeds the initial weights (torch) and the per-epoch shuffles (numpy). ours (code: torch seed 0 always)."""
+
+    def __post_init__(self):
+        for name in ("actor_dim", "full_state_dim", "action_dim", "batch_size"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.epochs < 0:
+            raise ValueError(f"epochs must be >= 0, got {self.epochs!r}")
+        if not self.hidden or any(int(h) != h or h <= 0 for h in self.hidden):
+            raise ValueError(f"hidden must be positive integers, got {self.hidden!r}")
+        if not 0 <= self.gamma <= 1:
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
+        if not 0 <= self.polyak <= 1:
+            raise ValueError(f"polyak must be in [0, 1], got {self.polyak!r}")
+        if self.polyak_convention not in ("conventional", "authors"):
+            raise ValueError(f"polyak_convention must be 'conventional' or 'authors', got {self.polyak_convention!r}")
+        if not (self.actor_lr > 0 and self.critic_lr > 0 and self.preactivation_weight >= 0):
+            raise ValueError("learning rates must be > 0 and preactivation_weight >= 0")
+
+    def to_dict(self) -> dict:
+        """The config as plain JSON-able values."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, values: dict) -> DDPGConfig:
+        """Inverse of ``to_dict``; unknown keys raise ValueError."""
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown DDPG config fields: {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
+# ------------------------------------------------------------------------------------------------
+# Networks
+# ------------------------------------------------------------------------------------------------
+
+def mlp(sizes) -> nn.Sequential:
+    """Linear layers of the given sizes with ReLU between them and no activation after the last."""
+    layers = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """mu(o): actor observation (B, actor_dim) -> action (B, action_dim) in (-1, 1) (tanh)."""
+
+    def __init__(self, config: DDPGConfig):
+        super().__init__()
+        self.net = mlp([config.actor_dim, *config.hidden, config.action_dim])
+
+    def preactivation(self, obs: torch.Tensor) -> torch.Tensor:
+        """(B, actor_dim) -> (B, action_dim), the output before tanh (what the penalty looks at)."""
+        return self.net(obs)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs))
+
+    def act(self, actor_obs) -> np.ndarray:
+        """numpy (actor_dim,) -> float32 (action_dim,), or (B, actor_dim) -> (B, action_dim). No noise."""
+        obs = np.asarray(actor_obs, np.float32)
+        width = self.net[0].in_features
+        if obs.shape[-1:] != (width,) or obs.ndim not in (1, 2):
+            raise ValueError(f"actor_obs must have shape ({width},) or (B, {width}), got {obs.shape}")
+        with torch.no_grad():
+            return self(torch.from_numpy(obs)).numpy()
+
+
+class Critic(nn.Module):
+    """Q(s, a): full state (B, full_state_dim) and action (B, action_dim) -> (B,), linear output."""
+
+    def __init__(self, config: DDPGConfig):
+        super().__init__()
+        self.net = mlp([config.full_state_dim + config.action_dim, *config.hidden, 1])
+
+    def forward(self, full_state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        # squeeze to (B,): a (B, 1) Q against a (B,) target would broadcast to (B, B) in the MSE
+        return self.net(torch.cat([full_state, action], dim=-1)).squeeze(-1)
+
+
+class DDPGAgent:
+    """The four networks and the config. ``act`` is what a policy needs; the rest is for training.
+
+    actor, critic: online networks. actor_target, critic_target: the trailing copies used only in
+    the critic's target; they start as exact copies (the authors' code did not copy them).
+    """
+
+    def __init__(self, config: DDPGConfig = DDPGConfig()):
+        self.config = config
+        with torch.random.fork_rng(devices=[]):        # seeded init that leaves the caller's RNG alone
+            torch.manual_seed(config.seed)
+            self.actor = Actor(config)
+            self.critic = Critic(config)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.extra: dict = {}
+        """Metadata read from an agent file (load_agent), e.g. {'epoch': 37, 'validation': 0.82}."""
+
+    def act(self, actor_obs) -> np.ndarray:
+        """Deterministic action: (actor_dim,) -> float32 (action_dim,), or (B, actor_dim) -> (B, action_dim)."""
+        return self.actor.act(actor_obs)
+
+    def q_value(self, full_state, action) -> np.ndarray:
+        """Online critic: (full_state_dim,), (action_dim,) -> float32 scalar array; or batches (B, .) -> (B,)."""
+        s, a = np.asarray(full_state, np.float32), np.asarray(action, np.float32)
+        c = self.config
+        if s.shape[-1:] != (c.full_state_dim,) or a.shape[-1:] != (c.action_dim,) or s.shape[:-1] != a.shape[:-1]:
+            raise ValueError(f"full_state (..., {c.full_state_dim}) and action (..., {c.action_dim}) must share "
+                             f"leading dims, got {s.shape} and {a.shape}")
+        with torch.no_grad():
+            return self.critic(torch.from_numpy(s), torch.from_numpy(a)).numpy()
+
+    def networks(self) -> dict:
+        return {"actor": self.actor, "critic": self.critic,
+                "actor_target": self.actor_target, "critic_target": self.critic_target}
+
+    def state_dict(self) -> dict:
+        return {name: {k: v.detach().clone() for k, v in net.state_dict().items()}
+                for name, net in self.networks().items()}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name, net in self.networks().items():
+            net.load_state_dict(state[name])
+
+
+# ------------------------------------------------------------------------------------------------
+# The three pieces that are easy to get wrong
+# ------------------------------------------------------------------------------------------------
+
+def critic_target(reward: torch.Tensor, done: torch.Tensor, next_actor_obs: torch.Tensor,
+                  next_full_state: torch.Tensor, actor_target: Actor, critic_target_net: Critic,
+                  gamma: float) -> torch.Tensor:
+    """y = r + gamma (1 - done) Q'(s'_full, mu'(o')), shape (B,), no gradient.
+
+    reward (B,), done (B,) float 1.0 / 0.0, next_actor_obs (B, actor_dim), next_full_state (B, full_dim).
+
+    done must be 1 only for REAL terminals (singulated, target fell, invalid push): nothing follows
+    them, so y = r. An episode cut at max_steps (time limit, truncation) is NOT terminal -- the scene
+    could go on -- so done = 0 there and the value of s' is bootstrapped. Marking time-outs as done
+    would teach the critic that the 15th push ends the world, which the state cannot tell it.
+    The next state is that of the actor's *target* network acting, in the critic's (full) state.
+    """
+    with torch.no_grad():
+        next_q = critic_target_net(next_full_state, actor_target(next_actor_obs))
+        return reward + gamma * (1.0 - done) * next_q
+
+
+def preactivation_penalty(preact: torch.Tensor, weight: float = 0.05, threshold: float = 1.0) -> torch.Tensor:
+    """weight * (m - threshold)^2 if m > threshold else 0, with m = mean |preact| over batch and action dims.
+
+    preact: (B, action_dim) actor output before tanh. Returns a scalar tensor (differentiable).
+    Without it the actor can push its pre-activations deep into tanh's flat tails, where the
+    gradient of Q through tanh vanishes (code: btg OffpolicyDDPG.learn).
+    """
+    m = preact.abs().mean()
+    return weight * F.relu(m - threshold) ** 2
+
+
+def soft_update(target: nn.Module, online: nn.Module, polyak: float, convention: str = "conventional") -> float:
+    """Move every target parameter toward the online one, in place; returns the fraction moved.
+
+    conventional: theta' <- polyak * theta' + (1 - polyak) * theta   (moves 1 - polyak = 0.001 of the way)
+    authors:      theta' <- polyak * theta  + (1 - polyak) * theta'  (moves polyak = 0.999 of the way)
+    Both are theta' <- theta' + fraction * (theta - theta'), i.e. ``lerp_``.
+    """
+    if convention == "conventional":
+        fraction = 1.0 - polyak        # the target keeps 0.999 of ITSELF: a slow average of the online net
+    elif convention == "authors":
+        fraction = polyak              # the target takes 0.999 of the ONLINE net: almost no lag
+    else:
+        raise ValueError(f"convention must be 'conventional' or 'authors', got {convention!r}")
+    with torch.no_grad():
+        for t, o in zip(target.parameters(), online.parameters(), strict=True):
+            t.lerp_(o, fraction)
+    return fraction
+
+
+# ------------------------------------------------------------------------------------------------
+# One gradient step
+# ------------------------------------------------------------------------------------------------
+
+class Batch(NamedTuple):
+    """Float32 tensors, B rows: actor_obs (B, actor_dim), full_state (B, 144), action (B, 2), reward (B,),
+    done (B,) 1.0 for real terminals, next_actor_obs (B, actor_dim), next_full_state (B, 144)."""
+
+    actor_obs: torch.Tensor
+    full_state: torch.Tensor
+    action: torch.Tensor
+    reward: torch.Tensor
+    done: torch.Tensor
+    next_actor_obs: torch.Tensor
+    next_full_state: torch.Tensor
+
+
+def make_optimizers(agent: DDPGAgent):
+    """(actor_optimizer, critic_optimizer): Adam. The fused CPU kernel is ~1.5x faster per step here."""
+    c = agent.config
+    return (torch.optim.Adam(agent.actor.parameters(), lr=c.actor_lr, fused=True),
+            torch.optim.Adam(agent.critic.parameters(), lr=c.critic_lr, fused=True))
+
+
+def update(agent: DDPGAgent, actor_opt, critic_opt, batch: Batch) -> dict:
+    """One DDPG step on a batch: critic, then actor (against the just-updated critic), then both targets.
+
+    Returns floats: critic_loss, actor_loss (includes the penalty), mean_q (mean Q(s, a) of the
+    dataset actions, before the step), penalty, preactivation (m = mean |pre-tanh|).
+    """
+    c = agent.config
+
+    # 1. Critic: regress Q(s, a) on the bootstrapped target (see critic_target for done vs time limit).
+    y = critic_target(batch.reward, batch.done, batch.next_actor_obs, batch.next_full_state,
+                      agent.actor_target, agent.critic_target, c.gamma)
+    q = agent.critic(batch.full_state, batch.action)
+    critic_loss = F.mse_loss(q, y)
+    critic_opt.zero_grad(set_to_none=True)
+    critic_loss.backward()
+    critic_opt.step()
+
+    # 2. Actor: maximise Q(s, mu(o)) with the critic as updated in step 1 (code's order).
+    #    The critic is frozen so that the actor's backward pass computes no critic weight gradients
+    #    (it only needs dQ/da); the critic's optimiser would ignore them anyway.
+    agent.critic.requires_grad_(False)
+    try:
+        preact = agent.actor.preactivation(batch.actor_obs)
+        penalty = preactivation_penalty(preact, c.preactivation_weight, c.preactivation_threshold)
+        actor_loss = -agent.critic(batch.full_state, torch.tanh(preact)).mean() + penalty
+        actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        actor_opt.step()
+    finally:
+        agent.critic.requires_grad_(True)
+
+    # 3. Targets trail the online networks (direction: see soft_update and polyak_convention).
+    soft_update(agent.actor_target, agent.actor, c.polyak, c.polyak_convention)
+    soft_update(agent.critic_target, agent.critic, c.polyak, c.polyak_convention)
+
+    return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(), "mean_q": q.mean().item(),
+            "penalty": penalty.item(), "preactivation": preact.abs().mean().item()}
+
+
+# ------------------------------------------------------------------------------------------------
+# Data
+# ------------------------------------------------------------------------------------------------
+
+def check_data(data: dict, config: DDPGConfig) -> int:
+    """Validate a dataset dict of numpy arrays against the config; returns the number of rows N.
+
+    actor_obs, next_actor_obs (N, actor_dim); full_state, next_full_state (N, full_state_dim);
+    action (N, action_dim) in [-1, 1]; reward (N,); done (N,) bool (or 0/1). All finite.
+    """
+    missing = [k for k in DATA_KEYS if k not in data]
+    if missing:
+        raise ValueError(f"training data is missing arrays {missing}; it needs {list(DATA_KEYS)}")
+    n = len(data["reward"])
+    widths = {"actor_obs": config.actor_dim, "next_actor_obs": config.actor_dim,
+              "full_state": config.full_state_dim, "next_full_state": config.full_state_dim,
+              "action": config.action_dim}
+    for key in DATA_KEYS:
+        a = np.asarray(data[key])
+        want = (n, widths[key]) if key in widths else (n,)
+        if a.shape != want:
+            raise ValueError(f"data[{key!r}] must have shape {want}, got {a.shape}")
+        if key == "done":
+            if not (a.dtype == bool or np.isin(a, (0, 1)).all()):
+                raise ValueError("data['done'] must be bool (True only for real terminals)")
+        elif not np.isfinite(a).all():
+            raise ValueError(f"data[{key!r}] holds NaN or infinite values")
+    if n and np.abs(np.asarray(data["action"])).max() > 1 + 1e-6:
+        raise ValueError("data['action'] must lie in [-1, 1]")
+    if n == 0:
+        raise ValueError("training data is empty")
+    return n
+
+
+def data_fingerprint(data: dict) -> str:
+    """A hash of the dataset's arrays (shape, dtype, bytes): resuming on other data is refused."""
+    h = hashlib.blake2b(digest_size=16)
+    for key in DATA_KEYS:
+        a = np.ascontiguousarray(data[key])
+        h.update(f"{key}{a.shape}{a.dtype}".encode())
+        h.update(memoryview(a).cast("B"))
+    return h.hexdigest()
+
+
+def _to_tensors(data: dict) -> Batch:
+    return Batch(*(torch.as_tensor(np.asarray(data[k], np.float32)) for k in DATA_KEYS))
+
+
+# ------------------------------------------------------------------------------------------------
+# Training
+# ------------------------------------------------------------------------------------------------
+
+def _empty_history() -> dict:
+    return {k: [] for k in LOG_COLUMNS}
+
+
+def _comparable(config_dict: dict) -> dict:
+    # epochs may grow on resume ("train 10 more"); everything else must match.
+    return {k: v for k, v in config_dict.items() if k != "epochs"}
+
+
+def _resume(last: Path, config: DDPGConfig, fingerprint: str, agent: DDPGAgent, actor_opt, critic_opt):
+    """Load last.pt into the agent and optimisers -> (history, epochs done, best score, best epoch)."""
+    ck = load_torch_file(last, CHECKPOINT_FORMAT, "DDPG checkpoint")
+    try:
+        saved = ck["config"]
+        if _comparable(saved) != _comparable(config.to_dict()):
+            diff = sorted(k for k, v in _comparable(config.to_dict()).items() if saved.get(k) != v)
+            raise ValueError(f"cannot resume, the checkpoint was trained with another config (fields {diff} "
+                             f"differ); use another checkpoint_dir or the same config")
+        if ck["data_fingerprint"] != fingerprint:
+            raise ValueError("cannot resume, the checkpoint was trained on other data")
+        if ck["epoch"] > config.epochs:
+            raise ValueError(f"holds {ck['epoch']} epochs, more than config.epochs={config.epochs}")
+        agent.load_state_dict(ck["networks"])
+        actor_opt.load_state_dict(ck["actor_optimizer"])
+        critic_opt.load_state_dict(ck["critic_optimizer"])
+        return ck["history"], ck["epoch"], ck["best_score"], ck["best_epoch"]
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        message = str(error) if isinstance(error, ValueError) else f"checkpoint is inconsistent: {error!r}"
+        raise ValueError(f"{last}: {message}") from None
+
+
+def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
+               validate: Callable[[DDPGAgent, int], float] | None = None, checkpoint_dir=None,
+               progress: bool = True):
+    """Train an agent offline for config.epochs passes over train_data.
+
+    train_data: dict of numpy arrays with N rows (see check_data / DATA_KEYS); done True only for
+    real terminals, False for time-limit cuts (bootstrapped).
+    validate: optional ``validate(agent, epoch) -> float`` called after every epoch, e.g. the
+    success rate on validation scenes (not the evaluation scenes); higher is better.
+    checkpoint_dir: optional folder. After every epoch it gets (all written atomically)
+      last.pt   -- everything to resume: networks, optimiser states, history, best score;
+      best.pt   -- the agent of the best validation score so far (earliest on ties), or of the last
+                   epoch without a validate callback; load with load_agent or load_actor;
+      log.csv   -- one row per epoch, columns LOG_COLUMNS;
+      config.json -- the config (seed included) and the data fingerprint.
+    If checkpoint_dir/last.pt exists, training resumes after its epoch. The config must match
+    except for ``epochs`` and the data must be the same (else ValueError). Because the epoch-e
+    shuffle is drawn from numpy.random.default_rng([seed, e]) and the optimiser states are saved,
+    a resumed run gives the same weights as an uninterrupted one.
+
+    Returns (agent, history): the agent after the last epoch (best.pt holds the chosen one) and a
+    dict of per-epoch lists with keys LOG_COLUMNS (validation NaN without a callback).
+    """
+    n = check_data(train_data, config)
+    data = _to_tensors(train_data)
+    agent = DDPGAgent(config)
+    actor_opt, critic_opt = make_optimizers(agent)
+    history, done_epochs, best_score, best_epoch = _empty_history(), 0, -math.inf, 0
+
+    folder = None
+    if checkpoint_dir is not None:
+        folder = Path(checkpoint_dir)
+        fingerprint = data_fingerprint(train_data)
+        last = folder / "last.pt"
+        if last.exists():
+            history, done_epochs, best_score, best_epoch = _resume(last, config, fingerprint, agent,
+                                                                   actor_opt, critic_opt)
+        atomic_write_json(folder / "config.json", {
+            "format": CHECKPOINT_FORMAT, "config": config.to_dict(), "seed": config.seed,
+            "data_rows": n, "data_fingerprint": fingerprint, "torch_version": str(torch.__version__)})
+
+    steps_per_epoch = math.ceil(n / config.batch_size)
+    bar = tqdm(total=steps_per_epoch * (config.epochs - done_epochs), desc="ddpg", unit="step",
+               disable=not progress)
+    for epoch in range(done_epochs + 1, config.epochs + 1):
+        start = time.perf_counter()
+        # A fresh order every epoch, from a generator seeded by (seed, epoch): reproducible, and a
+        # resumed run draws exactly the orders an uninterrupted one would have drawn.
+        order = torch.from_numpy(np.random.default_rng([config.seed, epoch]).permutation(n))
+        sums = dict.fromkeys(("critic_loss", "actor_loss", "mean_q", "penalty", "preactivation"), 0.0)
+        for step, first in enumerate(range(0, n, config.batch_size)):
+            idx = order[first:first + config.batch_size]
+            stats = update(agent, actor_opt, critic_opt, Batch(*(t.index_select(0, idx) for t in data)))
+            for k in sums:
+                sums[k] += stats[k]
+            bar.update(1)
+            if step % 200 == 0:
+                bar.set_postfix(epoch=epoch, critic=f"{stats['critic_loss']:.4f}", q=f"{stats['mean_q']:.3f}")
+        score = float(validate(agent, epoch)) if validate is not None else math.nan
+        row = {"epoch": epoch, **{k: v / steps_per_epoch for k, v in sums.items()},
+               "validation": score, "seconds": time.perf_counter() - start}
+        for k in LOG_COLUMNS:
+            history[k].append(row[k])
+        bar.set_postfix(epoch=epoch, critic=f"{row['critic_loss']:.4f}", validation=f"{score:.3f}")
+
+        improved = validate is None or score > best_score     # strict: the earliest epoch wins a tie
+        if improved:
+            best_score, best_epoch = (score if validate is not None else -math.inf), epoch
+        if folder is not None:
+            # best.pt before last.pt: if we crash between the two, the resumed run redoes this epoch
+            # (deterministically) and rewrites both.
+            if improved:
+                save_agent(folder / "best.pt", agent, {"epoch": epoch, "validation": score})
+            atomic_torch_save({
+                "format": CHECKPOINT_FORMAT, "config": config.to_dict(), "epoch": epoch,
+                "networks": agent.state_dict(), "actor_optimizer": actor_opt.state_dict(),
+                "critic_optimizer": critic_opt.state_dict(), "history": history,
+                "best_score": best_score, "best_epoch": best_epoch, "data_fingerprint": fingerprint,
+            }, folder / "last.pt")
+            atomic_write_csv(folder / "log.csv", LOG_COLUMNS, zip(*(history[k] for k in LOG_COLUMNS), strict=True))
+    bar.close()
+    return agent, history
+
+
+# ------------------------------------------------------------------------------------------------
+# Agent and actor files
+# ------------------------------------------------------------------------------------------------
+
+def save_agent(path, agent: DDPGAgent, extra: dict | None = None) -> Path:
+    """Actor, critic and targets + config + metadata in one file, atomically (no optimiser state)."""
+    return atomic_torch_save({"format": AGENT_FORMAT, "config": agent.config.to_dict(),
+                              "networks": agent.state_dict(), "extra": plain(extra or {}),
+                              "torch_version": str(torch.__version__)}, path)
+
+
+def load_agent(path) -> DDPGAgent:
+    """Read save_agent's file (e.g. best.pt) -> DDPGAgent. Clear ValueError / FileNotFoundError naming the file."""
+    payload = load_torch_file(path, AGENT_FORMAT, "DDPG agent")
+    try:
+        agent = DDPGAgent(DDPGConfig.from_dict(payload["config"]))
+        agent.load_state_dict(payload["networks"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise ValueError(f"{path}: DDPG agent file is inconsistent: {type(error).__name__}: {error}") from None
+    agent.extra = payload.get("extra", {})
+    return agent
+
+
+def save_actor(path, agent: DDPGAgent, extra: dict | None = None) -> Path:
+    """The actor alone (~2.6 MB at 3 x 512) + the training config + metadata, atomically.
+
+    extra: JSON-like metadata, e.g. {"reward": "rl_les", "epoch": 37, "autoencoder": "ae.pt"}.
+    """
+    return atomic_torch_save({"format": ACTOR_FORMAT, "config": agent.config.to_dict(),
+                              "actor": {k: v.detach().clone() for k, v in agent.actor.state_dict().items()},
+                              "extra": plain(extra or {}), "torch_version": str(torch.__version__)}, path)
+
+
+class LoadedActor(NamedTuple):
+    """What load_actor returns; unpacks as (actor, config, extra). ``actor.act(obs)`` gives actions."""
+
+    actor: Actor
+    config: DDPGConfig
+    extra: dict
+
+
+def load_actor(path) -> LoadedActor:
+    """Read an actor file (save_actor), or the actor out of an agent file (best.pt) -> LoadedActor.
+
+    Raises FileNotFoundError if missing, ValueError naming the file if corrupt, of another format
+    version, or inconsistent with its config.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"actor file not found: {path}")
+    try:
+        payload = load_torch_file(path, ACTOR_FORMAT, "actor")
+        weights = payload.get("actor")
+    except ValueError as actor_error:
+        try:
+            payload = load_torch_file(path, AGENT_FORMAT, "actor")
+        except ValueError:
+            raise actor_error from None
+        weights = payload["networks"]["actor"]
+    try:
+        config = DDPGConfig.from_dict(payload["config"])
+        actor = Actor(config)
+        actor.load_state_dict(weights)
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise ValueError(f"{path}: actor file is inconsistent: {type(error).__name__}: {error}") from None
+    actor.eval()
+    return LoadedActor(actor, config, payload.get("extra", {}))
+
+
+# ------------------------------------------------------------------------------------------------
+# Learning curves
+# ------------------------------------------------------------------------------------------------
+
+def read_log(path) -> dict:
+    """log.csv -> history dict of per-epoch float lists (keys LOG_COLUMNS present in the file)."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{path}: log has no epochs")
+    return {k: [float(r[k]) if r[k] != "" else math.nan for r in rows] for k in rows[0]}
+
+
+def plot_learning_curves(source, title: str | None = None):
+    """Critic loss, actor loss and mean Q, and validation success per epoch -> matplotlib Figure.
+
+    source: a path to log.csv, or a history dict as returned by train_ddpg.
+    """
+    from matplotlib.figure import Figure
+
+    history = read_log(source) if isinstance(source, (str, Path)) else source
+    epochs = history["epoch"]
+    fig = Figure(figsize=(11, 3.2), layout="constrained")
+    ax_critic, ax_actor, ax_val = fig.subplots(1, 3)
+    ax_critic.plot(epochs, history["critic_loss"], marker=".")
+    ax_critic.set(xlabel="epoch", ylabel="critic loss (MSE)", yscale="log", title="critic")
+    ax_actor.plot(epochs, history["actor_loss"], marker=".", label="actor loss")
+    ax_actor.plot(epochs, history["mean_q"], marker=".", label="mean Q(s, a) of data")
+    ax_actor.set(xlabel="epoch", title="actor")
+    ax_actor.legend(fontsize="small")
+    val = np.asarray(history["validation"], float)
+    if np.isfinite(val).any():
+        ax_val.plot(epochs, val, marker="o")
+        best = int(np.nanargmax(val))
+        ax_val.plot(epochs[best], val[best], "r*", markersize=12, label=f"best: epoch {int(epochs[best])}")
+        ax_val.legend(fontsize="small")
+    else:
+        ax_val.text(0.5, 0.5, "no validation", ha="center", va="center", transform=ax_val.transAxes)
+    ax_val.set(xlabel="epoch", ylabel="success rate", title="validation")
+    if title:
+        fig.suptitle(title)
+    return fig
