@@ -150,7 +150,11 @@ def main(argv=None) -> int:
         if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
             print(f"singlib {args.command}: --{name} must be at least 1", file=sys.stderr)
             return 2
-    return args.func(args) or 0
+    try:
+        return args.func(args) or 0
+    except (FileNotFoundError, ValueError) as error:   # bad input: one clear line, no traceback
+        print(f"singlib {args.command}: {error}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -105,9 +105,34 @@ class ActorInput:
         return np.concatenate([latents, np.asarray(edge_distances, np.float32)], axis=1).astype(np.float32)
 
 
-def training_arrays(dataset, actor_input: ActorInput, scheme: str) -> dict:
-    """The arrays ``train_ddpg`` takes, for one reward scheme; actor inputs are computed once per state."""
+def actor_inputs_per_state(dataset, actor_input: ActorInput, cache_dir=None) -> np.ndarray:
+    """The actor's input for every state of a dataset, float32 (n_states, L + 4).
+
+    Encoding ~120 000 images takes a couple of minutes, and all agents trained
+    with one autoencoder share the result, so it is cached in ``cache_dir`` as
+    ``actor_inputs_<autoencoder digest>_<n states>.npy`` (written atomically).
+    """
+    import os
+
+    path = None
+    if cache_dir is not None:
+        path = Path(cache_dir) / f"actor_inputs_{file_digest(actor_input.path)}_{len(dataset.v)}.npy"
+        if path.exists():
+            cached = np.load(path)
+            if cached.shape[0] == len(dataset.v):
+                return cached
     per_state = actor_input(dataset.v, dataset.full_state[:, -4:])
+    if path is not None:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.save(f, per_state)
+        os.replace(tmp, path)
+    return per_state
+
+
+def training_arrays(dataset, actor_input: ActorInput, scheme: str, cache_dir=None) -> dict:
+    """The arrays ``train_ddpg`` takes, for one reward scheme; actor inputs are computed once per state."""
+    per_state = actor_inputs_per_state(dataset, actor_input, cache_dir)
     return {
         "actor_obs": per_state[dataset.state],
         "full_state": dataset.full_state[dataset.state],
@@ -179,7 +204,7 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
     start = time.perf_counter()
     actor_input = ActorInput(autoencoder_path)
     dataset = load_dataset(dataset_dir)
-    data = training_arrays(dataset, actor_input, scheme)
+    data = training_arrays(dataset, actor_input, scheme, cache_dir=dataset_dir)
     config = DDPGConfig(**{"actor_dim": data["actor_obs"].shape[1], "seed": seed, **(ddpg_overrides or {})})
     out_dir = Path(out_dir)
     validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None

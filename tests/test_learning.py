@@ -1,0 +1,86 @@
+"""The learning pipeline end to end on a tiny budget: collect -> train-ae -> train -> evaluate, by the CLI."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from singlib.dataset import load_dataset
+from singlib.learning import ActorInput, LearnedPolicy, POLICY_OF_SCHEME, training_arrays
+
+
+def cli(*args):
+    run = subprocess.run([sys.executable, "-m", "singlib.cli", *map(str, args)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-2000:]
+    return run.stdout
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipeline")
+    data, ae = root / "data", root / "ae.pt"
+    out = cli("collect", "--transitions", 160, "--out", data, "--seed", 2, "--workers", 2, "--episodes-per-chunk", 10,
+              "--quiet")
+    assert "160 transitions" in out
+    out = cli("train-ae", "--dataset", data, "--out", ae, "--images", 150, "--epochs", 1, "--latent-dim", 16,
+              "--quiet")
+    assert "held-out IoU" in out and "dead latent units" in out
+    agents = {}
+    for reward in ("sparse", "es"):
+        folder = root / f"agent_{reward}"
+        out = cli("train", "--reward", reward, "--seed", 0, "--dataset", data, "--autoencoder", ae, "--out", folder,
+                  "--epochs", 2, "--batch-size", 64, "--validation-scenes", 2, "--quiet")
+        assert "best validation success" in out
+        agents[reward] = folder
+    return root, data, ae, agents
+
+
+def test_every_stage_leaves_its_files(pipeline):
+    _root, data, ae, agents = pipeline
+    assert (data / "manifest.json").exists() and ae.exists()
+    for folder in agents.values():
+        for name in ("last.pt", "best.pt", "log.csv", "config.json", "actor.pt", "report.json"):
+            assert (folder / name).exists(), name
+        log = (folder / "log.csv").read_text().splitlines()
+        assert len(log) == 3                                   # header + 2 epochs
+    report = json.loads((agents["es"] / "report.json").read_text())
+    assert report["policy"] == "rl-es" and report["reward"] == "es" and 1 <= report["best_epoch"] <= 2
+
+
+def test_the_agents_see_the_same_states_but_different_rewards(pipeline):
+    _, data, ae, _ = pipeline
+    dataset, actor_input = load_dataset(data), ActorInput(ae)
+    arrays = {s: training_arrays(dataset, actor_input, s, cache_dir=data) for s in POLICY_OF_SCHEME}
+    np.testing.assert_array_equal(arrays["sparse"]["actor_obs"], arrays["es"]["actor_obs"])
+    np.testing.assert_array_equal(arrays["sparse"]["done"], arrays["les"]["done"])
+    assert not np.array_equal(arrays["es"]["reward"], arrays["sparse"]["reward"])
+    assert arrays["sparse"]["actor_obs"].shape == (160, 16 + 4)
+    assert list(data.glob("actor_inputs_*.npy")), "the encoded states are cached for the next agent"
+
+
+def test_evaluate_a_trained_agent(pipeline, tmp_path):
+    _, _, _, agents = pipeline
+    out_file = tmp_path / "rl.json"
+    out = cli("evaluate", "--policy", "rl-es", "--model", agents["es"] / "actor.pt", "--episodes", 3, "--workers", 1,
+              "--out", out_file, "--quiet")
+    assert "success" in out
+    results = json.loads(out_file.read_text())
+    assert results["policy"] == "rl-es" and len(results["records"]) == 3
+    assert all(len(r["es_actions"]) == r["pushes"] for r in results["records"])
+
+
+def test_a_learned_policy_refuses_another_autoencoder(pipeline, tmp_path):
+    _root, data, _ae, agents = pipeline
+    other = tmp_path / "other_ae.pt"
+    cli("train-ae", "--dataset", data, "--out", other, "--images", 150, "--epochs", 1, "--latent-dim", 16,
+        "--seed", 1, "--quiet")
+    with pytest.raises(ValueError, match="another autoencoder"):
+        LearnedPolicy.load(agents["es"] / "actor.pt", other)
+
+
+def test_training_on_a_missing_dataset_names_it(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "singlib.cli", "train", "--reward", "es", "--dataset",
+                          tmp_path / "nothing", "--autoencoder", tmp_path / "ae.pt"], capture_output=True, text=True)
+    assert run.returncode == 2 and "ae.pt" in run.stderr and "Traceback" not in run.stderr
