@@ -72,6 +72,18 @@ def _train(args):
     return 0
 
 
+def _train_all(args):
+    from .learning import train_many
+    overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size)) if v is not None}
+    reports = train_many(args.dataset, args.autoencoder, args.out, rewards=args.rewards, seeds=args.seeds,
+                         workers=args.workers, ddpg_overrides=overrides, validation_scenes=args.validation_scenes,
+                         progress=not args.quiet)
+    for r in reports:
+        print(f"{r['policy']:7s} seed {r['seed']}: best validation {r['best_validation']:.3f} at epoch "
+              f"{r['best_epoch']}, {r['seconds'] / 60:.1f} min")
+    return 0
+
+
 def _config(args):
     from .config import SingulationConfig
     print(SingulationConfig.describe())
@@ -138,6 +150,19 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--validation-scenes", type=int, default=50)
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_train)
+
+    ta = sub.add_parser("train-all", help="train every (reward, seed) agent on worker processes (resumable)")
+    ta.add_argument("--dataset", required=True)
+    ta.add_argument("--autoencoder", required=True)
+    ta.add_argument("--out", required=True, help="folder; each agent in <policy>_seed<seed>/")
+    ta.add_argument("--rewards", nargs="+", default=["sparse", "es", "les"], choices=["sparse", "es", "les"])
+    ta.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    ta.add_argument("--workers", type=int, default=2)
+    ta.add_argument("--epochs", type=int, default=None)
+    ta.add_argument("--batch-size", type=int, default=None)
+    ta.add_argument("--validation-scenes", type=int, default=50)
+    ta.add_argument("--quiet", action="store_true")
+    ta.set_defaults(func=_train_all)
 
     config = sub.add_parser("config", help="print every constant with its default, unit and source")
     config.set_defaults(func=_config)

@@ -181,3 +181,136 @@ def environment_figure(seed: int = 7, action=(0.2, 0.2), config: SingulationConf
         ax.set_title("target (red), obstacles (darker = taller), finger and push")
         fig.tight_layout()
     return fig
+
+
+def visual_state_figure(seed: int = 7, autoencoder_path=None, config: SingulationConfig = SingulationConfig()):
+    """The paper's state figure: H, M, V of one scene and the autoencoder's reconstruction V_dec."""
+    import matplotlib.pyplot as plt
+
+    from .autoencoder import load_autoencoder, reconstruct
+    from .dataset import codes_of, visual_state_of
+    from .env import SingulationEnv
+    from .learning import shipped_model
+
+    _, info = SingulationEnv(config).reset(seed=seed)
+    model = load_autoencoder(autoencoder_path or shipped_model("autoencoder")).model
+    decoded = visual_state_of(reconstruct(model, codes_of(info["visual_state"])))
+    with paper_style():
+        fig, axes = plt.subplots(1, 4, figsize=(12, 3.1))
+        shown = _image(axes[0], info["heightmap"] * 100, config, "heightmap H (cm)")
+        fig.colorbar(shown, ax=axes[0], fraction=0.046)
+        _image(axes[1], info["target_mask"], config, "target mask M", cmap="gray")
+        _image(axes[2], info["visual_state"], config, "visual state V", cmap="gray", vmin=0, vmax=1)
+        _image(axes[3], decoded, config, r"reconstruction $V_{dec}$", cmap="gray", vmin=0, vmax=1)
+        fig.tight_layout()
+    return fig
+
+
+def success_figure(results: list[dict], paper: dict | None = None):
+    """(a) success rate with 95 % Wilson intervals, (b) mean pushes with their standard deviation.
+
+    results: evaluation results (``singlib.evaluation.evaluate``), or per-policy aggregates with
+    the same keys; several results of one policy (training seeds) are shown as dots around their mean.
+    paper: optional {policy: (success %, mean pushes)} drawn as black ticks.
+    """
+    import matplotlib.pyplot as plt
+
+    order = [p for p in ("es", "les", "rl", "rl-es", "rl-les", "random") if any(r["policy"] == p for r in results)]
+    with paper_style():
+        fig, (ax_s, ax_p) = plt.subplots(1, 2, figsize=(9, 3.3))
+        for i, policy in enumerate(order):
+            runs = [r for r in results if r["policy"] == policy]
+            rates = np.array([100 * r["success_rate"] for r in runs])
+            colour = POLICY_COLOURS.get(policy, "grey")
+            if len(runs) == 1:
+                lo, hi = (100 * v for v in runs[0]["success_ci"])
+                ax_s.bar(i, rates[0], color=colour, yerr=[[rates[0] - lo], [hi - rates[0]]], capsize=4)
+            else:  # seeds: the mean, a 95 % t interval over seeds, and each seed as a dot
+                from scipy.stats import t
+
+                half = t.ppf(0.975, len(rates) - 1) * rates.std(ddof=1) / math.sqrt(len(rates))
+                ax_s.bar(i, rates.mean(), color=colour, yerr=half, capsize=4)
+                ax_s.scatter(np.full(len(rates), i), rates, color="black", s=10, zorder=3)
+            pushes = np.array([r["mean_pushes"] for r in runs])
+            spread = np.mean([r["std_pushes"] for r in runs])
+            ax_p.bar(i, pushes.mean(), color=colour, yerr=spread, capsize=4)
+            if paper and policy in paper:
+                ax_s.plot([i - 0.4, i + 0.4], [paper[policy][0]] * 2, color="black", lw=1.5)
+                if paper[policy][1] is not None:
+                    ax_p.plot([i - 0.4, i + 0.4], [paper[policy][1]] * 2, color="black", lw=1.5)
+        for ax in (ax_s, ax_p):
+            ax.set_xticks(range(len(order)), [p.upper() for p in order])
+        ax_s.set_ylabel("success rate (%)")
+        ax_s.set_ylim(0, 105)
+        ax_s.set_title("(a) success, 95 % CI" + (" (black: paper)" if paper else ""))
+        ax_p.set_ylabel("pushes per success")
+        ax_p.set_title("(b) mean number of actions, +- std")
+        fig.tight_layout()
+    return fig
+
+
+def error_distribution_figure(errors: dict, bins: int = 20):
+    """The paper's error histograms: (a) e(RL, ES) and e(RL-ES, ES); (b) e(RL, LES) and e(RL-LES, LES).
+
+    errors: {(policy, heuristic): array of e}, e.g. {("rl", "es"): ..., ("rl-es", "es"): ..., ...}.
+    Drawn as densities so that policies with different numbers of pushes compare.
+    """
+    import matplotlib.pyplot as plt
+
+    edges = np.linspace(0, 1, bins + 1)
+    with paper_style():
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), sharey=True)
+        for ax, heuristic, shaped, tag in ((axes[0], "es", "rl-es", "(a)"), (axes[1], "les", "rl-les", "(b)")):
+            for policy, colour in (("rl", "#1f77b4"), (shaped, "#ff7f0e")):
+                e = errors.get((policy, heuristic))
+                if e is None or len(e) == 0:
+                    continue
+                ax.hist(e, bins=edges, density=True, alpha=0.6, color=colour,
+                        label=f"e({policy.upper()}, {heuristic.upper()}), mean {np.mean(e):.3f}")
+            ax.axvline(0.2, color="black", lw=0.8, ls=":")
+            ax.set_xlabel(r"$e(\theta_p, \theta_h)$")
+            ax.set_title(f"{tag} against {heuristic.upper()}")
+            ax.legend(fontsize=7)
+        axes[0].set_ylabel("density")
+        fig.tight_layout()
+    return fig
+
+
+def transitions_figure(seed: int, policies: dict, config: SingulationConfig = SingulationConfig()):
+    """The paper's transitions figure: one scene, each policy's first push as an arrow, and the next state.
+
+    policies: {name: policy} (anything with ``act``). Row 1: the initial scene with every push
+    (the arrow runs from p1 to p2); row 2: the state after each policy's push.
+    """
+    import matplotlib.pyplot as plt
+
+    from .env import SingulationEnv
+    from .render import render_scene
+
+    env = SingulationEnv(config)
+    env.reset(seed=seed)
+    start = render_scene(env.sim.boxes(), config, size=320)
+    names = list(policies)
+    with paper_style():
+        fig, axes = plt.subplots(2, len(names) + 1, figsize=(2.6 * (len(names) + 1), 5.4), squeeze=False)
+        axes[0, 0].imshow(start, extent=table_extent(config))
+        axes[0, 0].set_title("(a) initial state")
+        axes[1, 0].axis("off")
+        for k, name in enumerate(names, start=1):
+            policy = policies[name]
+            policy.reset(seed)
+            _, first_info = env.reset(seed=seed)
+            _, _, _, _, after = env.step(policy.act(first_info["visual_state"], first_info))
+            plan = env.last_plan
+            axes[0, k].imshow(start, extent=table_extent(config))
+            axes[0, k].annotate("", xy=tuple(plan.p2), xytext=tuple(plan.p1),
+                                arrowprops={"arrowstyle": "-|>", "color": POLICY_COLOURS.get(name, "black"),
+                                            "lw": 2})
+            axes[0, k].set_title(f"(b) {name.upper()}")
+            axes[1, k].imshow(render_scene(env.sim.boxes(), config, size=320), extent=table_extent(config))
+            axes[1, k].set_title(f"(c) after {name.upper()}" + (f": {after['terminal']}" if after["terminal"] else ""))
+        for ax in axes.ravel():
+            ax.set_xticks([])
+            ax.set_yticks([])
+        fig.tight_layout()
+    return fig

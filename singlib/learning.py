@@ -220,3 +220,40 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
     save_actor(out_dir / "actor.pt", best, extra=report)
     (out_dir / "report.json").write_text(json.dumps(report, indent=1))
     return report
+
+
+def _train_job(job: dict) -> dict:
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)  # one thread a process: two torch threads on two cores stall 10-40x
+    return train_agent(progress=False, **job)
+
+
+def train_many(dataset_dir, autoencoder_path, out_dir, rewards=("sparse", "es", "les"), seeds=(0, 1, 2),
+               workers: int = 2, ddpg_overrides: dict | None = None, validation_scenes: int = 50,
+               progress: bool = True) -> list[dict]:
+    """Train an agent for every (reward, seed), ``workers`` at a time; each resumes from its own checkpoint.
+
+    Agents go to out_dir/<policy>_seed<seed>/. The encoded states are computed
+    once here, before the workers start, so they all read the cache.
+    Returns the reports in (reward, seed) order.
+    """
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from multiprocessing import get_context
+
+    from tqdm.auto import tqdm
+
+    actor_inputs_per_state(load_dataset(dataset_dir), ActorInput(autoencoder_path), cache_dir=dataset_dir)
+    jobs = [{"dataset_dir": str(dataset_dir), "autoencoder_path": str(autoencoder_path), "scheme": r,
+             "out_dir": str(Path(out_dir) / f"{POLICY_OF_SCHEME[r]}_seed{s}"), "seed": s,
+             "ddpg_overrides": ddpg_overrides, "validation_scenes": validation_scenes}
+            for r in rewards for s in seeds]
+    reports = {}
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(_train_job, job): i for i, job in enumerate(jobs)}
+        for future in tqdm(as_completed(futures), total=len(jobs), desc="agents", disable=not progress):
+            reports[futures[future]] = future.result()
+    return [reports[i] for i in range(len(jobs))]

@@ -1,0 +1,258 @@
+"""``singlib reproduce``: the paper end to end, stage by stage, each stage skipping work already done.
+
+Stages (``--quick`` skips 1-3 and uses the shipped models on fewer scenes):
+
+1. collect the dataset of random pushes;
+2. train the autoencoder;
+3. train RL, RL-ES, RL-LES for every seed;
+4. evaluate ES, LES and every agent on the evaluation scenes;
+5. the decision-similarity analysis;
+6. every figure of the paper;
+7. ``results.md``: paper vs ours, with intervals, the deviations and the time of every stage.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .evaluation import evaluate, load_results, save_results
+
+PAPER = {"es": (97.9, None, None), "les": (98.8, None, None), "rl": (89.1, 2.67, 1.31),
+         "rl-es": (94.8, 4.08, 2.73), "rl-les": (92.3, 3.67, 2.39)}
+"""The paper's success %, mean and std of pushes."""
+LEARNED = ("rl", "rl-es", "rl-les")
+
+
+@dataclass
+class ReproduceSettings:
+    """Sizes of a run; the defaults are the paper's (the quick run shrinks them)."""
+
+    out: Path
+    quick: bool = False
+    transitions: int = 100_000
+    ae_images: int = 24_000
+    ae_epochs: int = 6
+    seeds: tuple = (0, 1, 2)
+    epochs: int = 50
+    batch_size: int = 128
+    episodes: int = 200
+    workers: int = 2
+    timings: dict = field(default_factory=dict)
+
+
+def _stage(settings: ReproduceSettings, name: str, work):
+    start = time.perf_counter()
+    print(f"[reproduce] {name} ...", flush=True)
+    result = work()
+    seconds = time.perf_counter() - start
+    settings.timings[name] = settings.timings.get(name, 0.0) + seconds
+    print(f"[reproduce] {name} done in {seconds / 60:.1f} min", flush=True)
+    return result
+
+
+def _evaluate_cached(path: Path, policy: str, settings: ReproduceSettings, model=None) -> dict:
+    if path.exists():
+        results = load_results(path)
+        if results["episodes"] == settings.episodes and results.get("model") == (str(model) if model else None):
+            return results
+    results = evaluate(policy, episodes=settings.episodes, workers=settings.workers,
+                       model=str(model) if model else None, progress=False)
+    save_results(results, path)
+    return results
+
+
+def aggregate(runs: list[dict]) -> dict:
+    """Seeds of one policy: success mean with a t interval over seeds, the pooled Wilson interval, pushes."""
+    from scipy.stats import t
+
+    from .evaluation import wilson_interval
+
+    rates = np.array([r["success_rate"] for r in runs])
+    successes = sum(r["terminal_counts"]["singulated"] for r in runs)
+    episodes = sum(r["episodes"] for r in runs)
+    pushes = [rec["pushes"] for r in runs for rec in r["records"] if rec["terminal"] == "singulated"]
+    half = t.ppf(0.975, len(rates) - 1) * rates.std(ddof=1) / math.sqrt(len(rates)) if len(rates) > 1 else math.nan
+    return {"policy": runs[0]["policy"], "seeds": len(runs), "success_rate": float(rates.mean()),
+            "success_seed_ci": [float(rates.mean() - half), float(rates.mean() + half)],
+            "success_per_seed": rates.tolist(), "success_ci": list(wilson_interval(successes, episodes)),
+            "fell_rate": float(np.mean([r["fell_rate"] for r in runs])),
+            "mean_pushes": float(np.mean(pushes)) if pushes else math.nan,
+            "std_pushes": float(np.std(pushes, ddof=1)) if len(pushes) > 1 else math.nan,
+            "episodes": episodes}
+
+
+def similarity_analysis(results: dict) -> dict:
+    """Errors of every learned policy against ES and LES, pooled over seeds, and the paper's comparisons."""
+    from .similarity import angle_errors, bootstrap_difference, episode_labels, summary
+
+    out = {"per_push": {}, "first_push": {}, "tests": {}}
+    errors = {}
+    for first_only, key in ((False, "per_push"), (True, "first_push")):
+        for policy in LEARNED:
+            records = [rec for run in results.get(policy, []) for rec in run["records"]]
+            for heuristic in ("es", "les"):
+                e = angle_errors(records, heuristic, first_only=first_only)
+                out[key][f"{policy}_vs_{heuristic}"] = summary(e)
+                if not first_only:
+                    errors[(policy, heuristic)] = e
+    rl_records = [rec for run in results.get("rl", []) for rec in run["records"]]
+    if rl_records:
+        labels = episode_labels(rl_records)
+        # Same pushes, two references: is RL closer to LES than to ES? (negative = closer to LES)
+        out["tests"]["rl_les_minus_rl_es"] = bootstrap_difference(errors[("rl", "les")], errors[("rl", "es")],
+                                                                  groups_a=labels, groups_b=labels)
+        per_seed = []
+        for run in results["rl"]:
+            les_mean = angle_errors(run["records"], "les").mean()
+            per_seed.append(float(les_mean - angle_errors(run["records"], "es").mean()))
+        out["tests"]["rl_les_minus_rl_es_per_seed"] = per_seed
+        for shaped, heuristic in (("rl-es", "es"), ("rl-les", "les")):
+            shaped_records = [rec for run in results.get(shaped, []) for rec in run["records"]]
+            if shaped_records:
+                out["tests"][f"{shaped}_minus_rl_vs_{heuristic}"] = bootstrap_difference(
+                    errors[(shaped, heuristic)], errors[("rl", heuristic)],
+                    groups_a=episode_labels(shaped_records), groups_b=labels)
+    return out, errors
+
+
+def _table_row(name, agg, paper):
+    lo, hi = agg["success_ci"]
+    seeds = ""
+    if agg.get("seeds", 1) > 1:
+        seeds = f" (seeds: {', '.join(f'{100 * s:.1f}' for s in agg['success_per_seed'])})"
+    p = paper.get(name, (None, None, None))
+    fmt = lambda v: "–" if v is None else f"{v}"  # noqa: E731
+    return (f"| {name.upper()} | {fmt(p[0])} | {100 * agg['success_rate']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+            f"{seeds} | {fmt(p[1])} | {agg['mean_pushes']:.2f} | {fmt(p[2])} | {agg['std_pushes']:.2f} | "
+            f"{100 * agg['fell_rate']:.1f} |")
+
+
+def write_results_md(settings: ReproduceSettings, aggregates: dict, similarity: dict, command: str) -> Path:
+    """results.md: the paper's table beside ours, the similarity result, the deviations and the timings."""
+    from . import __version__
+
+    lines = [f"# singlib reproduction of Kiatos et al. — {'quick run' if settings.quick else 'full run'}", "",
+             f"Command: `{command}` · singlib {__version__} · {time.strftime('%Y-%m-%d %H:%M %Z')}", "",
+             f"{settings.episodes} evaluation scenes (seed 1), T_max = 15. Learned policies: "
+             + ("the shipped agents (seed 0)." if settings.quick
+                else f"seeds {list(settings.seeds)}, mean over seeds."),
+             "", "| policy | paper success % | ours: success % [95 % CI] | paper mean #pushes | ours | paper std "
+             "| ours | ours: fell % |", "|---|---|---|---|---|---|---|---|"]
+    for name in ("es", "les", "rl", "rl-es", "rl-les"):
+        if name in aggregates:
+            lines.append(_table_row(name, aggregates[name], PAPER))
+    lines += ["", "The CI is a Wilson interval over all episodes of the policy (pooled over seeds); the per-seed "
+              "rates follow in brackets. Pushes: mean and standard deviation over successful episodes.", ""]
+    tests = similarity.get("tests", {})
+    if "rl_les_minus_rl_es" in tests:
+        d = tests["rl_les_minus_rl_es"]
+        per = similarity["per_push"]
+        lines += ["## Decision similarity", "",
+                  "| errors (per push) | mean e | fraction e < 0.2 |", "|---|---|---|"]
+        for key, s in per.items():
+            lines.append(f"| {key.replace('_vs_', ' vs ').upper()} | {s['mean']:.3f} | {s['fraction_below']:.2f} |")
+        verdict = ("closer to LES than to ES" if d["ci"][1] < 0 else "closer to ES than to LES" if d["ci"][0] > 0
+                   else "not distinguishably closer to either")
+        lines += ["", f"mean e(RL, LES) − mean e(RL, ES) = {d['difference']:+.3f}, 95 % bootstrap CI "
+                  f"[{d['ci'][0]:+.3f}, {d['ci'][1]:+.3f}] (episodes resampled): RL's pushes are **{verdict}** "
+                  f"(paper: closer to LES). Per seed: "
+                  + ", ".join(f"{v:+.3f}" for v in tests.get("rl_les_minus_rl_es_per_seed", [])) + ".", ""]
+    lines += ["## Time", "", "| stage | minutes |", "|---|---|"]
+    lines += [f"| {k} | {v / 60:.1f} |" for k, v in settings.timings.items()]
+    lines += [f"| total | {sum(settings.timings.values()) / 60:.1f} |", "",
+              "## Deviations from the paper and the authors' code", "",
+              "See `environment.md` (the world, the heuristics, the evaluation) and the README's learning section; "
+              "the most important: a 2D pymunk world instead of PyBullet; p2 = target centre + d u (the code); one "
+              "push-distance range 0.02-0.10 m; the conventional polyak direction; success over all episodes; model "
+              f"selection on validation scenes; DDPG batch {settings.batch_size} (paper 32) for the CPU budget."]
+    path = settings.out / "results.md"
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(path)
+    return path
+
+
+def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, policies_for_transitions=None,
+                 save: bool = True) -> list[str]:
+    """Every figure of the paper into out/ (PNG and PDF). Returns the names made."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import figures
+    from .env import SingulationEnv
+
+    _, info = SingulationEnv().reset(seed=4)
+    made = {
+        "environment": figures.environment_figure(),
+        "visual_state": figures.visual_state_figure(autoencoder_path=autoencoder_path),
+        "empty_space_map": figures.empty_space_map_figure(info["visual_state"]),
+        "global_vs_local": figures.global_vs_local_figure(info["visual_state"]),
+        "success": figures.success_figure([r for runs in results.values() for r in runs],
+                                          paper={k: (v[0], v[1]) for k, v in PAPER.items()}),
+        "error_distribution": figures.error_distribution_figure(errors),
+    }
+    if policies_for_transitions:
+        made["transitions"] = figures.transitions_figure(4, policies_for_transitions)
+    for name, fig in made.items():
+        if save:
+            figures.save_figure(fig, name, out)
+        plt.close(fig)
+    return list(made)
+
+
+def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -> Path:
+    """Run every stage into settings.out; returns the path of results.md."""
+    from .learning import shipped_model, train_autoencoder_on_dataset, train_many
+    from .policies import make_policy
+
+    out = settings.out
+    out.mkdir(parents=True, exist_ok=True)
+    if settings.quick:
+        models = {p: [shipped_model(p)] for p in LEARNED}
+        ae_path = shipped_model("autoencoder")
+    else:
+        data, ae_path, agents = out / "dataset", out / "autoencoder.pt", out / "agents"
+        from .dataset import collect
+
+        _stage(settings, "1 collect", lambda: collect(settings.transitions, data, seed=0, workers=settings.workers,
+                                                      progress=False))
+        if not ae_path.exists():
+            from .autoencoder import AutoencoderConfig
+
+            _stage(settings, "2 autoencoder", lambda: train_autoencoder_on_dataset(
+                data, ae_path, max_images=settings.ae_images, ae_config=AutoencoderConfig(epochs=settings.ae_epochs),
+                progress=False))
+        _stage(settings, "3 agents", lambda: train_many(data, ae_path, agents, seeds=settings.seeds,
+                                                        workers=settings.workers, progress=False,
+                                                        ddpg_overrides={"epochs": settings.epochs,
+                                                                        "batch_size": settings.batch_size}))
+        models = {p: [agents / f"{p}_seed{s}" / "actor.pt" for s in settings.seeds] for p in LEARNED}
+
+    evaluations = out / "evaluations"
+    evaluations.mkdir(exist_ok=True)
+
+    def evaluate_all():
+        results = {h: [_evaluate_cached(evaluations / f"{h}.json", h, settings)] for h in ("es", "les")}
+        for policy, paths in models.items():
+            results[policy] = [_evaluate_cached(evaluations / f"{policy}_{k}.json", policy, settings, model=path)
+                               for k, path in enumerate(paths)]
+        return results
+
+    results = _stage(settings, "4 evaluate", evaluate_all)
+    aggregates = {p: aggregate(runs) for p, runs in results.items()}
+    similarity, errors = _stage(settings, "5 similarity", lambda: similarity_analysis(results))
+    (out / "similarity.json").write_text(json.dumps(similarity, indent=1))
+    (out / "aggregates.json").write_text(json.dumps(aggregates, indent=1))
+    transitions = {"es": make_policy("es"), "les": make_policy("les")}
+    for policy in LEARNED:
+        transitions[policy] = make_policy(policy, model=str(models[policy][0]))
+    _stage(settings, "6 figures", lambda: make_figures(out / "figures", results, errors, ae_path, transitions))
+    return write_results_md(settings, aggregates, similarity, command)
