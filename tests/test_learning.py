@@ -84,3 +84,17 @@ def test_training_on_a_missing_dataset_names_it(tmp_path):
     run = subprocess.run([sys.executable, "-m", "singlib.cli", "train", "--reward", "es", "--dataset",
                           tmp_path / "nothing", "--autoencoder", tmp_path / "ae.pt"], capture_output=True, text=True)
     assert run.returncode == 2 and "ae.pt" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_visual_state_figure_shows_the_reconstruction(pipeline):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from singlib.figures import visual_state_figure
+    _, _, ae, _ = pipeline
+    fig = visual_state_figure(seed=3, autoencoder_path=ae)
+    assert [ax.get_title() for ax in fig.axes][:4] == ["heightmap H (cm)", "target mask M", "visual state V",
+                                                        r"reconstruction $V_{dec}$"]
+    plt.close(fig)

@@ -1,0 +1,108 @@
+"""Every figure function runs (saving off) and draws what its data say; the similarity statistics."""
+
+import math
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+from singlib import figures
+from singlib.env import SingulationEnv
+from singlib.evaluation import evaluate
+from singlib.policies import make_policy
+from singlib.reproduce import aggregate, similarity_analysis
+from singlib.similarity import angle_errors, bootstrap_difference, episode_labels, summary
+
+
+@pytest.fixture(scope="module")
+def v():
+    return SingulationEnv().reset(seed=4)[1]["visual_state"]
+
+
+@pytest.fixture(scope="module")
+def heuristic_results():
+    return [evaluate(p, episodes=3, workers=1, progress=False) for p in ("es", "les")]
+
+
+def test_map_figures(v):
+    fig = figures.empty_space_map_figure(v)
+    assert len(fig.axes) == 5
+    fig = figures.global_vs_local_figure(v)
+    assert len(fig.axes) == 3
+    plt.close("all")
+
+
+def test_environment_and_transitions_figures():
+    fig = figures.environment_figure(seed=7, action=(0.2, 0.2))
+    assert len(fig.axes) == 1 and len(fig.axes[0].patches) >= 3
+    fig = figures.transitions_figure(4, {"es": make_policy("es"), "les": make_policy("les")})
+    assert len(fig.axes) == 6
+    plt.close("all")
+
+
+def test_success_figure_draws_one_bar_per_policy(heuristic_results):
+    fig = figures.success_figure(heuristic_results, paper={"es": (97.9, None)})
+    bars = [p for p in fig.axes[0].patches]
+    assert len(bars) == 2
+    assert bars[0].get_height() == pytest.approx(100 * heuristic_results[0]["success_rate"])
+    plt.close(fig)
+
+
+def test_error_distribution_figure():
+    rng = np.random.default_rng(0)
+    errors = {(p, h): rng.uniform(0, 1, 50) for p in ("rl", "rl-es", "rl-les") for h in ("es", "les")}
+    fig = figures.error_distribution_figure(errors)
+    assert len(fig.axes) == 2 and len(fig.axes[0].patches) == 40
+    plt.close(fig)
+
+
+def test_save_figure_writes_png_and_pdf(tmp_path, v):
+    paths = figures.save_figure(figures.global_vs_local_figure(v), "gvl", tmp_path)
+    assert sorted(p.suffix for p in paths) == [".pdf", ".png"] and all(p.stat().st_size > 1000 for p in paths)
+    assert not list(tmp_path.glob(".*tmp*"))
+    plt.close("all")
+
+
+def _records(actions, es, les):
+    return [{"actions": a, "es_actions": e, "les_actions": l_, "pushes": len(a), "terminal": "singulated"}
+            for a, e, l_ in zip(actions, es, les, strict=True)]
+
+
+def test_angle_errors_per_push_and_first_push():
+    records = _records([[[0.0, 0], [0.5, 0]], [[1.0, 0]]], [[[0.0, 0], [0.0, 0]], [[0.0, 0]]],
+                       [[[0.5, 0], [0.5, 0]], [[1.0, 0]]])
+    np.testing.assert_allclose(angle_errors(records, "es"), [0.0, 0.5, 1.0], atol=1e-12)
+    np.testing.assert_allclose(angle_errors(records, "les", first_only=True), [0.5, 0.0], atol=1e-12)
+    assert list(episode_labels(records)) == [0, 0, 1]
+    s = summary(angle_errors(records, "es"))
+    assert s["n"] == 3 and s["mean"] == pytest.approx(0.5) and s["fraction_below"] == pytest.approx(1 / 3)
+
+
+def test_bootstrap_difference_finds_a_real_shift_and_not_a_fake_one():
+    rng = np.random.default_rng(1)
+    a, b = rng.uniform(0, 0.5, 300), rng.uniform(0.2, 0.7, 300)
+    shifted = bootstrap_difference(a, b, resamples=500)
+    assert shifted["ci"][1] < 0 and shifted["p_mann_whitney"] < 1e-6
+    same = bootstrap_difference(a, rng.uniform(0, 0.5, 300), resamples=500)
+    assert same["ci"][0] < 0 < same["ci"][1]
+
+
+def test_aggregate_over_seeds_and_similarity_analysis():
+    def run(policy, wins):
+        recs = [{"terminal": "singulated" if i < wins else "fell", "pushes": 2, "actions": [[0.1, 0], [0.2, 0]],
+                 "es_actions": [[0.1, 0], [0.9, 0]], "les_actions": [[0.1, 0], [0.2, 0]]} for i in range(10)]
+        return {"policy": policy, "episodes": 10, "success_rate": wins / 10, "fell_rate": 1 - wins / 10,
+                "terminal_counts": {"singulated": wins}, "records": recs}
+
+    runs = [run("rl", 8), run("rl", 9), run("rl", 7)]
+    agg = aggregate(runs)
+    assert agg["success_rate"] == pytest.approx(0.8) and agg["seeds"] == 3
+    assert agg["success_seed_ci"][0] < 0.8 < agg["success_seed_ci"][1]
+    assert agg["success_ci"][0] < 0.8 < agg["success_ci"][1] and agg["episodes"] == 30
+    result, _errors = similarity_analysis({"rl": runs, "rl-es": [run("rl-es", 9)], "rl-les": [run("rl-les", 9)]})
+    test = result["tests"]["rl_les_minus_rl_es"]
+    assert test["difference"] < 0 and test["ci"][1] < 0, "these RL pushes agree with LES, not with ES"
+    assert math.isclose(result["per_push"]["rl_vs_les"]["mean"], 0.0, abs_tol=1e-12)
