@@ -84,6 +84,23 @@ def _train_all(args):
     return 0
 
 
+def _reproduce(args):
+    from pathlib import Path
+
+    from .reproduce import ReproduceSettings, reproduce
+    if args.quick:
+        settings = ReproduceSettings(out=Path(args.out), quick=True, episodes=args.episodes or 50,
+                                     workers=args.workers)
+    else:
+        settings = ReproduceSettings(out=Path(args.out), episodes=args.episodes or 200, workers=args.workers,
+                                     seeds=tuple(args.seeds))
+    command = "singlib reproduce " + " ".join(sys.argv[2:])
+    path = reproduce(settings, command=command)
+    print(path.read_text())
+    print(f"wrote {path} and the figures in {Path(args.out) / 'figures'}")
+    return 0
+
+
 def _config(args):
     from .config import SingulationConfig
     print(SingulationConfig.describe())
@@ -163,6 +180,14 @@ def build_parser() -> argparse.ArgumentParser:
     ta.add_argument("--validation-scenes", type=int, default=50)
     ta.add_argument("--quiet", action="store_true")
     ta.set_defaults(func=_train_all)
+
+    rp = sub.add_parser("reproduce", help="the paper end to end: every figure and results.md (resumable)")
+    rp.add_argument("--out", required=True)
+    rp.add_argument("--quick", action="store_true", help="shipped models and 50 scenes: a few minutes")
+    rp.add_argument("--episodes", type=int, default=None, help="evaluation scenes (default 200, quick 50)")
+    rp.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="training seeds of the full run")
+    rp.add_argument("--workers", type=int, default=2)
+    rp.set_defaults(func=_reproduce)
 
     config = sub.add_parser("config", help="print every constant with its default, unit and source")
     config.set_defaults(func=_config)

@@ -257,3 +257,45 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=("sparse", "es", 
         for future in tqdm(as_completed(futures), total=len(jobs), desc="agents", disable=not progress):
             reports[futures[future]] = future.result()
     return [reports[i] for i in range(len(jobs))]
+
+
+def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_dir=MODEL_DIR) -> dict:
+    """Copy a trained autoencoder and actors into the package, their weights stored as float16.
+
+    actors: {policy name ('rl', 'rl-es', 'rl-les'): actor file}; logs: {policy: log.csv}.
+    Half precision halves the files (the autoencoder's two 8192 x 256 layers
+    dominate) and loads back into float32 networks; the shipped actors are
+    re-tied to the shipped autoencoder's digest. Returns {name: bytes}.
+    """
+    import shutil
+
+    import torch
+
+    from .autoencoder import atomic_torch_save, load_torch_file
+
+    model_dir = Path(model_dir)
+    model_dir.mkdir(parents=True, exist_ok=True)
+
+    def halved(state: dict) -> dict:
+        return {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
+
+    payload = torch.load(autoencoder_path, map_location="cpu", weights_only=True)
+    payload["state_dict"] = halved(payload["state_dict"])
+    payload["extra"] = {**payload.get("extra", {}), "shipped_from": str(autoencoder_path), "stored_as": "float16"}
+    payload["extra"].pop("history", None)
+    ae_target = model_dir / "autoencoder.pt"
+    atomic_torch_save(payload, ae_target)
+    sizes = {"autoencoder.pt": ae_target.stat().st_size}
+    digest = file_digest(ae_target)
+    for policy, path in actors.items():
+        actor_payload = torch.load(path, map_location="cpu", weights_only=True)
+        load_torch_file(path, actor_payload["format"], "actor")  # same format checks as loading
+        actor_payload["actor"] = halved(actor_payload["actor"])
+        actor_payload["extra"] = {**actor_payload.get("extra", {}), "shipped_from": str(path),
+                                  "autoencoder_path": None, "autoencoder_digest": digest, "stored_as": "float16"}
+        target = model_dir / f"actor_{policy}.pt"
+        atomic_torch_save(actor_payload, target)
+        sizes[target.name] = target.stat().st_size
+    for policy, log in (logs or {}).items():
+        shutil.copyfile(log, model_dir / f"log_{policy}.csv")
+    return sizes
