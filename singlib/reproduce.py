@@ -47,13 +47,28 @@ class ReproduceSettings:
 
 
 def _stage(settings: ReproduceSettings, name: str, work):
+    """Run one stage and add its wall time to out/timings.json (kept across resumed runs)."""
     start = time.perf_counter()
     print(f"[reproduce] {name} ...", flush=True)
     result = work()
     seconds = time.perf_counter() - start
     settings.timings[name] = settings.timings.get(name, 0.0) + seconds
+    _save_timings(settings)
     print(f"[reproduce] {name} done in {seconds / 60:.1f} min", flush=True)
     return result
+
+
+def _save_timings(settings: ReproduceSettings):
+    path = settings.out / "timings.json"
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(settings.timings, indent=1))
+    tmp.replace(path)
+
+
+def _load_timings(settings: ReproduceSettings):
+    path = settings.out / "timings.json"
+    if path.exists() and not settings.quick:
+        settings.timings.update(json.loads(path.read_text()))
 
 
 def _evaluate_cached(path: Path, policy: str, settings: ReproduceSettings, model=None) -> dict:
@@ -215,6 +230,7 @@ def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -
 
     out = settings.out
     out.mkdir(parents=True, exist_ok=True)
+    _load_timings(settings)
     if settings.quick:
         models = {p: [shipped_model(p)] for p in LEARNED}
         ae_path = shipped_model("autoencoder")
@@ -222,6 +238,10 @@ def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -
         data, ae_path, agents = out / "dataset", out / "autoencoder.pt", out / "agents"
         from .dataset import collect
 
+        manifest = data / "manifest.json"
+        if manifest.exists() and "1 collect" not in settings.timings:
+            # Collected before this run (e.g. by `singlib collect`): count the time its manifest records.
+            settings.timings["1 collect"] = float(json.loads(manifest.read_text()).get("seconds", 0.0))
         _stage(settings, "1 collect", lambda: collect(settings.transitions, data, seed=0, workers=settings.workers,
                                                       progress=False))
         if not ae_path.exists():
@@ -230,6 +250,12 @@ def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -
             _stage(settings, "2 autoencoder", lambda: train_autoencoder_on_dataset(
                 data, ae_path, max_images=settings.ae_images, ae_config=AutoencoderConfig(epochs=settings.ae_epochs),
                 progress=False))
+        elif "2 autoencoder" not in settings.timings:
+            # Trained before this run (e.g. by `singlib train-ae`): count the time its file records.
+            from .autoencoder import load_autoencoder
+
+            settings.timings["2 autoencoder"] = float(load_autoencoder(ae_path).extra.get("seconds", 0.0))
+            _save_timings(settings)
         _stage(settings, "3 agents", lambda: train_many(data, ae_path, agents, seeds=settings.seeds,
                                                         workers=settings.workers, progress=False,
                                                         ddpg_overrides={"epochs": settings.epochs,
