@@ -98,3 +98,37 @@ def test_visual_state_figure_shows_the_reconstruction(pipeline):
     assert [ax.get_title() for ax in fig.axes][:4] == ["heightmap H (cm)", "target mask M", "visual state V",
                                                         r"reconstruction $V_{dec}$"]
     plt.close(fig)
+
+
+def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch):
+    """Ship tiny models into a temporary model folder and run the quick reproduction on them."""
+    from singlib import learning
+    from singlib.learning import ship_models
+    from singlib.reproduce import ReproduceSettings, reproduce
+
+    _, _, ae, agents = pipeline
+    model_dir = tmp_path / "models"
+    actors = {"rl": agents["sparse"] / "actor.pt", "rl-es": agents["es"] / "actor.pt",
+              "rl-les": agents["es"] / "actor.pt"}
+    sizes = ship_models(ae, actors, logs={p: agents["es"] / "log.csv" for p in actors}, model_dir=model_dir)
+    assert set(sizes) == {"autoencoder.pt", "actor_rl.pt", "actor_rl-es.pt", "actor_rl-les.pt"}
+    assert sizes["autoencoder.pt"] < ae.stat().st_size * 0.75, "float16 weights"
+    monkeypatch.setattr(learning, "MODEL_DIR", model_dir)
+    shipped = LearnedPolicy.load(model_dir / "actor_rl-es.pt")         # tied to the shipped autoencoder
+    original = LearnedPolicy.load(agents["es"] / "actor.pt", ae)
+    v = np.zeros((128, 128), np.float32)
+    v[60:66, 60:70] = 0.5
+    v[50:58, 80:90] = 1.0
+    info = {"edge_distances": np.array([0.5, 0.5, 0.5, 0.5], np.float32)}
+    np.testing.assert_allclose(shipped.act(v, info), original.act(v, info), atol=0.02)
+
+    out = tmp_path / "quick"
+    results_md = reproduce(ReproduceSettings(out=out, quick=True, episodes=3, workers=1), command="test")
+    text = results_md.read_text()
+    for policy in ("ES", "LES", "RL", "RL-ES", "RL-LES"):
+        assert f"| {policy} |" in text
+    assert "Decision similarity" in text and "| total |" in text
+    for name in ("environment", "visual_state", "empty_space_map", "global_vs_local", "success",
+                 "error_distribution", "transitions"):
+        assert (out / "figures" / f"{name}.png").exists() and (out / "figures" / f"{name}.pdf").exists(), name
+    assert json.loads((out / "similarity.json").read_text())["per_push"]["rl_vs_es"]["n"] > 0
