@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Set up singlib in ./.venv (once) and run the main job or the tests.
-#   bash run.sh demo   - the main job: episodes of random and heuristic pushes, pictures in out/
+#   bash run.sh        - the main job: the quick reproduction (every figure and results.md) into out/reproduce
 #   bash run.sh test   - the tests (unit, property, integration) and the notebooks under nbval
+#   bash run.sh demo   - pictures of random and heuristic pushes in out/
 set -euo pipefail
 cd "$(dirname "$0")"
-task="${1:-demo}"
+task="${1:-main}"
 venv="${SINGLIB_VENV:-.venv}"
 
 if [ ! -x "$venv/bin/python" ]; then
@@ -21,6 +22,9 @@ trap 'rm -rf "$tmp"' EXIT
 export MPLCONFIGDIR="$tmp/mpl" IPYTHONDIR="$tmp/ipython" JUPYTER_RUNTIME_DIR="$tmp/jupyter"
 
 case "$task" in
+  main)
+    "$venv/bin/singlib" reproduce --quick --out out/reproduce
+    ;;
   demo)
     "$venv/bin/singlib" demo --policy random --out out
     "$venv/bin/singlib" demo --policy es --out out
@@ -30,7 +34,7 @@ case "$task" in
     "$venv/bin/python" -m pytest -q tests notebooks --nbval-lax --nbval-current-env -p no:cacheprovider
     ;;
   *)
-    echo "usage: bash run.sh [demo|test]" >&2
+    echo "usage: bash run.sh [main|test|demo]" >&2
     exit 2
     ;;
 esac

@@ -93,7 +93,7 @@ def _reproduce(args):
                                      workers=args.workers)
     else:
         settings = ReproduceSettings(out=Path(args.out), episodes=args.episodes or 200, workers=args.workers,
-                                     seeds=tuple(args.seeds))
+                                     seeds=tuple(args.seeds), epochs=args.epochs, batch_size=args.batch_size)
     command = "singlib reproduce " + " ".join(sys.argv[2:])
     path = reproduce(settings, command=command)
     print(path.read_text())
@@ -187,6 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--episodes", type=int, default=None, help="evaluation scenes (default 200, quick 50)")
     rp.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="training seeds of the full run")
     rp.add_argument("--workers", type=int, default=2)
+    rp.add_argument("--epochs", type=int, default=20, help="DDPG epochs (paper 50; 20 fits this CPU's budget)")
+    rp.add_argument("--batch-size", type=int, default=128, help="DDPG batch (paper 32)")
     rp.set_defaults(func=_reproduce)
 
     config = sub.add_parser("config", help="print every constant with its default, unit and source")

@@ -39,7 +39,7 @@ class ReproduceSettings:
     ae_images: int = 24_000
     ae_epochs: int = 6
     seeds: tuple = (0, 1, 2)
-    epochs: int = 50
+    epochs: int = 20
     batch_size: int = 128
     episodes: int = 200
     workers: int = 2
