@@ -44,13 +44,11 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from .observation import OBSTACLE, TABLE, TARGET
+from .observation import check_codes
 
 CLASS_NAMES = ("table", "target", "obstacle")
 """Class code -> name: code 0 is the table, 1 the target, 2 an obstacle."""
 
-CLASS_VALUES = np.array([TABLE, TARGET, OBSTACLE], np.float32)
-"""Class code -> value in the visual state V (0, 0.5, 1)."""
 
 AUTOENCODER_FORMAT = "singlib.autoencoder/1"
 """Format string stored in (and required of) every autoencoder file."""
@@ -59,44 +57,6 @@ AUTOENCODER_FORMAT = "singlib.autoencoder/1"
 # ------------------------------------------------------------------------------------------------
 # Class codes <-> visual state V
 # ------------------------------------------------------------------------------------------------
-
-def codes_from_visual_state(visual_state) -> np.ndarray:
-    """V (any leading shape, values 0 / 0.5 / 1) -> uint8 class codes of the same shape (0 / 1 / 2).
-
-    Raises ValueError if any value is not one of 0, 0.5, 1 (to within 1e-6), or is NaN.
-    """
-    v = np.asarray(visual_state, dtype=np.float64)
-    doubled = v * 2.0
-    codes = np.rint(doubled)
-    bad = ~((np.abs(doubled - codes) <= 2e-6) & (codes >= 0) & (codes <= 2))
-    if bad.any():
-        examples = np.unique(v[bad])[:5].tolist()
-        raise ValueError(f"visual state values must be 0 (table), 0.5 (target) or 1 (obstacle); "
-                         f"found {int(bad.sum())} other values, e.g. {examples}")
-    return codes.astype(np.uint8)
-
-
-def visual_state_from_codes(codes) -> np.ndarray:
-    """uint8 (or any integer) class codes 0 / 1 / 2, any shape -> float32 V of the same shape (0 / 0.5 / 1).
-
-    Raises ValueError for non-integer dtypes or values outside {0, 1, 2}.
-    """
-    codes = np.asarray(codes)
-    _check_codes(codes, "codes")
-    return CLASS_VALUES[codes]
-
-
-def _check_codes(codes: np.ndarray, name: str, image_size: int | None = None) -> None:
-    """Raise ValueError unless ``codes`` is an integer array with values in {0, 1, 2} (and (N, s, s) if asked)."""
-    if not np.issubdtype(codes.dtype, np.integer):
-        raise ValueError(f"{name} must be an integer array of class codes 0/1/2, got dtype {codes.dtype} "
-                         f"(use codes_from_visual_state to convert a float V)")
-    if image_size is not None and (codes.ndim != 3 or codes.shape[1:] != (image_size, image_size)):
-        raise ValueError(f"{name} must have shape (N, {image_size}, {image_size}), got {codes.shape}")
-    if codes.size and (codes.min() < 0 or codes.max() > 2):
-        raise ValueError(f"{name} values must be 0 (table), 1 (target) or 2 (obstacle); "
-                         f"found values in [{codes.min()}, {codes.max()}]")
-
 
 # ------------------------------------------------------------------------------------------------
 # Config
@@ -350,8 +310,8 @@ def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
     same numbers (on the same machine and torch thread count; float reductions depend on both).
     """
     codes_train, codes_val = np.asarray(codes_train), np.asarray(codes_val)
-    _check_codes(codes_train, "codes_train", config.image_size)
-    _check_codes(codes_val, "codes_val", config.image_size)
+    check_codes(codes_train, "codes_train", config.image_size)
+    check_codes(codes_val, "codes_val", config.image_size)
     if len(codes_train) == 0 or len(codes_val) == 0:
         raise ValueError("codes_train and codes_val must each hold at least one image")
 
@@ -410,7 +370,7 @@ def _as_batch(codes, model: ConvAutoencoder):
     codes = np.asarray(codes)
     single = codes.ndim == 2
     codes = codes[None] if single else codes
-    _check_codes(codes, "codes", model.config.image_size)
+    check_codes(codes, "codes", model.config.image_size)
     return codes, single
 
 

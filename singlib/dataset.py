@@ -36,22 +36,13 @@ from pathlib import Path
 import numpy as np
 
 from .config import SingulationConfig
+from .observation import codes_from_visual_state
 
 DATASET_FORMAT = "singlib.dataset/1"
 TERMINAL_CODES = {None: 0, "singulated": 1, "fell": 2, "invalid": 3, "max_steps": 4}
 TERMINAL_NAMES = {code: name for name, code in TERMINAL_CODES.items()}
 STATE_ARRAYS = ("v", "full_state", "es_theta", "les_theta")
 TRANSITION_ARRAYS = ("state", "next_state", "action", "terminal", "episode", "step")
-
-
-def codes_of(visual_state: np.ndarray) -> np.ndarray:
-    """V (0 / 0.5 / 1) -> uint8 codes (0 / 1 / 2), any shape."""
-    return np.rint(np.asarray(visual_state) * 2).astype(np.uint8)
-
-
-def visual_state_of(codes: np.ndarray) -> np.ndarray:
-    """uint8 codes (0 / 1 / 2) -> V as float32 (0 / 0.5 / 1), any shape."""
-    return np.asarray(codes, dtype=np.float32) / 2
 
 
 def _episode_rngs(seed: int, episode: int) -> tuple[int, np.random.Generator]:
@@ -74,7 +65,7 @@ def collect_chunk(seed: int, chunk: int, episodes_per_chunk: int, config_dict: d
 
     def add_state(info) -> int:
         v = info["visual_state"]
-        states["v"].append(codes_of(v))
+        states["v"].append(codes_from_visual_state(v))
         states["full_state"].append(info["full_state"])
         visible = bool(np.any(v == 0.5))  # a target that fell off is out of the picture: no heuristic angle
         states["es_theta"].append(es_decision(v, config).theta if visible else np.nan)

@@ -188,13 +188,13 @@ def visual_state_figure(seed: int = 7, autoencoder_path=None, config: Singulatio
     import matplotlib.pyplot as plt
 
     from .autoencoder import load_autoencoder, reconstruct
-    from .dataset import codes_of, visual_state_of
+    from .observation import codes_from_visual_state, visual_state_from_codes
     from .env import SingulationEnv
     from .learning import shipped_model
 
     _, info = SingulationEnv(config).reset(seed=seed)
     model = load_autoencoder(autoencoder_path or shipped_model("autoencoder")).model
-    decoded = visual_state_of(reconstruct(model, codes_of(info["visual_state"])))
+    decoded = visual_state_from_codes(reconstruct(model, codes_from_visual_state(info["visual_state"])))
     with paper_style():
         fig, axes = plt.subplots(1, 4, figsize=(12, 3.1))
         shown = _image(axes[0], info["heightmap"] * 100, config, "heightmap H (cm)")

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from .config import SingulationConfig
-from .dataset import codes_of, load_dataset
+from .dataset import load_dataset
+from .observation import codes_from_visual_state
 from .policies import Policy
 
 MODEL_DIR = Path(__file__).parent / "models"
@@ -170,7 +171,8 @@ class LearnedPolicy(Policy):
         return cls(actor, actor_input, name)
 
     def act(self, visual_state, info):
-        obs = self.actor_input(codes_of(visual_state)[None], np.asarray(info["edge_distances"])[None])
+        codes = codes_from_visual_state(visual_state)[None]
+        obs = self.actor_input(codes, np.asarray(info["edge_distances"])[None])
         return self.actor.act(obs[0])
 
 

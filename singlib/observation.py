@@ -27,6 +27,48 @@ TABLE, TARGET, OBSTACLE = 0.0, 0.5, 1.0
 """The three values of the visual state V."""
 
 
+_CODE_VALUES = np.array([TABLE, TARGET, OBSTACLE], np.float32)
+"""V's value of each class code: 0 table, 1 target, 2 obstacle."""
+
+
+def codes_from_visual_state(visual_state) -> np.ndarray:
+    """V (any leading shape, values 0 / 0.5 / 1) -> uint8 class codes of the same shape (0 / 1 / 2).
+
+    Raises ValueError if any value is not one of 0, 0.5, 1 (to within 1e-6), or is NaN.
+    """
+    v = np.asarray(visual_state, dtype=np.float64)
+    doubled = v * 2.0
+    codes = np.rint(doubled)
+    bad = ~((np.abs(doubled - codes) <= 2e-6) & (codes >= 0) & (codes <= 2))
+    if bad.any():
+        examples = np.unique(v[bad])[:5].tolist()
+        raise ValueError(f"visual state values must be 0 (table), 0.5 (target) or 1 (obstacle); "
+                         f"found {int(bad.sum())} other values, e.g. {examples}")
+    return codes.astype(np.uint8)
+
+
+def visual_state_from_codes(codes) -> np.ndarray:
+    """uint8 (or any integer) class codes 0 / 1 / 2, any shape -> float32 V of the same shape (0 / 0.5 / 1).
+
+    Raises ValueError for non-integer dtypes or values outside {0, 1, 2}.
+    """
+    codes = np.asarray(codes)
+    check_codes(codes, "codes")
+    return _CODE_VALUES[codes]
+
+
+def check_codes(codes: np.ndarray, name: str, image_size: int | None = None) -> None:
+    """Raise ValueError unless ``codes`` is an integer array with values in {0, 1, 2} (and (N, s, s) if asked)."""
+    if not np.issubdtype(codes.dtype, np.integer):
+        raise ValueError(f"{name} must be an integer array of class codes 0/1/2, got dtype {codes.dtype} "
+                         f"(use codes_from_visual_state to convert a float V)")
+    if image_size is not None and (codes.ndim != 3 or codes.shape[1:] != (image_size, image_size)):
+        raise ValueError(f"{name} must have shape (N, {image_size}, {image_size}), got {codes.shape}")
+    if codes.size and (codes.min() < 0 or codes.max() > 2):
+        raise ValueError(f"{name} values must be 0 (table), 1 (target) or 2 (obstacle); "
+                         f"found values in [{codes.min()}, {codes.max()}]")
+
+
 def world_to_pixel(xy, config: SingulationConfig = SingulationConfig()) -> np.ndarray:
     """World points (m), shape (..., 2) as (x, y) -> continuous pixel coords (..., 2) as (row, col).
 

@@ -10,12 +10,12 @@ import pytest
 import torch
 
 from singlib import autoencoder as ae
+from singlib.observation import codes_from_visual_state, visual_state_from_codes
 from singlib.autoencoder import (
     AutoencoderConfig,
     ConvAutoencoder,
     LatentScaler,
     class_weights,
-    codes_from_visual_state,
     dead_units,
     encode,
     iou_per_class,
@@ -24,7 +24,6 @@ from singlib.autoencoder import (
     save_autoencoder,
     split_train_val,
     train_autoencoder,
-    visual_state_from_codes,
 )
 
 torch.set_num_threads(1)

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from singlib import SingulationConfig
-from singlib.dataset import TERMINAL_CODES, collect, load_dataset, visual_state_of
+from singlib.dataset import TERMINAL_CODES, collect, load_dataset
+from singlib.observation import visual_state_from_codes
 from singlib.rewards import reward_function
 
 CFG = SingulationConfig()
@@ -63,7 +64,7 @@ def test_relabelled_rewards_equal_the_env_reward(small):
         fn = reward_function(scheme, CFG)
         labelled = d.rewards(scheme)
         for i in range(0, len(d), 7):
-            expected = fn(visual_state_of(d.v[d.state[i]]), d.action[i], names[int(d.terminal[i])])
+            expected = fn(visual_state_from_codes(d.v[d.state[i]]), d.action[i], names[int(d.terminal[i])])
             assert labelled[i] == pytest.approx(expected, abs=1e-6), (scheme, i)
     assert np.all(d.rewards("es")[d.terminal == 1] == 1.0) and np.all(d.rewards("les")[d.terminal == 2] == -1.0)
 
