@@ -54,15 +54,18 @@ def bootstrap_difference(a: np.ndarray, b: np.ndarray, resamples: int = 5000, se
     a, b = np.asarray(a, float), np.asarray(b, float)
     rng = np.random.default_rng(seed)
 
-    def resample(x, groups):
+    def group_totals(x, groups):
+        """Per-group sums and counts: a resample of whole groups has mean sum(sums) / sum(counts)."""
         if groups is None:
-            return x[rng.integers(0, len(x), len(x))]
-        groups = np.asarray(groups)
-        labels = np.unique(groups)
-        picked = rng.choice(labels, len(labels))
-        return np.concatenate([x[groups == g] for g in picked])
+            return x, np.ones(len(x))
+        _, index = np.unique(np.asarray(groups), return_inverse=True)
+        return np.bincount(index, weights=x), np.bincount(index).astype(float)
 
-    diffs = np.array([resample(a, groups_a).mean() - resample(b, groups_b).mean() for _ in range(resamples)])
+    def resampled_means(sums, counts):
+        picks = rng.integers(0, len(sums), (resamples, len(sums)))
+        return sums[picks].sum(1) / counts[picks].sum(1)
+
+    diffs = resampled_means(*group_totals(a, groups_a)) - resampled_means(*group_totals(b, groups_b))
     low, high = np.percentile(diffs, [2.5, 97.5])
     return {"difference": float(a.mean() - b.mean()), "ci": [float(low), float(high)],
             "p_mann_whitney": float(mannwhitneyu(a, b, alternative="two-sided").pvalue), "resamples": resamples}
