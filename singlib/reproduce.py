@@ -185,7 +185,8 @@ def write_results_md(settings: ReproduceSettings, aggregates: dict, similarity: 
               "See `environment.md` (the world, the heuristics, the evaluation) and the README's learning section; "
               "the most important: a 2D pymunk world instead of PyBullet; p2 = target centre + d u (the code); one "
               "push-distance range 0.02-0.10 m; the conventional polyak direction; success over all episodes; model "
-              f"selection on validation scenes; DDPG batch {settings.batch_size} (paper 32) for the CPU budget."]
+              f"selection on validation scenes; DDPG batch {settings.batch_size} and {settings.epochs} epochs "
+              "(paper 32 and 50) for the CPU budget."]
     path = settings.out / "results.md"
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n")
