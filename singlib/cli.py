@@ -101,6 +101,18 @@ def _reproduce(args):
     return 0
 
 
+def _ship(args):
+    from pathlib import Path
+
+    from .learning import ship_models
+    run = Path(args.run)
+    agents = {p: run / "agents" / f"{p}_seed{args.seed}" for p in ("rl", "rl-es", "rl-les")}
+    sizes = ship_models(run / "autoencoder.pt", {p: a / "actor.pt" for p, a in agents.items()},
+                        logs={p: a / "log.csv" for p, a in agents.items()})
+    print("shipped into singlib/models/: " + ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in sizes.items()))
+    return 0
+
+
 def _config(args):
     from .config import SingulationConfig
     print(SingulationConfig.describe())
@@ -190,6 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--epochs", type=int, default=20, help="DDPG epochs (paper 50; 20 fits this CPU's budget)")
     rp.add_argument("--batch-size", type=int, default=128, help="DDPG batch (paper 32)")
     rp.set_defaults(func=_reproduce)
+
+    sh = sub.add_parser("ship", help="copy a full run's autoencoder and seed-k actors into the package (float16)")
+    sh.add_argument("--run", required=True, help="the folder of `singlib reproduce --out`")
+    sh.add_argument("--seed", type=int, default=0)
+    sh.set_defaults(func=_ship)
 
     config = sub.add_parser("config", help="print every constant with its default, unit and source")
     config.set_defaults(func=_config)
