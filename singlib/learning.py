@@ -218,7 +218,8 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
               "best_validation": best.extra.get("validation", math.nan), "validation_scenes": validation_scenes,
               "epochs": config.epochs, "transitions": len(dataset), "dataset": str(dataset_dir),
               "autoencoder_path": str(autoencoder_path), "autoencoder_digest": file_digest(autoencoder_path),
-              "seconds": time.perf_counter() - start}
+              # Training time over every (resumed) invocation, from the per-epoch log; this call's own time apart.
+              "seconds": float(np.nansum(history["seconds"])), "call_seconds": time.perf_counter() - start}
     save_actor(out_dir / "actor.pt", best, extra=report)
     (out_dir / "report.json").write_text(json.dumps(report, indent=1))
     return report
