@@ -98,6 +98,9 @@ def _reproduce(args):
     path = reproduce(settings, command=command)
     print(path.read_text())
     print(f"wrote {path} and the figures in {Path(args.out) / 'figures'}")
+    if args.ship and not args.quick:
+        args.run, args.seed = args.out, 0
+        _ship(args)
     return 0
 
 
@@ -201,6 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--workers", type=int, default=2)
     rp.add_argument("--epochs", type=int, default=20, help="DDPG epochs (paper 50; 20 fits this CPU's budget)")
     rp.add_argument("--batch-size", type=int, default=128, help="DDPG batch (paper 32)")
+    rp.add_argument("--ship", action="store_true", help="then ship the seed-0 agents and the autoencoder")
     rp.set_defaults(func=_reproduce)
 
     sh = sub.add_parser("ship", help="copy a full run's autoencoder and seed-k actors into the package (float16)")
