@@ -224,7 +224,7 @@ def success_figure(results: list[dict], paper: dict | None = None):
             colour = POLICY_COLOURS.get(policy, "grey")
             if len(runs) == 1:
                 lo, hi = (100 * v for v in runs[0]["success_ci"])
-                ax_s.bar(i, rates[0], color=colour, yerr=[[rates[0] - lo], [hi - rates[0]]], capsize=4)
+                ax_s.bar(i, rates[0], color=colour, yerr=[[max(rates[0] - lo, 0)], [max(hi - rates[0], 0)]], capsize=4)
             else:  # seeds: the mean, a 95 % t interval over seeds, and each seed as a dot
                 from scipy.stats import t
 

@@ -96,3 +96,7 @@ def test_cli_evaluate_writes_the_documented_json(tmp_path):
     rl = subprocess.run([sys.executable, "-m", "singlib.cli", "evaluate", "--policy", "rl", "--episodes", "2",
                          "--model", str(tmp_path / "missing.pt")], capture_output=True, text=True)
     assert rl.returncode == 2 and "no trained model for policy 'rl'" in rl.stderr
+
+
+def test_wilson_interval_has_exact_ends():
+    assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0

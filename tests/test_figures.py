@@ -106,3 +106,10 @@ def test_aggregate_over_seeds_and_similarity_analysis():
     test = result["tests"]["rl_les_minus_rl_es"]
     assert test["difference"] < 0 and test["ci"][1] < 0, "these RL pushes agree with LES, not with ES"
     assert math.isclose(result["per_push"]["rl_vs_les"]["mean"], 0.0, abs_tol=1e-12)
+
+
+def test_success_figure_with_a_perfect_policy():
+    perfect = {"policy": "es", "success_rate": 1.0, "success_ci": [0.72, 1.0], "mean_pushes": 2.0, "std_pushes": 1.0}
+    fig = figures.success_figure([perfect])
+    assert fig.axes[0].patches[0].get_height() == 100.0
+    plt.close(fig)
