@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import dataclasses
 import io
 import json
 import math
@@ -44,6 +43,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
+from .config import DictConfig
 from .observation import check_codes
 
 CLASS_NAMES = ("table", "target", "obstacle")
@@ -63,8 +63,10 @@ AUTOENCODER_FORMAT = "singlib.autoencoder/1"
 # ------------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class AutoencoderConfig:
+class AutoencoderConfig(DictConfig):
     """Everything that defines an autoencoder and its training. Saved inside every model file."""
+
+    kind = "autoencoder config"
 
     image_size: int = 128
     """Side of V (px). paper: 128. Must be a multiple of 16 (four stride-2 convolutions)."""
@@ -119,19 +121,6 @@ class AutoencoderConfig:
         if not 0 < self.val_fraction < 1:
             raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction!r}")
         _parse_fixed_weights(self.class_weighting)  # raises on a malformed string
-
-    def to_dict(self) -> dict:
-        """The config as plain JSON-able values."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in dataclasses.fields(self)}
-
-    @classmethod
-    def from_dict(cls, values: dict) -> AutoencoderConfig:
-        """Inverse of ``to_dict``; unknown keys raise ValueError."""
-        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
-        if unknown:
-            raise ValueError(f"unknown autoencoder config fields: {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
 def _parse_fixed_weights(spec: str):

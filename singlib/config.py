@@ -17,8 +17,30 @@ def _const(default, unit: str, source: str, doc: str):
     return field(default=default, metadata={"unit": unit, "source": source, "doc": doc})
 
 
+class DictConfig:
+    """Mixin for the config dataclasses: to and from plain JSON-able dicts (tuples as lists).
+
+    ``kind`` names the config in error messages.
+    """
+
+    kind = "config"
+
+    def to_dict(self) -> dict:
+        """The config as plain JSON-able values."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, values: dict):
+        """Inverse of ``to_dict``; unknown keys raise ``ValueError``."""
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown {cls.kind} fields: {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
 @dataclass(frozen=True)
-class SingulationConfig:
+class SingulationConfig(DictConfig):
     """The world, the push primitive and the episode, in SI units (m, s, kg, rad)."""
 
     # --- the table and the camera ------------------------------------------------
@@ -140,20 +162,6 @@ class SingulationConfig:
     def pixel_size(self) -> float:
         """Side of one image pixel (m), 3.9 mm by default."""
         return self.workspace_size / self.image_size
-
-    def to_dict(self) -> dict:
-        """The config as plain JSON-able values."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in dataclasses.fields(self)}
-
-    @classmethod
-    def from_dict(cls, values: dict) -> SingulationConfig:
-        """Inverse of ``to_dict``; unknown keys raise ``ValueError``."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(values) - names
-        if unknown:
-            raise ValueError(f"unknown config fields: {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
     @classmethod
     def describe(cls) -> str:

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import dataclasses
 import hashlib
 import math
 import time
@@ -48,6 +47,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
+from .config import DictConfig
 from .autoencoder import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain
 
 CHECKPOINT_FORMAT = "singlib.ddpg-checkpoint/1"
@@ -70,8 +70,10 @@ DATA_KEYS = ("actor_obs", "full_state", "action", "reward", "done", "next_actor_
 # ------------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class DDPGConfig:
+class DDPGConfig(DictConfig):
     """Networks, losses and training schedule. Saved beside every checkpoint and inside every agent file."""
+
+    kind = "DDPG config"
 
     actor_dim: int = 260
     """Actor input size = AE latent + 4 edge distances. code: 512 + 4 = 516. ours: 256 + 4 (our AE default)."""
@@ -121,19 +123,6 @@ class DDPGConfig:
             raise ValueError(f"polyak_convention must be 'conventional' or 'authors', got {self.polyak_convention!r}")
         if not (self.actor_lr > 0 and self.critic_lr > 0 and self.preactivation_weight >= 0):
             raise ValueError("learning rates must be > 0 and preactivation_weight >= 0")
-
-    def to_dict(self) -> dict:
-        """The config as plain JSON-able values."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in dataclasses.fields(self)}
-
-    @classmethod
-    def from_dict(cls, values: dict) -> DDPGConfig:
-        """Inverse of ``to_dict``; unknown keys raise ValueError."""
-        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
-        if unknown:
-            raise ValueError(f"unknown DDPG config fields: {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
 # ------------------------------------------------------------------------------------------------
