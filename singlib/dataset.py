@@ -288,14 +288,6 @@ class Dataset:
                            np.where(self.terminal == TERMINAL_CODES["fell"], -1.0, step))
         return rewards.astype(np.float32)
 
-    def episode_split(self, validation_fraction: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """Transition indices of a train / validation split by whole episodes (held-out scenes)."""
-        episodes = np.unique(self.episode)
-        rng = np.random.default_rng(seed)
-        held_out = set(rng.choice(episodes, round(validation_fraction * len(episodes)), replace=False).tolist())
-        is_val = np.array([e in held_out for e in self.episode])
-        return np.flatnonzero(~is_val), np.flatnonzero(is_val)
-
 
 def load_dataset(folder: str | Path, n_transitions: int | None = None, _manifest: dict | None = None) -> Dataset:
     """Load the first ``n_transitions`` (default: as many as requested at collection) of a dataset folder.

@@ -161,17 +161,15 @@ class Simulator:
         Still means every body slower than settle_speed and turning slower than settle_angular_speed.
         """
         cfg = self.config
-        half = cfg.half_workspace * MM
         still_linear, still_angular = cfg.settle_speed * MM, cfg.settle_angular_speed
         settled, peak = True, 0.0
         for i, obj in enumerate(self.objects):
             if not obj.on_table:
                 continue
-            body = obj.body
-            x, y = body.position
-            if i > 0 and (abs(x) > half or abs(y) > half):
+            if i > 0 and self._off_table(obj):
                 self.remove(i)
                 continue
+            body = obj.body
             speed = math.hypot(*body.velocity)
             peak = max(peak, speed)
             settled = settled and speed <= still_linear and abs(body.angular_velocity) <= still_angular
