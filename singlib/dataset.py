@@ -55,7 +55,7 @@ def _episode_rngs(seed: int, episode: int) -> tuple[int, np.random.Generator]:
 def collect_chunk(seed: int, chunk: int, episodes_per_chunk: int, config_dict: dict) -> dict:
     """Run the episodes of one chunk; returns its arrays (see the module docstring)."""
     from .env import SingulationEnv
-    from .heuristics import es_decision, les_decision
+    from .heuristics import decide_both
 
     config = SingulationConfig.from_dict(config_dict)
     env = SingulationEnv(config)
@@ -68,8 +68,9 @@ def collect_chunk(seed: int, chunk: int, episodes_per_chunk: int, config_dict: d
         states["v"].append(codes_from_visual_state(v))
         states["full_state"].append(info["full_state"])
         visible = bool(np.any(v == 0.5))  # a target that fell off is out of the picture: no heuristic angle
-        states["es_theta"].append(es_decision(v, config).theta if visible else np.nan)
-        states["les_theta"].append(les_decision(v, config).theta if visible else np.nan)
+        es, les = decide_both(v, config) if visible else (None, None)
+        states["es_theta"].append(es.theta if visible else np.nan)
+        states["les_theta"].append(les.theta if visible else np.nan)
         return len(states["v"]) - 1
 
     for episode in range(chunk * episodes_per_chunk, (chunk + 1) * episodes_per_chunk):

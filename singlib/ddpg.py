@@ -266,9 +266,11 @@ def soft_update(target: nn.Module, online: nn.Module, polyak: float, convention:
         fraction = polyak              # the target takes 0.999 of the ONLINE net: almost no lag
     else:
         raise ValueError(f"convention must be 'conventional' or 'authors', got {convention!r}")
+    targets, onlines = list(target.parameters()), list(online.parameters())
+    if len(targets) != len(onlines):
+        raise ValueError(f"target has {len(targets)} parameter tensors but online has {len(onlines)}")
     with torch.no_grad():
-        for t, o in zip(target.parameters(), online.parameters(), strict=True):
-            t.lerp_(o, fraction)
+        torch._foreach_lerp_(targets, onlines, fraction)     # one call for all tensors: the same as a lerp_ loop
     return fraction
 
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from .config import SingulationConfig
 from .env import SingulationEnv
-from .heuristics import es_action, les_action
+from .heuristics import decide_both
 
 SCENE_SET_OFFSETS = {"evaluation": 0, "validation": 2 ** 31}
 DEFAULT_EVALUATION_SEED = 1
@@ -74,8 +74,9 @@ def run_episode(env: SingulationEnv, policy, scene_seed: int, record_heuristics:
     while not done:
         v = info["visual_state"]
         if record_heuristics:
-            es.append(es_action(v, env.config).tolist())
-            les.append(les_action(v, env.config).tolist())
+            es_decision, les_decision = decide_both(v, env.config)
+            es.append(es_decision.action.tolist())
+            les.append(les_decision.action.tolist())
         action = np.asarray(policy.act(v, info), dtype=np.float32)
         _, reward, terminated, truncated, info = env.step(action)
         actions.append(action.tolist())

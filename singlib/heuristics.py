@@ -362,6 +362,18 @@ def _toward_centre(centroid: tuple[float, float], n: int) -> float:
     return math.atan2(-drow, dcol)                  # rows grow with -y
 
 
+def _validated(V, config: SingulationConfig, threshold: float, window_fraction: float) -> np.ndarray:
+    v = validate_visual_state(V)
+    n = v.shape[0]
+    if n != config.image_size:
+        raise ValueError(f"visual state is {n} x {n} but config.image_size is {config.image_size}")
+    if not 0 <= threshold < 1:
+        raise ValueError(f"threshold must be in [0, 1), got {threshold!r}")
+    if not 0 < window_fraction <= 1:
+        raise ValueError(f"window_fraction must be in (0, 1], got {window_fraction!r}")
+    return v
+
+
 def decide(V, local: bool = False, config: SingulationConfig = SingulationConfig(),
            threshold: float = DEFAULT_THRESHOLD, window_fraction: float = DEFAULT_WINDOW_FRACTION) -> HeuristicDecision:
     """The ES (local=False) or LES (local=True) decision for a visual state, with every diagnostic.
@@ -371,18 +383,32 @@ def decide(V, local: bool = False, config: SingulationConfig = SingulationConfig
         window with ESM > threshold x the window's maximum.
     window_fraction: in (0, 1], LES window area / table area.
     """
-    v = validate_visual_state(V)
-    n = v.shape[0]
-    if n != config.image_size:
-        raise ValueError(f"visual state is {n} x {n} but config.image_size is {config.image_size}")
-    if not 0 <= threshold < 1:
-        raise ValueError(f"threshold must be in [0, 1), got {threshold!r}")
-    if not 0 < window_fraction <= 1:
-        raise ValueError(f"window_fraction must be in (0, 1], got {window_fraction!r}")
-
+    v = _validated(V, config, threshold, window_fraction)
     centroid = _target_centroid(v)
     esm, has_obstacles = _empty_space_map(v)
     esm.setflags(write=False)
+    return _decide_on_map(v, centroid, esm, has_obstacles, local, config, threshold, window_fraction)
+
+
+def decide_both(V, config: SingulationConfig = SingulationConfig(), threshold: float = DEFAULT_THRESHOLD,
+                window_fraction: float = DEFAULT_WINDOW_FRACTION) -> tuple[HeuristicDecision, HeuristicDecision]:
+    """(ES decision, LES decision) of one visual state, computing the empty space map once.
+
+    The same as ``(decide(V, False, ...), decide(V, True, ...))`` -- the two share the (read-only) ESM --
+    at about half the cost: the map is most of a decision's time.
+    """
+    v = _validated(V, config, threshold, window_fraction)
+    centroid = _target_centroid(v)
+    esm, has_obstacles = _empty_space_map(v)
+    esm.setflags(write=False)
+    return tuple(_decide_on_map(v, centroid, esm, has_obstacles, local, config, threshold, window_fraction)
+                 for local in (False, True))
+
+
+def _decide_on_map(v: np.ndarray, centroid, esm: np.ndarray, has_obstacles: bool, local: bool,
+                   config: SingulationConfig, threshold: float, window_fraction: float) -> HeuristicDecision:
+    """Steps 2-4 of a decision (candidates, nearest best pixel, action) on an already computed ESM."""
+    n = v.shape[0]
     fallbacks = [] if has_obstacles else [NO_OBSTACLES]
 
     local_map = window = None

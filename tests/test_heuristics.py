@@ -18,6 +18,7 @@ from singlib.heuristics import (
     NO_OBSTACLES,
     contour_image,
     decide,
+    decide_both,
     empty_space_map,
     es_action,
     es_decision,
@@ -282,6 +283,25 @@ def test_every_decision_is_finite_and_consistent(V, local):
     _check_decision(decision, V, config)
     action = les_action(V, config) if local else es_action(V, config)
     assert np.array_equal(action, decision.action)
+
+
+@given(scenes())
+def test_decide_both_equals_the_two_separate_decisions(V):
+    """Sharing the map changes nothing: the same actions, angles, candidates and fallbacks."""
+    config = config_for(V.shape[0])
+    for shared, local in zip(decide_both(V, config), (False, True), strict=True):
+        alone = decide(V, local=local, config=config)
+        assert shared.local == local
+        assert np.array_equal(shared.action, alone.action)
+        assert shared.theta == alone.theta and shared.distance == alone.distance
+        assert np.array_equal(shared.candidates, alone.candidates)
+        assert np.array_equal(shared.esm, alone.esm)
+        assert shared.fallbacks == alone.fallbacks
+
+
+def test_decide_both_rejects_bad_input_like_decide():
+    with pytest.raises(ValueError, match="threshold"):
+        decide_both(np.full((128, 128), 0.5, np.float32), threshold=1.5)
 
 
 def test_nearest_candidate_not_the_best_value():
