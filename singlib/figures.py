@@ -249,6 +249,42 @@ def success_figure(results: list[dict], paper: dict | None = None):
     return fig
 
 
+def ablation_figure(groups: dict, checkpoints=("best", "last"), paper: dict | None = None):
+    """Success per training seed of RL, RL-ES and RL-LES in each ablation group, one panel per checkpoint rule.
+
+    groups: {group name: {policy: {checkpoint: aggregate dict with success_per_seed and success_rate}}}, as in
+    ``experiments/ablations.py``'s ablations.json. Each seed is a dot, the mean a bar; paper: optional
+    {policy: (success %, ...)} drawn as black ticks.
+    """
+    import matplotlib.pyplot as plt
+
+    policies = ("rl", "rl-es", "rl-les")
+    names = list(groups)
+    width = 0.8 / len(policies)
+    with paper_style():
+        fig, axes = plt.subplots(1, len(checkpoints), figsize=(4.2 * len(checkpoints), 3.3), sharey=True, squeeze=False)
+        for ax, checkpoint in zip(axes[0], checkpoints, strict=True):
+            for g, name in enumerate(names):
+                for k, policy in enumerate(policies):
+                    entry = groups[name].get(policy)
+                    if entry is None:
+                        continue
+                    x = g + (k - (len(policies) - 1) / 2) * width
+                    rates = 100 * np.asarray(entry[checkpoint]["success_per_seed"])
+                    ax.bar(x, rates.mean(), width * 0.9, color=POLICY_COLOURS[policy],
+                           label=policy.upper() if g == 0 else None)
+                    ax.scatter(np.full(rates.size, x), rates, color="black", s=9, zorder=3)
+                    if paper and policy in paper:
+                        ax.plot([x - width / 2, x + width / 2], [paper[policy][0]] * 2, color="black", lw=1.2)
+            ax.set_xticks(range(len(names)), names)
+            ax.set_ylim(80, 100)
+            ax.set_title(f"checkpoint: {checkpoint}")
+        axes[0][0].set_ylabel("success rate (%), dots: seeds")
+        axes[0][0].legend(loc="lower left", fontsize=7)
+        fig.tight_layout()
+    return fig
+
+
 def error_distribution_figure(errors: dict, bins: int = 20):
     """The paper's error histograms: (a) e(RL, ES) and e(RL-ES, ES); (b) e(RL, LES) and e(RL-LES, LES).
 

@@ -102,6 +102,30 @@ def aggregate(runs: list[dict]) -> dict:
             "episodes": episodes}
 
 
+def compare_success(a: dict, b: dict) -> dict:
+    """Is policy a more successful than policy b? Both are ``aggregate`` dicts (one or more seeds each).
+
+    Returns difference (a - b, success fraction), p_pooled (two-sided two-proportion z-test on all
+    episodes pooled, which ignores seed-to-seed variation) and p_seeds (two-sided Welch t-test on the
+    per-seed rates; NaN with fewer than 2 seeds a side -- with 3 a side it is only a rough guide).
+    """
+    from scipy.stats import norm, ttest_ind
+
+    pa, pb, na, nb = a["success_rate"], b["success_rate"], a["episodes"], b["episodes"]
+    pooled = (pa * na + pb * nb) / (na + nb)
+    if 0 < pooled < 1:
+        z = (pa - pb) / math.sqrt(pooled * (1 - pooled) * (1 / na + 1 / nb))
+        p_pooled = float(2 * norm.sf(abs(z)))
+    else:
+        p_pooled = 1.0                           # both always (or never) succeed: no evidence of a difference
+    ra, rb = a["success_per_seed"], b["success_per_seed"]
+    if len(ra) > 1 and len(rb) > 1 and np.ptp(ra) + np.ptp(rb) > 0:
+        p_seeds = float(ttest_ind(ra, rb, equal_var=False).pvalue)
+    else:
+        p_seeds = math.nan
+    return {"difference": float(pa - pb), "p_pooled": p_pooled, "p_seeds": p_seeds}
+
+
 def similarity_analysis(results: dict) -> dict:
     """Errors of every learned policy against ES and LES, pooled over seeds, and the paper's comparisons."""
     from .similarity import angle_errors, bootstrap_difference, episode_labels, summary

@@ -13,7 +13,7 @@ from singlib import figures
 from singlib.env import SingulationEnv
 from singlib.evaluation import evaluate
 from singlib.policies import make_policy
-from singlib.reproduce import aggregate, similarity_analysis
+from singlib.reproduce import aggregate, compare_success, similarity_analysis
 from singlib.similarity import angle_errors, bootstrap_difference, episode_labels, summary
 
 
@@ -106,6 +106,46 @@ def test_aggregate_over_seeds_and_similarity_analysis():
     test = result["tests"]["rl_les_minus_rl_es"]
     assert test["difference"] < 0 and test["ci"][1] < 0, "these RL pushes agree with LES, not with ES"
     assert math.isclose(result["per_push"]["rl_vs_les"]["mean"], 0.0, abs_tol=1e-12)
+
+
+def _aggregate_of(rates, episodes=200):
+    return {"success_rate": float(np.mean(rates)), "success_per_seed": list(rates), "episodes": episodes * len(rates)}
+
+
+def test_compare_success_against_scipy_and_by_hand():
+    from scipy.stats import ttest_ind
+
+    a, b = _aggregate_of([0.95, 0.96, 0.935]), _aggregate_of([0.925, 0.955, 0.94])
+    result = compare_success(a, b)
+    assert result["difference"] == pytest.approx(a["success_rate"] - b["success_rate"])
+    # the z statistic by hand: pooled proportion over 600 + 600 episodes
+    pa, pb = a["success_rate"], b["success_rate"]
+    p = (pa + pb) / 2
+    z = (pa - pb) / math.sqrt(p * (1 - p) * (2 / 600))
+    assert result["p_pooled"] == pytest.approx(math.erfc(abs(z) / math.sqrt(2)))
+    assert result["p_seeds"] == pytest.approx(ttest_ind([0.95, 0.96, 0.935], [0.925, 0.955, 0.94],
+                                                        equal_var=False).pvalue)
+    big = compare_success(_aggregate_of([0.95, 0.96, 0.94]), _aggregate_of([0.85, 0.86, 0.84]))
+    assert big["p_pooled"] < 1e-6 and big["p_seeds"] < 0.01
+
+
+def test_compare_success_degenerate_cases():
+    perfect = compare_success(_aggregate_of([1.0]), _aggregate_of([1.0]))
+    assert perfect == {"difference": 0.0, "p_pooled": 1.0, "p_seeds": perfect["p_seeds"]}
+    assert math.isnan(perfect["p_seeds"]), "one seed a side: no t-test"
+    constant = compare_success(_aggregate_of([0.9, 0.9]), _aggregate_of([0.9, 0.9]))
+    assert math.isnan(constant["p_seeds"]) and constant["p_pooled"] == pytest.approx(1.0)
+
+
+def test_ablation_figure_draws_a_bar_per_group_and_policy():
+    groups = {name: {policy: {c: {"success_per_seed": [0.9, 0.95], "success_rate": 0.925} for c in ("best", "last")}
+                     for policy in ("rl", "rl-es", "rl-les")} for name in ("baseline", "other")}
+    del groups["other"]["rl-les"]
+    fig = figures.ablation_figure(groups, paper={"rl": (89.1,)})
+    assert len(fig.axes) == 2
+    heights = [bar.get_height() for bar in fig.axes[0].patches]
+    assert heights == pytest.approx([92.5] * 5), "3 policies in one group, 2 in the other"
+    plt.close(fig)
 
 
 def test_success_figure_with_a_perfect_policy():

@@ -1,0 +1,182 @@
+"""Why does reward shaping not help our agents? Evaluate ablation runs and tabulate them against each other.
+
+    OMP_NUM_THREADS=1 python experiments/ablations.py --group baseline=DIR --group authors-target=DIR ... \
+        [--episodes 200] [--workers 2] [--out results/ablations]
+
+Each DIR holds training runs named ``<policy>_seed<k>`` (rl, rl-es, rl-les), as written by
+``singlib train`` / ``singlib reproduce``. A run counts once its report.json exists (training
+finished). For every run, two checkpoints are evaluated on the evaluation scenes:
+
+* ``best`` -- actor.pt, the epoch of best validation success (what we ship and report);
+* ``last`` -- the weights after the final epoch (last.pt), i.e. no checkpoint selection at all.
+
+Evaluations are cached beside the run (evaluation_best.json, evaluation_last.json) and reused.
+The out folder gets ablations.json (every number), ablations.md (the tables) and a copy of each
+run's log.csv (the validation curves, for notebook 10). The commands that trained the ablation
+runs are in experiments/README.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np
+
+from singlib.ddpg import DDPGAgent, DDPGConfig, read_log, save_actor
+from singlib.evaluation import evaluate, load_results, save_results
+from singlib.reproduce import LEARNED, aggregate, compare_success
+
+CHECKPOINTS = ("best", "last")
+
+
+def finished_runs(folder: Path) -> dict[str, list[Path]]:
+    """{policy: [run dirs, by seed]} of the runs in folder whose training has finished."""
+    runs = {policy: [] for policy in LEARNED}
+    for report in sorted(folder.glob("*_seed*/report.json")):
+        policy = report.parent.name.rsplit("_seed", 1)[0]
+        if policy in runs:
+            runs[policy].append(report.parent)
+    return runs
+
+
+def last_actor(run: Path) -> Path:
+    """Write run/actor_last.pt from last.pt (the final epoch's weights) once; returns its path."""
+    import torch
+
+    path = run / "actor_last.pt"
+    if not path.exists():
+        checkpoint = torch.load(run / "last.pt", map_location="cpu", weights_only=False)
+        agent = DDPGAgent(DDPGConfig.from_dict(checkpoint["config"]))
+        agent.load_state_dict(checkpoint["networks"])
+        report = json.loads((run / "report.json").read_text())
+        save_actor(path, agent, extra={**report, "checkpoint": "last", "epoch": checkpoint["epoch"]})
+    return path
+
+
+def evaluate_run(run: Path, checkpoint: str, episodes: int, workers: int) -> dict:
+    """The run's results dict on the evaluation scenes for one checkpoint (cached in the run folder)."""
+    cache = run / f"evaluation_{checkpoint}.json"
+    if cache.exists():
+        results = load_results(cache)
+        if results["episodes"] == episodes:
+            return results
+    policy = run.name.rsplit("_seed", 1)[0]
+    model = run / "actor.pt" if checkpoint == "best" else last_actor(run)
+    results = evaluate(policy, episodes=episodes, workers=workers, model=str(model), progress=False)
+    save_results(results, cache)
+    return results
+
+
+def validation_summary(run: Path) -> dict:
+    """What the validation curve says about checkpoint choice: best epoch, how many epochs tie the best, final."""
+    log = read_log(run / "log.csv")
+    scores = np.asarray(log["validation"], float)
+    best = float(np.nanmax(scores))
+    return {"epochs": len(scores), "best_validation": best, "best_epoch": int(np.nanargmax(scores)) + 1,
+            "epochs_at_best": int(np.sum(scores == best)), "final_validation": float(scores[-1]),
+            "validation_std_last_half": float(np.std(scores[len(scores) // 2:], ddof=1)),
+            "train_minutes": float(np.nansum(log["seconds"]) / 60)}
+
+
+def analyse_group(folder: Path, episodes: int, workers: int, copy_logs_to: Path | None) -> dict:
+    out = {}
+    for policy, runs in finished_runs(folder).items():
+        if not runs:
+            continue
+        entry = {"seeds": [int(r.name.rsplit("_seed", 1)[1]) for r in runs],
+                 "validation": [validation_summary(r) for r in runs]}
+        for checkpoint in CHECKPOINTS:
+            results = [evaluate_run(r, checkpoint, episodes, workers) for r in runs]
+            entry[checkpoint] = {k: v for k, v in aggregate(results).items() if k != "policy"}
+        out[policy] = entry
+        if copy_logs_to is not None:
+            for r in runs:
+                (copy_logs_to / r.name).mkdir(parents=True, exist_ok=True)
+                shutil.copy2(r / "log.csv", copy_logs_to / r.name / "log.csv")
+                shutil.copy2(r / "config.json", copy_logs_to / r.name / "config.json")
+    for shaped in ("rl-es", "rl-les"):
+        if shaped in out and "rl" in out:
+            for checkpoint in CHECKPOINTS:
+                out[shaped][checkpoint]["versus_rl"] = compare_success(out[shaped][checkpoint], out["rl"][checkpoint])
+    return out
+
+
+def _pct(x) -> str:
+    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
+
+
+def markdown(groups: dict, descriptions: dict) -> str:
+    lines = ["# Ablations: why shaping does not help our agents", "",
+             "Success on the 200 evaluation scenes (%). `best` = the checkpoint of best validation success "
+             "(50 validation scenes, disjoint from the evaluation ones); `last` = the final epoch's weights. "
+             "Δ vs RL: difference in points, with the pooled two-proportion z-test p and the Welch t-test p "
+             "over seeds.", ""]
+    for name, group in groups.items():
+        lines += [f"## {name}", "", descriptions.get(name, ""), "",
+                  "| agent | checkpoint | seeds | per seed | mean | pooled 95 % CI | pushes "
+                  "| Δ vs RL | p pooled | p seeds |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for policy, entry in group.items():
+            for checkpoint in CHECKPOINTS:
+                a = entry[checkpoint]
+                vs = a.get("versus_rl")
+                lo, hi = a["success_ci"]
+                per_seed = " / ".join(_pct(r) for r in a["success_per_seed"])
+                delta = (f"{100 * vs['difference']:+.1f} | {vs['p_pooled']:.2f} | "
+                         + ("–" if math.isnan(vs["p_seeds"]) else f"{vs['p_seeds']:.2f}")) if vs else "– | – | –"
+                lines.append(f"| {policy.upper()} | {checkpoint} | {a['seeds']} | {per_seed} "
+                             f"| {_pct(a['success_rate'])} | [{_pct(lo)}, {_pct(hi)}] "
+                             f"| {a['mean_pushes']:.2f} ± {a['std_pushes']:.2f} | {delta} |")
+        lines += ["", "Validation curves (50 scenes): best epoch, epochs tied at the best score, final score, "
+                  "std over the last half of training, training minutes.", "",
+                  "| agent | seed | best (epoch) | epochs at best | final | std last half | minutes |",
+                  "|---|---|---|---|---|---|---|"]
+        for policy, entry in group.items():
+            for seed, v in zip(entry["seeds"], entry["validation"], strict=True):
+                lines.append(f"| {policy.upper()} | {seed} | {_pct(v['best_validation'])} ({v['best_epoch']}) | "
+                             f"{v['epochs_at_best']} of {v['epochs']} | {_pct(v['final_validation'])} | "
+                             f"{_pct(v['validation_std_last_half'])} | {v['train_minutes']:.1f} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+DESCRIPTIONS = {
+    "baseline": "The agents of the full `singlib reproduce` run: batch 128, 20 epochs, conventional target update "
+                "(theta' <- 0.999 theta' + 0.001 theta).",
+    "authors-target": "As the baseline, but the released code's target update (theta' <- 0.999 theta + 0.001 theta'): "
+                      "the target networks are a one-step-lagged copy of the online ones.",
+    "paper-schedule": "As the baseline, but the paper's batch 32 (4x the gradient steps per epoch); epochs as in the "
+                      "run's log.",
+}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--group", action="append", required=True, metavar="NAME=DIR")
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", default="results/ablations")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    groups = {}
+    for spec in args.group:
+        name, sep, folder = spec.partition("=")
+        if not sep or not Path(folder).is_dir():
+            parser.error(f"--group wants NAME=DIR with an existing DIR, got {spec!r}")
+        groups[name] = analyse_group(Path(folder), args.episodes, args.workers, out / name)
+        print(f"{name}: {sum(len(e['seeds']) for e in groups[name].values())} runs")
+    (out / "ablations.json").write_text(json.dumps({"episodes": args.episodes, "groups": groups}, indent=1))
+    (out / "ablations.md").write_text(markdown(groups, DESCRIPTIONS))
+    print(markdown(groups, DESCRIPTIONS))
+
+
+if __name__ == "__main__":
+    main()
