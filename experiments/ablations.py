@@ -29,6 +29,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
+from singlib.dataset import load_dataset, outcomes_by_agreement
 from singlib.ddpg import DDPGAgent, DDPGConfig, read_log, save_actor
 from singlib.evaluation import evaluate, load_results, save_results
 from singlib.reproduce import LEARNED, aggregate, compare_success
@@ -147,6 +148,28 @@ def markdown(groups: dict, descriptions: dict) -> str:
     return "\n".join(lines)
 
 
+def agreement_markdown(agreement: dict) -> str:
+    if not agreement:
+        return ""
+    lines = ["## What the random pushes of the dataset led to", "",
+             "Transitions binned by the angle error e between the push and the heuristic's direction in the state "
+             "before it; the mean one-step reward under the sparse reward and under the shaped one.", ""]
+    for scheme, table in agreement.items():
+        lines += [f"**{scheme.upper()}**", "",
+                  "| e | transitions | singulated % | fell % | sparse reward | shaped reward |",
+                  "|---|---|---|---|---|---|"]
+        edges = table["edges"]
+        for b, n in enumerate(table["count"]):
+            lines.append(f"| [{edges[b]:.2f}, {edges[b + 1]:.2f}{']' if b == len(edges) - 2 else ')'} | {n} | "
+                         f"{_pct(table['singulated'][b])} | {_pct(table['fell'][b])} "
+                         f"| {table['reward_sparse'][b]:+.3f} | {table['reward_shaped'][b]:+.3f} |")
+        sparse_span = table["reward_sparse"][0] - table["reward_sparse"][-1]
+        shaped_span = table["reward_shaped"][0] - table["reward_shaped"][-1]
+        lines += ["", f"Along minus opposite: sparse {sparse_span:+.3f}, shaped {shaped_span:+.3f} "
+                  f"(shaping adds {100 * (shaped_span / sparse_span - 1):+.0f} %).", ""]
+    return "\n".join(lines)
+
+
 DESCRIPTIONS = {
     "baseline": "The agents of the full `singlib reproduce` run: batch 128, 20 epochs, conventional target update "
                 "(theta' <- 0.999 theta' + 0.001 theta).",
@@ -162,6 +185,8 @@ def main(argv=None):
     parser.add_argument("--group", action="append", required=True, metavar="NAME=DIR")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--dataset", help="the training dataset: adds what its random pushes led to, by agreement "
+                                          "with ES and LES (singlib.dataset.outcomes_by_agreement)")
     parser.add_argument("--out", default="results/ablations")
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -173,9 +198,15 @@ def main(argv=None):
             parser.error(f"--group wants NAME=DIR with an existing DIR, got {spec!r}")
         groups[name] = analyse_group(Path(folder), args.episodes, args.workers, out / name)
         print(f"{name}: {sum(len(e['seeds']) for e in groups[name].values())} runs")
-    (out / "ablations.json").write_text(json.dumps({"episodes": args.episodes, "groups": groups}, indent=1))
-    (out / "ablations.md").write_text(markdown(groups, DESCRIPTIONS))
-    print(markdown(groups, DESCRIPTIONS))
+    agreement = {}
+    if args.dataset:
+        dataset = load_dataset(args.dataset)
+        agreement = {scheme: outcomes_by_agreement(dataset, scheme) for scheme in ("es", "les")}
+    (out / "ablations.json").write_text(json.dumps({"episodes": args.episodes, "groups": groups,
+                                                    "agreement": agreement}, indent=1))
+    text = markdown(groups, DESCRIPTIONS) + agreement_markdown(agreement)
+    (out / "ablations.md").write_text(text)
+    print(text)
 
 
 if __name__ == "__main__":

@@ -290,6 +290,45 @@ class Dataset:
         return rewards.astype(np.float32)
 
 
+AGREEMENT_EDGES = (0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 1.0)
+"""Bins of the angle error e between a push and the heuristic's direction (0 = along it, 1 = opposite)."""
+
+
+def outcomes_by_agreement(dataset: Dataset, scheme: str = "es", edges=AGREEMENT_EDGES) -> dict:
+    """What the random pushes of a dataset led to, binned by how far each push is from the heuristic's direction.
+
+    scheme: 'es' or 'les', the heuristic whose pre-push angle theta_h the push angle theta_p is compared to,
+    with e = (1 - cos|theta_h - theta_p|) / 2. edges: increasing bin edges in [0, 1]; the last bin is closed.
+    Returns lists, one entry per bin: count, singulated and fell (fractions of the bin's transitions),
+    reward_sparse and reward_shaped (the mean one-step reward under 'sparse' and under ``scheme``).
+    The spread of reward_sparse across bins is the heuristic's information already in the sparse reward;
+    the spread of reward_shaped minus that of reward_sparse is what shaping adds.
+    """
+    from .rewards import angle_error
+
+    if scheme not in ("es", "les"):
+        raise ValueError(f"scheme must be 'es' or 'les', got {scheme!r}")
+    edges = np.asarray(edges, float)
+    if edges.ndim != 1 or len(edges) < 2 or np.any(np.diff(edges) <= 0) or edges[0] < 0 or edges[-1] > 1:
+        raise ValueError(f"edges must increase strictly within [0, 1], got {edges.tolist()}")
+    theta_h = (dataset.es_theta if scheme == "es" else dataset.les_theta)[dataset.state]
+    error = angle_error(np.pi * dataset.action[:, 0].astype(np.float64), theta_h)
+    which = np.clip(np.searchsorted(edges, error, side="right") - 1, 0, len(edges) - 2)
+    which[(error < edges[0]) | (error > edges[-1])] = -1
+    sparse, shaped = dataset.rewards("sparse"), dataset.rewards(scheme)
+    out = {"scheme": scheme, "edges": edges.tolist(), "count": [], "singulated": [], "fell": [],
+           "reward_sparse": [], "reward_shaped": []}
+    for b in range(len(edges) - 1):
+        chosen = which == b
+        n = int(chosen.sum())
+        out["count"].append(n)
+        for key, values in (("singulated", dataset.terminal == TERMINAL_CODES["singulated"]),
+                            ("fell", dataset.terminal == TERMINAL_CODES["fell"]),
+                            ("reward_sparse", sparse), ("reward_shaped", shaped)):
+            out[key].append(float(values[chosen].mean()) if n else float("nan"))
+    return out
+
+
 def load_dataset(folder: str | Path, n_transitions: int | None = None, _manifest: dict | None = None) -> Dataset:
     """Load the first ``n_transitions`` (default: as many as requested at collection) of a dataset folder.
 

@@ -95,3 +95,43 @@ def test_missing_corrupt_and_foreign_data_give_clear_errors(small, tmp_path):
     manifest.write_text(manifest.read_text().replace("singlib.dataset/1", "singlib.dataset/0"))
     with pytest.raises(ValueError, match="format"):
         load_dataset(broken)
+
+
+def _toy_dataset(push_angles, heuristic_angles, terminals):
+    """A Dataset of len(push_angles) one-push episodes with the given angles (rad) and terminal names."""
+    from singlib.dataset import Dataset
+
+    n = len(push_angles)
+    theta_h = np.repeat(np.asarray(heuristic_angles, np.float32), 2)        # state 2i starts push i, 2i+1 ends it
+    return Dataset(v=np.zeros((2 * n, 2, 2), np.uint8), full_state=np.zeros((2 * n, 144), np.float32),
+                   es_theta=theta_h, les_theta=theta_h + np.float32(np.pi),
+                   state=np.arange(0, 2 * n, 2), next_state=np.arange(1, 2 * n, 2),
+                   action=np.stack([np.asarray(push_angles) / np.pi, np.zeros(n)], 1).astype(np.float32),
+                   terminal=np.array([TERMINAL_CODES[t] for t in terminals], np.int8),
+                   episode=np.arange(n), step=np.zeros(n, np.int8), config=SingulationConfig())
+
+
+def test_outcomes_by_agreement_by_hand():
+    from singlib.dataset import outcomes_by_agreement
+
+    # pushes 0 and 1 go along ES (e = 0), push 2 is at right angles (e = 0.5), push 3 opposite (e = 1)
+    toy = _toy_dataset([0.3, -1.0, 0.3 + np.pi / 2, 0.3 - np.pi], [0.3, -1.0, 0.3, 0.3],
+                       ["singulated", None, "fell", "fell"])
+    es = outcomes_by_agreement(toy, "es", edges=(0, 0.25, 0.75, 1))
+    assert es["count"] == [2, 1, 1]
+    assert es["singulated"] == [0.5, 0.0, 0.0] and es["fell"] == [0.0, 1.0, 1.0]
+    step = -1 / 15
+    assert es["reward_sparse"] == pytest.approx([(1 + step) / 2, -1, -1])
+    assert es["reward_shaped"] == pytest.approx([(1 - 1 / 30) / 2, -1, -1]), "e = 0: half the sparse step cost"
+    les = outcomes_by_agreement(toy, "les", edges=(0, 0.25, 0.75, 1))     # LES is ES turned by pi here
+    assert les["count"] == [1, 1, 2]
+
+
+def test_outcomes_by_agreement_rejects_bad_arguments():
+    from singlib.dataset import outcomes_by_agreement
+
+    toy = _toy_dataset([0.0], [0.0], [None])
+    with pytest.raises(ValueError, match="scheme"):
+        outcomes_by_agreement(toy, "sparse")
+    with pytest.raises(ValueError, match="edges"):
+        outcomes_by_agreement(toy, "es", edges=(0, 0.5, 0.4))
