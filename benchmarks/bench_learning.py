@@ -101,6 +101,32 @@ def bench_ddpg(batch_size: int, steps: int, repeats: int) -> float:
     return steps / best_of(repeats, run)
 
 
+def matmul_share(batch_size: int, steps: int = 100) -> tuple[float, float]:
+    """(matrix-multiply ms, total ms) per DDPG gradient step, from the torch profiler's self CPU times.
+
+    The multiplies (aten::addmm, aten::mm) cannot be made cheaper by Python-side changes: their time at fp32
+    on one core is the floor of a step at this batch size.
+    """
+    from torch.profiler import profile
+
+    from singlib.ddpg import DATA_KEYS, Batch, DDPGAgent, make_optimizers, update
+
+    config = DDPGConfig(batch_size=batch_size)
+    agent = DDPGAgent(config)
+    actor_opt, critic_opt = make_optimizers(agent)
+    data = synthetic_transitions(batch_size, config.actor_dim)
+    batch = Batch(*(torch.from_numpy(np.asarray(data[k], np.float32)) for k in DATA_KEYS))
+    for _ in range(20):
+        update(agent, actor_opt, critic_opt, batch)
+    with profile() as prof:
+        for _ in range(steps):
+            update(agent, actor_opt, critic_opt, batch)
+    events = prof.key_averages()
+    total = sum(e.self_cpu_time_total for e in events)
+    matmul = sum(e.self_cpu_time_total for e in events if e.key in ("aten::addmm", "aten::mm"))
+    return matmul / steps / 1000, total / steps / 1000
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -132,6 +158,10 @@ def main():
         print(f"batch {batch:3d}: {rate:6.1f} steps/s = {rate * batch:7.0f} transitions/s -> "
               f"{minutes:5.1f} min for {epochs} epochs ({'meets' if minutes <= GOAL_MINUTES else 'misses'} "
               f"the {GOAL_MINUTES:.0f}-min goal)")
+    matmul_ms, total_ms = matmul_share(32)
+    floor = epochs * math.ceil(DATASET / 32) * matmul_ms / 1000 / 60
+    print(f"batch  32, profiled: matrix multiplies {matmul_ms:.1f} of {total_ms:.1f} ms a step -> "
+          f"{floor:.1f} min for {epochs} epochs in the multiplies alone (fp32, one core)")
     if results[32] > GOAL_MINUTES:
         ok = [b for b, m in results.items() if m <= GOAL_MINUTES]
         print(f"batch 32 misses the goal by {results[32] - GOAL_MINUTES:.1f} min "
