@@ -63,7 +63,10 @@ def _train_ae(args):
 def _train(args):
     from .learning import train_agent
     overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
-                                   ("polyak_convention", args.polyak)) if v is not None}
+                                   ("polyak_convention", args.polyak), ("critic_input", args.critic_input))
+                 if v is not None}
+    if args.no_shuffle:
+        overrides["shuffle"] = False
     out = args.out or f"runs/{args.reward}_seed{args.seed}"
     report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed, ddpg_overrides=overrides,
                          validation_scenes=args.validation_scenes, progress=not args.quiet)
@@ -179,6 +182,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--epochs", type=int, default=None, help="default 50 (paper)")
     tr.add_argument("--batch-size", type=int, default=None, help="default 32 (paper)")
     tr.add_argument("--polyak", choices=["conventional", "authors"], default=None)
+    tr.add_argument("--critic-input", choices=["full_state", "actor"], default=None,
+                    help="what the critic sees (default full_state, the paper's asymmetric critic; actor: an ablation)")
+    tr.add_argument("--no-shuffle", action="store_true",
+                    help="the stored order every epoch, as the released code (an ablation)")
     tr.add_argument("--validation-scenes", type=int, default=50)
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_train)

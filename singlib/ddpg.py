@@ -106,6 +106,18 @@ class DDPGConfig(DictConfig):
     """The penalty is weight * (m - threshold)^2 when m = mean |pre-tanh| > threshold, else 0. code: 1."""
     seed: int = 0
     """Seeds the initial weights (torch) and the per-epoch shuffles (numpy). ours (code: torch seed 0 always)."""
+    shuffle: bool = True
+    """A fresh random order of the transitions every epoch (ours). False: the stored order every epoch, whole
+    episodes in sequence, as the released code's DataLoader(shuffle=False) -- an ablation."""
+    critic_input: str = "full_state"
+    """What the critic sees besides the action. 'full_state': the exact poses and sizes (paper / code, the
+    asymmetric actor-critic). 'actor': the actor's own observation (latent + edges) -- an ablation that takes
+    the privileged geometry away from the critic."""
+
+    @property
+    def critic_state_dim(self) -> int:
+        """Width of the critic's state input: full_state_dim, or actor_dim with critic_input='actor'."""
+        return self.actor_dim if self.critic_input == "actor" else self.full_state_dim
 
     def __post_init__(self):
         for name in ("actor_dim", "full_state_dim", "action_dim", "batch_size"):
@@ -121,6 +133,10 @@ class DDPGConfig(DictConfig):
             raise ValueError(f"polyak must be in [0, 1], got {self.polyak!r}")
         if self.polyak_convention not in ("conventional", "authors"):
             raise ValueError(f"polyak_convention must be 'conventional' or 'authors', got {self.polyak_convention!r}")
+        if self.critic_input not in ("full_state", "actor"):
+            raise ValueError(f"critic_input must be 'full_state' or 'actor', got {self.critic_input!r}")
+        if not isinstance(self.shuffle, bool):
+            raise ValueError(f"shuffle must be True or False, got {self.shuffle!r}")
         if not (self.actor_lr > 0 and self.critic_lr > 0 and self.preactivation_weight >= 0):
             raise ValueError("learning rates must be > 0 and preactivation_weight >= 0")
 
@@ -164,11 +180,14 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """Q(s, a): full state (B, full_state_dim) and action (B, action_dim) -> (B,), linear output."""
+    """Q(s, a): state (B, critic_state_dim) and action (B, action_dim) -> (B,), linear output.
+
+    The state is the full state (default) or, with critic_input='actor', the actor's observation.
+    """
 
     def __init__(self, config: DDPGConfig):
         super().__init__()
-        self.net = mlp([config.full_state_dim + config.action_dim, *config.hidden, 1])
+        self.net = mlp([config.critic_state_dim + config.action_dim, *config.hidden, 1])
 
     def forward(self, full_state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         # squeeze to (B,): a (B, 1) Q against a (B,) target would broadcast to (B, B) in the MSE
@@ -197,12 +216,16 @@ class DDPGAgent:
         """Deterministic action: (actor_dim,) -> float32 (action_dim,), or (B, actor_dim) -> (B, action_dim)."""
         return self.actor.act(actor_obs)
 
-    def q_value(self, full_state, action) -> np.ndarray:
-        """Online critic: (full_state_dim,), (action_dim,) -> float32 scalar array; or batches (B, .) -> (B,)."""
-        s, a = np.asarray(full_state, np.float32), np.asarray(action, np.float32)
+    def q_value(self, critic_state, action) -> np.ndarray:
+        """Online critic: (critic_state_dim,), (action_dim,) -> float32 scalar array; or batches (B, .) -> (B,).
+
+        critic_state is the full state, or the actor observation with critic_input='actor'.
+        """
+        s, a = np.asarray(critic_state, np.float32), np.asarray(action, np.float32)
         c = self.config
-        if s.shape[-1:] != (c.full_state_dim,) or a.shape[-1:] != (c.action_dim,) or s.shape[:-1] != a.shape[:-1]:
-            raise ValueError(f"full_state (..., {c.full_state_dim}) and action (..., {c.action_dim}) must share "
+        width = c.critic_state_dim
+        if s.shape[-1:] != (width,) or a.shape[-1:] != (c.action_dim,) or s.shape[:-1] != a.shape[:-1]:
+            raise ValueError(f"critic state (..., {width}) and action (..., {c.action_dim}) must share "
                              f"leading dims, got {s.shape} and {a.shape}")
         with torch.no_grad():
             return self.critic(torch.from_numpy(s), torch.from_numpy(a)).numpy()
@@ -394,8 +417,26 @@ def _empty_history() -> dict:
 
 
 def _comparable(config_dict: dict) -> dict:
-    # epochs may grow on resume ("train 10 more"); everything else must match.
-    return {k: v for k, v in config_dict.items() if k != "epochs"}
+    # epochs may grow on resume ("train 10 more"); everything else must match. Fields added to the config
+    # later take their defaults in a checkpoint that predates them.
+    full = DDPGConfig.from_dict(config_dict).to_dict()
+    return {k: v for k, v in full.items() if k != "epochs"}
+
+
+def critic_view(data: dict, config: DDPGConfig) -> dict:
+    """The training arrays as the critic should see them: unchanged, or with critic_input='actor' the
+    full_state / next_full_state replaced by actor_obs / next_actor_obs (views, no copies)."""
+    if config.critic_input == "actor":
+        return {**data, "full_state": data["actor_obs"], "next_full_state": data["next_actor_obs"]}
+    return data
+
+
+def epoch_order(config: DDPGConfig, n: int, epoch: int) -> np.ndarray:
+    """The order of the n transitions in this epoch (1-based): a permutation drawn from
+    numpy.random.default_rng([seed, epoch]), or 0..n-1 with shuffle=False."""
+    if not config.shuffle:
+        return np.arange(n)
+    return np.random.default_rng([config.seed, epoch]).permutation(n)
 
 
 def _resume(last: Path, config: DDPGConfig, fingerprint: str, agent: DDPGAgent, actor_opt, critic_opt):
@@ -444,7 +485,7 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
     dict of per-epoch lists with keys LOG_COLUMNS (validation NaN without a callback).
     """
     n = check_data(train_data, config)
-    data = _to_tensors(train_data)
+    data = _to_tensors(critic_view(train_data, config))
     agent = DDPGAgent(config)
     actor_opt, critic_opt = make_optimizers(agent)
     history, done_epochs, best_score, best_epoch = _empty_history(), 0, -math.inf, 0
@@ -468,7 +509,7 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
         start = time.perf_counter()
         # A fresh order every epoch, from a generator seeded by (seed, epoch): reproducible, and a
         # resumed run draws exactly the orders an uninterrupted one would have drawn.
-        order = torch.from_numpy(np.random.default_rng([config.seed, epoch]).permutation(n))
+        order = torch.from_numpy(epoch_order(config, n, epoch))
         sums = dict.fromkeys(("critic_loss", "actor_loss", "mean_q", "penalty", "preactivation"), 0.0)
         for step, first in enumerate(range(0, n, config.batch_size)):
             idx = order[first:first + config.batch_size]

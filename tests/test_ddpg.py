@@ -267,3 +267,49 @@ def test_actor_learns_the_better_action_on_a_bandit():
     after = np.abs(agent.act(obs) - a_star).sum(1).mean()
     assert before > 0.8 and after < 0.2, (before, after)
     assert history["critic_loss"][-1] < history["critic_loss"][0]
+
+
+def test_epoch_order_shuffles_by_seed_and_epoch_or_keeps_the_stored_order():
+    from singlib.ddpg import epoch_order
+
+    first, second = epoch_order(TINY, 50, 1), epoch_order(TINY, 50, 2)
+    assert sorted(first) == list(range(50)) and not np.array_equal(first, second)
+    assert np.array_equal(first, epoch_order(TINY, 50, 1)), "reproducible"
+    fixed = DDPGConfig(**{**TINY.to_dict(), "shuffle": False})
+    assert np.array_equal(epoch_order(fixed, 50, 1), np.arange(50))
+    assert np.array_equal(epoch_order(fixed, 50, 7), np.arange(50))
+
+
+def test_unshuffled_training_differs_and_is_deterministic():
+    data = random_transitions()
+    fixed = DDPGConfig(**{**TINY.to_dict(), "shuffle": False})
+    a, _ = train_ddpg(data, fixed, progress=False)
+    b, _ = train_ddpg(data, fixed, progress=False)
+    shuffled, _ = train_ddpg(data, TINY, progress=False)
+    assert same_agent(a, b) and not same_agent(a, shuffled)
+
+
+def test_critic_on_the_actor_observation_never_looks_at_the_full_state():
+    data = random_transitions()
+    sees_actor = DDPGConfig(**{**TINY.to_dict(), "critic_input": "actor"})
+    assert DDPGAgent(sees_actor).critic.net[0].in_features == ACTOR_DIM + 2
+    agent, _ = train_ddpg(data, sees_actor, progress=False)
+    scrambled = {**data, "full_state": -data["full_state"], "next_full_state": data["next_full_state"][::-1].copy()}
+    again, _ = train_ddpg(scrambled, sees_actor, progress=False)
+    assert same_agent(agent, again), "the full state must not matter to this critic"
+    assert agent.q_value(np.zeros((3, ACTOR_DIM)), np.zeros((3, 2))).shape == (3,)
+    with pytest.raises(ValueError, match="critic state"):
+        agent.q_value(np.zeros((3, 144)), np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="critic_input"):
+        DDPGConfig(critic_input="image")
+
+
+def test_a_checkpoint_from_before_the_new_fields_still_resumes(tmp_path):
+    data = random_transitions()
+    train_ddpg(data, DDPGConfig(**{**TINY.to_dict(), "epochs": 1}), checkpoint_dir=tmp_path, progress=False)
+    checkpoint = torch.load(tmp_path / "last.pt", weights_only=False)
+    for field in ("shuffle", "critic_input"):
+        del checkpoint["config"][field]                 # as written by an older singlib
+    torch.save(checkpoint, tmp_path / "last.pt")
+    _, history = train_ddpg(data, TINY, checkpoint_dir=tmp_path, progress=False)
+    assert history["epoch"] == [1, 2]

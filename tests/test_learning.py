@@ -132,3 +132,14 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch):
                  "error_distribution", "transitions"):
         assert (out / "figures" / f"{name}.png").exists() and (out / "figures" / f"{name}.pdf").exists(), name
     assert json.loads((out / "similarity.json").read_text())["per_push"]["rl_vs_es"]["n"] > 0
+
+
+def test_train_ablation_options_are_recorded(pipeline, tmp_path):
+    _, data, ae, _ = pipeline
+    folder = tmp_path / "ablation"
+    cli("train", "--reward", "sparse", "--dataset", data, "--autoencoder", ae, "--out", folder, "--epochs", 1,
+        "--batch-size", 64, "--validation-scenes", 0, "--critic-input", "actor", "--no-shuffle", "--polyak", "authors",
+        "--quiet")
+    config = json.loads((folder / "config.json").read_text())["config"]
+    assert config["critic_input"] == "actor" and config["shuffle"] is False
+    assert config["polyak_convention"] == "authors"
