@@ -11,7 +11,8 @@ finished). For every run, two checkpoints are evaluated on the evaluation scenes
 * ``last`` -- the weights after the final epoch (last.pt), i.e. no checkpoint selection at all.
 
 Evaluations are cached beside the run (evaluation_best.json, evaluation_last.json) and reused.
-The out folder gets ablations.json (every number), ablations.md (the tables) and a copy of each
+The out folder gets ablations.json (every number), ablations.md (the tables), ablations.png (the success
+of every agent, notebook 10's first figure) and a copy of each
 run's log.csv (the validation curves, for notebook 10). The commands that trained the ablation
 runs are in experiments/README.md.
 """
@@ -32,7 +33,8 @@ import numpy as np
 from singlib.dataset import load_dataset, outcomes_by_agreement
 from singlib.ddpg import DDPGAgent, DDPGConfig, read_log, save_actor
 from singlib.evaluation import evaluate, load_results, save_results
-from singlib.reproduce import LEARNED, aggregate, compare_success
+from singlib.figures import ablation_figure, save_figure
+from singlib.reproduce import LEARNED, PAPER, aggregate, compare_success
 
 CHECKPOINTS = ("best", "last")
 
@@ -209,6 +211,7 @@ def main(argv=None):
                                                     "agreement": agreement}, indent=1))
     text = markdown(groups, DESCRIPTIONS) + agreement_markdown(agreement)
     (out / "ablations.md").write_text(text)
+    save_figure(ablation_figure(groups, paper=PAPER), "ablations", out, formats=("png",))
     print(text)
 
 

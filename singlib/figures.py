@@ -37,10 +37,17 @@ POLICY_COLOURS = {"es": "#1f77b4", "les": "#ff7f0e", "rl": "#2ca02c", "rl-es": "
 @contextmanager
 def paper_style():
     """The shared style of every figure."""
+    import matplotlib
     import matplotlib.pyplot as plt
 
     with plt.rc_context(STYLE):
-        yield
+        try:
+            yield
+        finally:
+            interactive = matplotlib.is_interactive()
+    # rc_context restores every rcParam, 'interactive' too: if the first figure of a notebook is made in here, the
+    # inline backend's switch to interactive mode is undone and later plt figures in the notebook never show.
+    matplotlib.interactive(interactive)
 
 
 def save_figure(fig, name: str, out: str | Path = "figures", formats=("png", "pdf")) -> list[Path]:

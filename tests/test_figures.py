@@ -153,3 +153,21 @@ def test_success_figure_with_a_perfect_policy():
     fig = figures.success_figure([perfect])
     assert fig.axes[0].patches[0].get_height() == 100.0
     plt.close(fig)
+
+
+def test_paper_style_keeps_an_interactive_switch_made_inside_it():
+    """The inline backend turns interactive mode on at a notebook's first figure; the style must not undo that."""
+    import matplotlib
+
+    before = matplotlib.is_interactive()
+    try:
+        matplotlib.interactive(False)
+        with figures.paper_style():
+            matplotlib.interactive(True)
+        assert matplotlib.is_interactive()
+        width = plt.rcParams["lines.linewidth"]
+        with figures.paper_style():
+            plt.rcParams["lines.linewidth"] = width + 3
+        assert plt.rcParams["lines.linewidth"] == width, "every other rcParam is restored"
+    finally:
+        matplotlib.interactive(before)
