@@ -109,13 +109,13 @@ def matmul_share(batch_size: int, steps: int = 100) -> tuple[float, float]:
     """
     from torch.profiler import profile
 
-    from singlib.ddpg import DATA_KEYS, Batch, DDPGAgent, make_optimizers, update
+    from singlib.ddpg import DDPGAgent, _to_tensors, make_optimizers, update
 
     config = DDPGConfig(batch_size=batch_size)
     agent = DDPGAgent(config)
     actor_opt, critic_opt = make_optimizers(agent)
     data = synthetic_transitions(batch_size, config.actor_dim)
-    batch = Batch(*(torch.from_numpy(np.asarray(data[k], np.float32)) for k in DATA_KEYS))
+    batch = _to_tensors(data)
     for _ in range(20):
         update(agent, actor_opt, critic_opt, batch)
     with profile() as prof:

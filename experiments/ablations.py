@@ -39,11 +39,17 @@ from singlib.reproduce import LEARNED, PAPER, aggregate, compare_success
 CHECKPOINTS = ("best", "last")
 
 
+def policy_and_seed(run: Path) -> tuple[str, int]:
+    """('rl-es', 2) of a run folder named rl-es_seed2."""
+    policy, seed = run.name.rsplit("_seed", 1)
+    return policy, int(seed)
+
+
 def finished_runs(folder: Path) -> dict[str, list[Path]]:
     """{policy: [run dirs, by seed]} of the runs in folder whose training has finished."""
     runs = {policy: [] for policy in LEARNED}
     for report in sorted(folder.glob("*_seed*/report.json")):
-        policy = report.parent.name.rsplit("_seed", 1)[0]
+        policy, _ = policy_and_seed(report.parent)
         if policy in runs:
             runs[policy].append(report.parent)
     return runs
@@ -70,7 +76,7 @@ def evaluate_run(run: Path, checkpoint: str, episodes: int, workers: int) -> dic
         results = load_results(cache)
         if results["episodes"] == episodes:
             return results
-    policy = run.name.rsplit("_seed", 1)[0]
+    policy, _ = policy_and_seed(run)
     model = run / "actor.pt" if checkpoint == "best" else last_actor(run)
     results = evaluate(policy, episodes=episodes, workers=workers, model=str(model), progress=False)
     save_results(results, cache)
@@ -93,7 +99,7 @@ def analyse_group(folder: Path, episodes: int, workers: int, copy_logs_to: Path 
     for policy, runs in finished_runs(folder).items():
         if not runs:
             continue
-        entry = {"seeds": [int(r.name.rsplit("_seed", 1)[1]) for r in runs],
+        entry = {"seeds": [policy_and_seed(r)[1] for r in runs],
                  "validation": [validation_summary(r) for r in runs]}
         for checkpoint in CHECKPOINTS:
             results = [evaluate_run(r, checkpoint, episodes, workers) for r in runs]

@@ -68,9 +68,12 @@ def collect_chunk(seed: int, chunk: int, episodes_per_chunk: int, config_dict: d
         states["v"].append(codes_from_visual_state(v))
         states["full_state"].append(info["full_state"])
         visible = bool(np.any(v == 0.5))  # a target that fell off is out of the picture: no heuristic angle
-        es, les = decide_both(v, config) if visible else (None, None)
-        states["es_theta"].append(es.theta if visible else np.nan)
-        states["les_theta"].append(les.theta if visible else np.nan)
+        es_theta = les_theta = np.nan
+        if visible:
+            es, les = decide_both(v, config)
+            es_theta, les_theta = es.theta, les.theta
+        states["es_theta"].append(es_theta)
+        states["les_theta"].append(les_theta)
         return len(states["v"]) - 1
 
     for episode in range(chunk * episodes_per_chunk, (chunk + 1) * episodes_per_chunk):
@@ -272,9 +275,19 @@ class Dataset:
         return np.isin(self.terminal, [TERMINAL_CODES["singulated"], TERMINAL_CODES["fell"],
                                        TERMINAL_CODES["invalid"]])
 
+    def angle_errors(self, scheme: str) -> np.ndarray:
+        """e = (1 - cos|theta_h - theta_p|) / 2 of every transition's push against the 'es' or 'les' angle of
+        the state before it, float64 (N,) in [0, 1]."""
+        from .rewards import angle_error
+
+        if scheme not in ("es", "les"):
+            raise ValueError(f"scheme must be 'es' or 'les', got {scheme!r}")
+        theta_h = (self.es_theta if scheme == "es" else self.les_theta)[self.state]
+        return angle_error(np.pi * self.action[:, 0].astype(np.float64), theta_h)
+
     def rewards(self, scheme: str) -> np.ndarray:
         """The reward of every transition under 'sparse', 'es' or 'les', from the stored pre-push angles."""
-        from .rewards import REWARD_SCHEMES, angle_error
+        from .rewards import REWARD_SCHEMES
 
         if scheme not in REWARD_SCHEMES:
             raise ValueError(f"reward must be one of {REWARD_SCHEMES}, got {scheme!r}")
@@ -282,9 +295,7 @@ class Dataset:
         if scheme == "sparse":
             step = np.full(len(self), -1.0 / t_max)
         else:
-            theta_h = (self.es_theta if scheme == "es" else self.les_theta)[self.state]
-            theta_p = np.pi * self.action[:, 0].astype(np.float64)
-            step = (-1.0 - angle_error(theta_p, theta_h)) / (2 * t_max)
+            step = (-1.0 - self.angle_errors(scheme)) / (2 * t_max)
         rewards = np.where(self.terminal == TERMINAL_CODES["singulated"], 1.0,
                            np.where(self.terminal == TERMINAL_CODES["fell"], -1.0, step))
         return rewards.astype(np.float32)
@@ -304,15 +315,12 @@ def outcomes_by_agreement(dataset: Dataset, scheme: str = "es", edges=AGREEMENT_
     The spread of reward_sparse across bins is the heuristic's information already in the sparse reward;
     the spread of reward_shaped minus that of reward_sparse is what shaping adds.
     """
-    from .rewards import angle_error
-
     if scheme not in ("es", "les"):
         raise ValueError(f"scheme must be 'es' or 'les', got {scheme!r}")
     edges = np.asarray(edges, float)
     if edges.ndim != 1 or len(edges) < 2 or np.any(np.diff(edges) <= 0) or edges[0] < 0 or edges[-1] > 1:
         raise ValueError(f"edges must increase strictly within [0, 1], got {edges.tolist()}")
-    theta_h = (dataset.es_theta if scheme == "es" else dataset.les_theta)[dataset.state]
-    error = angle_error(np.pi * dataset.action[:, 0].astype(np.float64), theta_h)
+    error = dataset.angle_errors(scheme)
     which = np.clip(np.searchsorted(edges, error, side="right") - 1, 0, len(edges) - 2)
     which[(error < edges[0]) | (error > edges[-1])] = -1
     sparse, shaped = dataset.rewards("sparse"), dataset.rewards(scheme)

@@ -362,7 +362,8 @@ def _toward_centre(centroid: tuple[float, float], n: int) -> float:
     return math.atan2(-drow, dcol)                  # rows grow with -y
 
 
-def _validated(V, config: SingulationConfig, threshold: float, window_fraction: float) -> np.ndarray:
+def _validated_map(V, config: SingulationConfig, threshold: float, window_fraction: float):
+    """Step 1 of a decision, after checking the arguments: (v, target centroid, read-only ESM, has obstacles)."""
     v = validate_visual_state(V)
     n = v.shape[0]
     if n != config.image_size:
@@ -371,7 +372,10 @@ def _validated(V, config: SingulationConfig, threshold: float, window_fraction: 
         raise ValueError(f"threshold must be in [0, 1), got {threshold!r}")
     if not 0 < window_fraction <= 1:
         raise ValueError(f"window_fraction must be in (0, 1], got {window_fraction!r}")
-    return v
+    centroid = _target_centroid(v)
+    esm, has_obstacles = _empty_space_map(v)
+    esm.setflags(write=False)
+    return v, centroid, esm, has_obstacles
 
 
 def decide(V, local: bool = False, config: SingulationConfig = SingulationConfig(),
@@ -383,11 +387,8 @@ def decide(V, local: bool = False, config: SingulationConfig = SingulationConfig
         window with ESM > threshold x the window's maximum.
     window_fraction: in (0, 1], LES window area / table area.
     """
-    v = _validated(V, config, threshold, window_fraction)
-    centroid = _target_centroid(v)
-    esm, has_obstacles = _empty_space_map(v)
-    esm.setflags(write=False)
-    return _decide_on_map(v, centroid, esm, has_obstacles, local, config, threshold, window_fraction)
+    shared = _validated_map(V, config, threshold, window_fraction)
+    return _decide_on_map(*shared, local, config, threshold, window_fraction)
 
 
 def decide_both(V, config: SingulationConfig = SingulationConfig(), threshold: float = DEFAULT_THRESHOLD,
@@ -397,12 +398,8 @@ def decide_both(V, config: SingulationConfig = SingulationConfig(), threshold: f
     The same as ``(decide(V, False, ...), decide(V, True, ...))`` -- the two share the (read-only) ESM --
     at about half the cost: the map is most of a decision's time.
     """
-    v = _validated(V, config, threshold, window_fraction)
-    centroid = _target_centroid(v)
-    esm, has_obstacles = _empty_space_map(v)
-    esm.setflags(write=False)
-    return tuple(_decide_on_map(v, centroid, esm, has_obstacles, local, config, threshold, window_fraction)
-                 for local in (False, True))
+    shared = _validated_map(V, config, threshold, window_fraction)
+    return tuple(_decide_on_map(*shared, local, config, threshold, window_fraction) for local in (False, True))
 
 
 def _decide_on_map(v: np.ndarray, centroid, esm: np.ndarray, has_obstacles: bool, local: bool,
