@@ -2,8 +2,10 @@
 
     OMP_NUM_THREADS=1 python benchmarks/bench_learning.py [--repeats 3] [--ae-images 320] [--ddpg-steps 400]
 
-Both numbers come from the real training functions (train_autoencoder, train_ddpg) on synthetic
-data of the real shapes, timed end to end (shuffling, batching, progress bar off). Each is the best
+The DDPG table also gives the batch-32 step at 1 and 2 threads, fp32 and bf16 autocast, and the
+profiled matrix-multiply floor. Both headline numbers come from the real training functions
+(train_autoencoder, train_ddpg) on synthetic data of the real shapes, timed end to end (shuffling,
+batching, progress bar off). Each is the best
 of ``--repeats`` runs, since other processes on a shared machine only ever make a run slower.
 Projections: one AE epoch of 100 000 images; DDPG 50 epochs over 100 000 transitions, against the
 goal of 15 minutes per agent.
@@ -127,6 +129,31 @@ def matmul_share(batch_size: int, steps: int = 100) -> tuple[float, float]:
     return matmul / steps / 1000, total / steps / 1000
 
 
+def step_ms(batch_size: int, threads: int, bf16: bool, steps: int = 150, repeats: int = 3) -> float:
+    """Milliseconds per DDPG gradient step (best of repeats) with this many torch threads, fp32 or bf16 autocast."""
+    from singlib.ddpg import DDPGAgent, _to_tensors, make_optimizers, update
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        config = DDPGConfig(batch_size=batch_size)
+        agent = DDPGAgent(config)
+        actor_opt, critic_opt = make_optimizers(agent)
+        batch = _to_tensors(synthetic_transitions(batch_size, config.actor_dim))
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            for _ in range(30):
+                update(agent, actor_opt, critic_opt, batch)
+            best = math.inf
+            for _ in range(repeats):
+                start = time.perf_counter()
+                for _ in range(steps):
+                    update(agent, actor_opt, critic_opt, batch)
+                best = min(best, (time.perf_counter() - start) / steps)
+        return 1000 * best
+    finally:
+        torch.set_num_threads(previous)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -162,6 +189,11 @@ def main():
     floor = epochs * math.ceil(DATASET / 32) * matmul_ms / 1000 / 60
     print(f"batch  32, profiled: matrix multiplies {matmul_ms:.1f} of {total_ms:.1f} ms a step -> "
           f"{floor:.1f} min for {epochs} epochs in the multiplies alone (fp32, one core)")
+    for threads in (1, 2):
+        for bf16 in (False, True):
+            ms = step_ms(32, threads, bf16)
+            print(f"batch  32, {threads} thread(s), {'bf16 autocast' if bf16 else 'fp32'}: {ms:5.2f} ms a step -> "
+                  f"{epochs * math.ceil(DATASET / 32) * ms / 1000 / 60:5.1f} min for {epochs} epochs")
     if results[32] > GOAL_MINUTES:
         ok = [b for b, m in results.items() if m <= GOAL_MINUTES]
         print(f"batch 32 misses the goal by {results[32] - GOAL_MINUTES:.1f} min "

@@ -92,7 +92,7 @@ class DDPGConfig(DictConfig):
     batch_size: int = 32
     """Transitions per gradient step. paper: 32 (code ran 8). On one CPU thread a batch-32 step takes 8-11 ms
     (measured on different days), 20-29 min for 50 epochs of 100 000 transitions; its matrix multiplies alone take
-    5-6 ms. Batch 128 does the same epochs in ~12 min (benchmarks/bench_learning.py)."""
+    5-6 ms. Batch 128 does the same epochs in 12.5-16.6 min (benchmarks/bench_learning.py)."""
     epochs: int = 50
     """Passes over the fixed dataset. paper: 50 (code ran 100)."""
     polyak: float = 0.999
