@@ -30,6 +30,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
+from singlib.agents import parse_run_name
 from singlib.dataset import load_dataset, outcomes_by_agreement
 from singlib.ddpg import DDPGAgent, DDPGConfig, read_log, save_actor
 from singlib.evaluation import evaluate, load_results, save_results
@@ -41,8 +42,7 @@ CHECKPOINTS = ("best", "last")
 
 def policy_and_seed(run: Path) -> tuple[str, int]:
     """('rl-es', 2) of a run folder named rl-es_seed2."""
-    policy, seed = run.name.rsplit("_seed", 1)
-    return policy, int(seed)
+    return parse_run_name(run.name)
 
 
 def finished_runs(folder: Path) -> dict[str, list[Path]]:

@@ -1,18 +1,45 @@
 """singlib: singulating a target box from clutter by pushing, after Kiatos et al.
 
 Importing singlib registers the Gymnasium environment ``singlib/Singulation-v0``.
+
+The package is flat, in layers (``LAYERS``, bottom first). A module imports only from its own layer or the ones
+below it, never from above, so each layer can be read, tested and reused without the ones on top of it
+(``tests/test_architecture.py`` checks every import, including those inside functions):
+
+1. **core** -- ``config`` (every stage's constants and defaults, the fast-mode flag), ``files`` (atomic writes,
+   JSON, digests, loading with one-line errors);
+2. **world** -- the simulated table: ``geometry``, ``sim``, ``scene``, ``observation``, ``actions``, ``push``,
+   ``terminal``, and the pictures of it, ``render`` and ``plotting``;
+3. **heuristics** -- the empty space map, ES and LES;
+4. **task** -- what the paper defines on top of the world and the heuristics: ``rewards`` (the shaped ones need
+   the heuristics' direction), ``env`` (the Gymnasium environment), ``policies`` (the interface, random, ES/LES)
+   and ``rollout`` (the scene sets and one recorded episode);
+5. **learning** -- ``dataset``, ``autoencoder``, ``ddpg``, ``actor_input``, ``agents`` (learned policies,
+   ``make_policy``, the shipped models), ``training``;
+6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``;
+7. **front** -- ``cli``, ``demo``, ``widgets``, ``bench``.
 """
 
 import gymnasium as _gym
 
-from .config import SingulationConfig
+from .config import FAST, SingulationConfig, __version__
 from .env import SingulationEnv
 from .geometry import Box
 
-__version__ = "0.1.0"
 ENV_ID = "singlib/Singulation-v0"
+
+LAYERS = (
+    ("core", ("config", "files")),
+    ("world", ("geometry", "sim", "scene", "observation", "actions", "push", "terminal", "render", "plotting")),
+    ("heuristics", ("heuristics",)),
+    ("task", ("rewards", "env", "policies", "rollout")),
+    ("learning", ("dataset", "autoencoder", "ddpg", "actor_input", "agents", "training")),
+    ("paper", ("evaluation", "similarity", "figures", "reproduce")),
+    ("front", ("cli", "demo", "widgets", "bench")),
+)
+"""The package's layers, bottom first: a module imports only from its own layer or those below."""
 
 if ENV_ID not in _gym.registry:
     _gym.register(id=ENV_ID, entry_point="singlib.env:SingulationEnv", max_episode_steps=None)
 
-__all__ = ["ENV_ID", "Box", "SingulationConfig", "SingulationEnv", "__version__"]
+__all__ = ["ENV_ID", "FAST", "LAYERS", "Box", "SingulationConfig", "SingulationEnv", "__version__"]

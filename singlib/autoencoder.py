@@ -19,19 +19,12 @@ Deviations from the authors' autoencoder (reference-code-notes section 7), all o
 * the cross-entropy is class-weighted by default (the target covers ~0.5 % of
   the pixels; see ``AutoencoderConfig.class_weighting``).
 
-The file helpers at the bottom (atomic write, loading with a clear error) are
-shared with ``singlib.ddpg``.
+Files are written and read through ``singlib.files`` (atomic writes, one-line errors).
 """
 
 from __future__ import annotations
 
-import contextlib
-import csv
-import io
-import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +37,7 @@ from torch import nn
 from tqdm import tqdm
 
 from .config import DictConfig
+from .files import atomic_torch_save, atomic_write_csv, load_torch_file, plain, short_error
 from .observation import check_codes
 
 CLASS_NAMES = ("table", "target", "obstacle")
@@ -503,112 +497,6 @@ def load_autoencoder(path) -> LoadedAutoencoder:
         if scaler.mean.shape != (config.latent_dim,):
             raise ValueError(f"scaler has {scaler.mean.shape[0]} units, latent_dim is {config.latent_dim}")
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
-        raise ValueError(f"{path}: autoencoder file is inconsistent: {_short(error)}") from None
+        raise ValueError(f"{path}: autoencoder file is inconsistent: {short_error(error)}") from None
     model.eval()
     return LoadedAutoencoder(model, scaler, config, payload.get("extra", {}))
-
-
-# --- file helpers shared with singlib.ddpg ----------------------------------------------------------
-
-def _short(error: BaseException, limit: int = 300) -> str:
-    text = f"{type(error).__name__}: {error}"
-    if "WeightsUnpickler error:" in text:   # torch's long weights_only message: keep the line that says why
-        text = "file holds objects other than tensors and plain values: " + \
-            text.split("WeightsUnpickler error:")[1].strip().split(". ")[0]
-    text = text.replace("\n", " ")
-    return text if len(text) <= limit else text[:limit] + " ..."
-
-
-def plain(value):
-    """Recursively turn metadata into plain Python (dict, list, str, int, float, bool, None); TypeError otherwise.
-
-    numpy scalars and arrays become Python numbers and lists, tuples become lists, dict keys must be str.
-    """
-    if value is None or isinstance(value, bool):
-        return value
-    for kind in (int, float, str):      # exact types: a str subclass (e.g. torch.__version__) won't unpickle
-        if isinstance(value, kind):
-            return kind(value)
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
-    if isinstance(value, dict):
-        if not all(isinstance(k, str) for k in value):
-            raise TypeError("metadata dict keys must be strings")
-        return {k: plain(v) for k, v in value.items()}
-    raise TypeError(f"metadata must be plain values (str, numbers, lists, dicts), got {type(value).__name__}")
-
-
-@contextlib.contextmanager
-def _atomic_open(path, mode: str):
-    """Open a temp file beside ``path``; on success fsync it and os.replace it onto ``path``.
-
-    If anything fails before the replace, the temp file is deleted and ``path`` is untouched,
-    so a crash (or Ctrl-C) mid-write never leaves a truncated model where a good one was.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)         # mkstemp makes the file 0600
-        os.replace(tmp, path)        # atomic on POSIX and Windows when both are on the same filesystem
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_torch_save(obj, path) -> Path:
-    """torch.save(obj) to ``path`` atomically (temp file in the same directory, then os.replace)."""
-    with _atomic_open(path, "wb") as f:
-        torch.save(obj, f)
-    return Path(path)
-
-
-def atomic_write_text(path, text: str) -> Path:
-    """Write a text file atomically."""
-    with _atomic_open(path, "w") as f:
-        f.write(text)
-    return Path(path)
-
-
-def atomic_write_csv(path, header, rows) -> Path:
-    """Write a CSV file (header + rows) atomically; floats are written with repr precision."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
-    writer.writerows(rows)
-    return atomic_write_text(path, buffer.getvalue())
-
-
-def atomic_write_json(path, obj) -> Path:
-    """Write JSON (indented, sorted keys) atomically."""
-    return atomic_write_text(path, json.dumps(plain(obj), indent=2, sort_keys=True) + "\n")
-
-
-def load_torch_file(path, expected_format: str, kind: str) -> dict:
-    """torch.load(weights_only=True) a singlib file and check its format string.
-
-    Raises FileNotFoundError (missing file) or ValueError naming the file: unreadable or
-    corrupt, not a dict with a 'format' key, or another format version than ``expected_format``.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{kind} file not found: {path}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:   # corrupt, truncated, not a torch file, or holds non-plain objects
-        raise ValueError(f"{path}: not a readable singlib {kind} file ({_short(error)})") from None
-    if not isinstance(payload, dict) or "format" not in payload:
-        raise ValueError(f"{path}: not a singlib {kind} file (no format string)")
-    if payload["format"] != expected_format:
-        raise ValueError(f"{path}: file format is {payload['format']!r}, this version of singlib reads "
-                         f"{expected_format!r}")
-    return payload

@@ -12,8 +12,10 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from .env import SingulationEnv
+from .heuristics import empty_space_map
 
 
 def _median_ms(samples) -> float:
@@ -22,10 +24,6 @@ def _median_ms(samples) -> float:
 
 def run_benchmark(resets: int = 200, pushes: int = 500, seed: int = 0, progress: bool = True) -> dict:
     """Time resets, pushes, raw physics steps and the empty space map; returns the figures as a dict."""
-    from tqdm.auto import tqdm
-
-    from .heuristics import empty_space_map
-
     env = SingulationEnv()
     env.reset(seed=seed)  # warm up imports and caches
     reset_s = []

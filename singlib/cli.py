@@ -5,15 +5,24 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
+
+from .agents import LEARNED_POLICIES, POLICY_OF_SCHEME, ModelNotFoundError, run_name, ship_models
+from .autoencoder import AutoencoderConfig
+from .bench import format_benchmark, run_benchmark
+from .config import SingulationConfig
+from .dataset import collect
+from .demo import run_demo
+from .evaluation import evaluate, format_summary, save_results
+from .reproduce import ReproduceSettings, reproduce
+from .training import train_agent, train_autoencoder_on_dataset, train_many
 
 
 def _demo(args):
-    from .demo import run_demo
     run_demo(episodes=args.episodes, seed=args.seed, policy=args.policy, out=args.out)
 
 
 def _bench(args):
-    from .bench import format_benchmark, run_benchmark
     figures = run_benchmark(resets=args.resets, pushes=args.pushes, seed=args.seed, progress=not args.quiet)
     print(format_benchmark(figures))
     if args.json:
@@ -21,8 +30,6 @@ def _bench(args):
 
 
 def _evaluate(args):
-    from .evaluation import evaluate, format_summary, save_results
-    from .policies import ModelNotFoundError
     try:
         results = evaluate(args.policy, episodes=args.episodes, seed=args.seed, scene_set=args.scenes,
                            workers=args.workers, model=args.model, progress=not args.quiet)
@@ -36,7 +43,6 @@ def _evaluate(args):
 
 
 def _collect(args):
-    from .dataset import collect
     m = collect(args.transitions, args.out, seed=args.seed, workers=args.workers,
                 episodes_per_chunk=args.episodes_per_chunk, progress=not args.quiet)
     counts = ", ".join(f"{k} {v}" for k, v in m["terminal_counts"].items())
@@ -48,8 +54,6 @@ def _collect(args):
 
 
 def _train_ae(args):
-    from .autoencoder import AutoencoderConfig
-    from .learning import train_autoencoder_on_dataset
     config = AutoencoderConfig(epochs=args.epochs, seed=args.seed, latent_dim=args.latent_dim)
     report = train_autoencoder_on_dataset(args.dataset, args.out, max_images=args.images, ae_config=config,
                                           progress=not args.quiet)
@@ -61,13 +65,12 @@ def _train_ae(args):
 
 
 def _train(args):
-    from .learning import train_agent
     overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
                                    ("polyak_convention", args.polyak), ("critic_input", args.critic_input))
                  if v is not None}
     if args.no_shuffle:
         overrides["shuffle"] = False
-    out = args.out or f"runs/{args.reward}_seed{args.seed}"
+    out = args.out or f"runs/{run_name(POLICY_OF_SCHEME[args.reward], args.seed)}"
     report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed, ddpg_overrides=overrides,
                          validation_scenes=args.validation_scenes, progress=not args.quiet)
     print(f"agent {out}/actor.pt ({report['policy']}, seed {args.seed}): best validation success "
@@ -76,7 +79,6 @@ def _train(args):
 
 
 def _train_all(args):
-    from .learning import train_many
     overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size)) if v is not None}
     reports = train_many(args.dataset, args.autoencoder, args.out, rewards=args.rewards, seeds=args.seeds,
                          workers=args.workers, ddpg_overrides=overrides, validation_scenes=args.validation_scenes,
@@ -88,9 +90,6 @@ def _train_all(args):
 
 
 def _reproduce(args):
-    from pathlib import Path
-
-    from .reproduce import ReproduceSettings, reproduce
     if args.quick:
         settings = ReproduceSettings(out=Path(args.out), quick=True, episodes=args.episodes or 50,
                                      workers=args.workers)
@@ -108,11 +107,8 @@ def _reproduce(args):
 
 
 def _ship(args):
-    from pathlib import Path
-
-    from .learning import ship_models
     run = Path(args.run)
-    agents = {p: run / "agents" / f"{p}_seed{args.seed}" for p in ("rl", "rl-es", "rl-les")}
+    agents = {p: run / "agents" / run_name(p, args.seed) for p in LEARNED_POLICIES}
     sizes = ship_models(run / "autoencoder.pt", {p: a / "actor.pt" for p, a in agents.items()},
                         logs={p: a / "log.csv" for p, a in agents.items()})
     print("shipped into singlib/models/: " + ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in sizes.items()))
@@ -120,7 +116,6 @@ def _ship(args):
 
 
 def _config(args):
-    from .config import SingulationConfig
     print(SingulationConfig.describe())
 
 

@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
+
+__version__ = "0.1.0"
+
+FAST = os.environ.get("SINGLIB_FAST") == "1"
+"""The one fast-mode flag (CI sets ``SINGLIB_FAST=1``): notebooks use small budgets, e.g.
+``n_scenes = 12 if FAST else 200``, so that every notebook runs in seconds."""
 
 
 def _const(default, unit: str, source: str, doc: str):

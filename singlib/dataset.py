@@ -25,7 +25,6 @@ chunks in order. Every file is written to a temporary name and renamed.
 from __future__ import annotations
 
 import json
-import os
 import time
 import zipfile
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -34,12 +33,19 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from .config import SingulationConfig
+from .env import SingulationEnv
+from .files import atomic_save_npz, atomic_write_text
+from .heuristics import decide_both
 from .observation import codes_from_visual_state
+from .rewards import REWARD_SCHEMES, angle_error, outcome_rewards
+from .terminal import Ending
 
 DATASET_FORMAT = "singlib.dataset/1"
-TERMINAL_CODES = {None: 0, "singulated": 1, "fell": 2, "invalid": 3, "max_steps": 4}
+TERMINAL_CODES = {None: 0, Ending.SINGULATED: 1, Ending.FELL: 2, Ending.INVALID: 3, Ending.MAX_STEPS: 4}
+"""How a transition's ending is stored in the ``terminal`` array (0: the episode goes on)."""
 TERMINAL_NAMES = {code: name for name, code in TERMINAL_CODES.items()}
 STATE_ARRAYS = ("v", "full_state", "es_theta", "les_theta")
 TRANSITION_ARRAYS = ("state", "next_state", "action", "terminal", "episode", "step")
@@ -54,8 +60,6 @@ def _episode_rngs(seed: int, episode: int) -> tuple[int, np.random.Generator]:
 
 def collect_chunk(seed: int, chunk: int, episodes_per_chunk: int, config_dict: dict) -> dict:
     """Run the episodes of one chunk; returns its arrays (see the module docstring)."""
-    from .env import SingulationEnv
-    from .heuristics import decide_both
 
     config = SingulationConfig.from_dict(config_dict)
     env = SingulationEnv(config)
@@ -112,13 +116,6 @@ def _chunk_path(folder: Path, chunk: int) -> Path:
     return folder / f"chunk_{chunk:05d}.npz"
 
 
-def _write_chunk(path: Path, arrays: dict):
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
-    os.replace(tmp, path)
-
-
 def _read_chunk(path: Path) -> dict:
     """A chunk's arrays; ValueError naming the file if it is corrupt or of another format."""
     try:
@@ -135,10 +132,8 @@ def _read_chunk(path: Path) -> dict:
     return arrays
 
 
-def _write_json(path: Path, content: dict):
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(content, indent=1))
-    os.replace(tmp, path)
+def _write_manifest(path: Path, content: dict):
+    atomic_write_text(path, json.dumps(content, indent=1))
 
 
 def _read_manifest(folder: Path) -> dict:
@@ -162,7 +157,6 @@ def collect(n_transitions: int, out: str | Path, seed: int = 0, workers: int = 2
     seed, chunk size or config is refused with a ValueError rather than mixed.
     Returns the manifest (also written to out/manifest.json).
     """
-    from tqdm.auto import tqdm
 
     config = config or SingulationConfig()
     if n_transitions < 1:
@@ -202,9 +196,9 @@ def collect(n_transitions: int, out: str | Path, seed: int = 0, workers: int = 2
                disable=not progress)
 
     def save(k: int, arrays: dict):
-        _write_chunk(_chunk_path(folder, k), arrays)
+        atomic_save_npz(_chunk_path(folder, k), arrays)
         chunk_sizes[k] = len(arrays["state"])
-        _write_json(manifest_path, {**settings, "chunk_transitions": {str(i): n for i, n in sorted(
+        _write_manifest(manifest_path, {**settings, "chunk_transitions": {str(i): n for i, n in sorted(
             chunk_sizes.items())}, "complete": False})
         bar.n = min(have(), n_transitions)
         bar.refresh()
@@ -232,7 +226,7 @@ def collect(n_transitions: int, out: str | Path, seed: int = 0, workers: int = 2
     manifest.update(settings, chunk_transitions={str(i): n for i, n in sorted(chunk_sizes.items())},
                     complete=True, requested_transitions=n_transitions,
                     seconds=time.perf_counter() - start, workers=workers)
-    _write_json(manifest_path, manifest)
+    _write_manifest(manifest_path, manifest)
     return manifest
 
 
@@ -272,14 +266,11 @@ class Dataset:
 
     def done(self) -> np.ndarray:
         """True for real terminal transitions (singulated, fell, invalid); max-steps is a time limit: False."""
-        return np.isin(self.terminal, [TERMINAL_CODES["singulated"], TERMINAL_CODES["fell"],
-                                       TERMINAL_CODES["invalid"]])
+        return np.isin(self.terminal, [TERMINAL_CODES[e] for e in Ending if e.terminated])
 
     def angle_errors(self, scheme: str) -> np.ndarray:
         """e = (1 - cos|theta_h - theta_p|) / 2 of every transition's push against the 'es' or 'les' angle of
         the state before it, float64 (N,) in [0, 1]."""
-        from .rewards import angle_error
-
         if scheme not in ("es", "les"):
             raise ValueError(f"scheme must be 'es' or 'les', got {scheme!r}")
         theta_h = (self.es_theta if scheme == "es" else self.les_theta)[self.state]
@@ -287,17 +278,11 @@ class Dataset:
 
     def rewards(self, scheme: str) -> np.ndarray:
         """The reward of every transition under 'sparse', 'es' or 'les', from the stored pre-push angles."""
-        from .rewards import REWARD_SCHEMES
-
         if scheme not in REWARD_SCHEMES:
             raise ValueError(f"reward must be one of {REWARD_SCHEMES}, got {scheme!r}")
-        t_max = self.config.max_steps
-        if scheme == "sparse":
-            step = np.full(len(self), -1.0 / t_max)
-        else:
-            step = (-1.0 - self.angle_errors(scheme)) / (2 * t_max)
-        rewards = np.where(self.terminal == TERMINAL_CODES["singulated"], 1.0,
-                           np.where(self.terminal == TERMINAL_CODES["fell"], -1.0, step))
+        errors = None if scheme == "sparse" else self.angle_errors(scheme)
+        rewards = outcome_rewards(self.terminal == TERMINAL_CODES[Ending.SINGULATED],
+                                  self.terminal == TERMINAL_CODES[Ending.FELL], errors, self.config.max_steps)
         return rewards.astype(np.float32)
 
 
@@ -330,8 +315,8 @@ def outcomes_by_agreement(dataset: Dataset, scheme: str = "es", edges=AGREEMENT_
         chosen = which == b
         n = int(chosen.sum())
         out["count"].append(n)
-        for key, values in (("singulated", dataset.terminal == TERMINAL_CODES["singulated"]),
-                            ("fell", dataset.terminal == TERMINAL_CODES["fell"]),
+        for key, values in (("singulated", dataset.terminal == TERMINAL_CODES[Ending.SINGULATED]),
+                            ("fell", dataset.terminal == TERMINAL_CODES[Ending.FELL]),
                             ("reward_sparse", sparse), ("reward_shaped", shaped)):
             out[key].append(float(values[chosen].mean()) if n else float("nan"))
     return out

@@ -36,9 +36,9 @@ import csv
 import hashlib
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -48,7 +48,7 @@ from torch import nn
 from tqdm import tqdm
 
 from .config import DictConfig
-from .autoencoder import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain
+from .files import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain
 
 CHECKPOINT_FORMAT = "singlib.ddpg-checkpoint/1"
 """Format of last.pt: everything needed to resume training (networks, optimisers, history)."""
@@ -626,34 +626,3 @@ def read_log(path) -> dict:
     if not rows:
         raise ValueError(f"{path}: log has no epochs")
     return {k: [float(r[k]) if r[k] != "" else math.nan for r in rows] for k in rows[0]}
-
-
-def plot_learning_curves(source, title: str | None = None):
-    """Critic loss, actor loss and mean Q, and validation success per epoch -> matplotlib Figure.
-
-    source: a path to log.csv, or a history dict as returned by train_ddpg.
-    """
-    from matplotlib.figure import Figure
-
-    history = read_log(source) if isinstance(source, (str, Path)) else source
-    epochs = history["epoch"]
-    fig = Figure(figsize=(11, 3.2), layout="constrained")
-    ax_critic, ax_actor, ax_val = fig.subplots(1, 3)
-    ax_critic.plot(epochs, history["critic_loss"], marker=".")
-    ax_critic.set(xlabel="epoch", ylabel="critic loss (MSE)", yscale="log", title="critic")
-    ax_actor.plot(epochs, history["actor_loss"], marker=".", label="actor loss")
-    ax_actor.plot(epochs, history["mean_q"], marker=".", label="mean Q(s, a) of data")
-    ax_actor.set(xlabel="epoch", title="actor")
-    ax_actor.legend(fontsize="small")
-    val = np.asarray(history["validation"], float)
-    if np.isfinite(val).any():
-        ax_val.plot(epochs, val, marker="o")
-        best = int(np.nanargmax(val))
-        ax_val.plot(epochs[best], val[best], "r*", markersize=12, label=f"best: epoch {int(epochs[best])}")
-        ax_val.legend(fontsize="small")
-    else:
-        ax_val.text(0.5, 0.5, "no validation", ha="center", va="center", transform=ax_val.transAxes)
-    ax_val.set(xlabel="epoch", ylabel="success rate", title="validation")
-    if title:
-        fig.suptitle(title)
-    return fig

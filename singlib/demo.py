@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .agents import make_policy
 from .config import SingulationConfig
 from .env import SingulationEnv
-from .policies import make_policy
+from .files import atomic_open
 
 
 def run_episode_frames(env: SingulationEnv, policy, seed: int, max_frames: int = 16) -> tuple[list, list[str]]:
@@ -27,10 +28,10 @@ def run_episode_frames(env: SingulationEnv, policy, seed: int, max_frames: int =
 def run_demo(episodes: int = 3, seed: int = 0, policy: str = "random", out: str | Path = "out",
              config: SingulationConfig | None = None) -> Path:
     """Run ``episodes`` episodes and save ``demo_<policy>.png`` in ``out``; returns the picture's path."""
-    import matplotlib
+    import matplotlib  # here, not at the top: Agg (files only) must not replace a notebook's backend
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after the switch to Agg
 
     config = config or SingulationConfig()
     env = SingulationEnv(config, render_mode="rgb_array", render_size=256)
@@ -50,10 +51,9 @@ def run_demo(episodes: int = 3, seed: int = 0, policy: str = "random", out: str 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"demo_{policy}.png"
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=90)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=90)
     plt.close(fig)
-    tmp.replace(path)
     endings = [c[-1].split(": ")[-1] for _, c in rows]
     print(f"wrote {path} ({episodes} episodes: {', '.join(endings)})")
     return path

@@ -50,10 +50,9 @@ from .actions import action_to_push, validate_action
 from .config import SingulationConfig
 from .observation import observe
 from .push import finger_lands_on_object, plan_push
+from .render import render_scene
 from .scene import explicit_scene, random_scene
-from .terminal import terminal_reason
-
-TERMINATING = ("singulated", "fell", "invalid")
+from .terminal import Ending, terminal_reason
 
 
 class SingulationEnv(gym.Env):
@@ -124,12 +123,12 @@ class SingulationEnv(gym.Env):
         self._views = observe(boxes, self.config)
         reward = self.reward_fn(before["visual_state"], action, self.terminal)
         info = self._info(push=plan.as_dict(), settled=settled, sim_steps=self.sim.steps - steps_before)
-        return self._observation(), float(reward), self.terminal in TERMINATING, self.terminal == "max_steps", info
+        terminated = self.terminal is not None and self.terminal.terminated
+        return self._observation(), float(reward), terminated, self.terminal == Ending.MAX_STEPS, info
 
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from .render import render_scene
         return render_scene(self.sim.boxes(), self.config, plan=self.last_plan, size=self.render_size)
 
     # --- helpers ---------------------------------------------------------------------------

@@ -1,15 +1,8 @@
 """The evaluation harness: fixed scenes, episodes on both cores, rates with Wilson intervals.
 
-* **Scenes.** ``scene_seeds("evaluation", n, seed)`` are the evaluation
-  scenes: n episode seeds drawn from ``seed``, all in [0, 2^31). Validation
-  scenes (for model selection) come from the same seed but lie in
-  [2^31, 2^32), so the two sets can never share a scene.
-* **Episodes.** An episode is fully determined by its scene seed and the
-  policy (a random policy is reseeded from the scene seed), so running them in
-  worker processes gives exactly the numbers of one process.
-* **Records.** Every episode keeps its scene seed, pushes, ending, the actions
-  taken, and the ES and LES actions on every state it visited (for the
-  decision-similarity analysis).
+* **Scenes and episodes** come from ``singlib.rollout`` (``scene_seeds``,
+  ``run_episode``). An episode is fully determined by its scene seed and the
+  policy, so running them in worker processes gives exactly the numbers of one process.
 * **Metrics** (SPEC 8): success rate = singulated / all episodes, with a Wilson
   95 % interval; the released code's rate (invalid endings left out of the
   denominator); fell rate; mean and standard deviation of the number of pushes
@@ -27,24 +20,14 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
-from .config import SingulationConfig
+from .agents import make_policy
+from .config import SingulationConfig, __version__
 from .env import SingulationEnv
-from .heuristics import decide_both
-
-SCENE_SET_OFFSETS = {"evaluation": 0, "validation": 2 ** 31}
-DEFAULT_EVALUATION_SEED = 1
-"""The released code evaluates on seed + 1 = 1 by default."""
-
-
-def scene_seeds(kind: str = "evaluation", n: int = 200, seed: int = DEFAULT_EVALUATION_SEED) -> list[int]:
-    """n episode seeds of a scene set ('evaluation' in [0, 2^31), 'validation' in [2^31, 2^32))."""
-    if kind not in SCENE_SET_OFFSETS:
-        raise ValueError(f"scene set must be one of {sorted(SCENE_SET_OFFSETS)}, got {kind!r}")
-    if n < 0:
-        raise ValueError(f"the number of scenes must be >= 0, got {n}")
-    rng = np.random.default_rng([seed, 0 if kind == "evaluation" else 1])
-    return [int(s) + SCENE_SET_OFFSETS[kind] for s in rng.integers(0, 2 ** 31, n)]
+from .files import atomic_write_text
+from .rollout import DEFAULT_EVALUATION_SEED, run_episode, scene_seeds
+from .terminal import Ending
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -60,53 +43,24 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[f
     return (low, high)
 
 
-def run_episode(env: SingulationEnv, policy, scene_seed: int, record_heuristics: bool = True) -> dict:
-    """Run one episode of ``policy`` from scene ``scene_seed``; returns its record.
-
-    The record: scene_seed, pushes, terminal, actions (list of [a0, a1]),
-    rewards, and, with record_heuristics, es_actions and les_actions on every
-    state the policy visited (the state before each push).
-    """
-    policy.reset(scene_seed)
-    _, info = env.reset(seed=scene_seed)
-    actions, rewards, es, les = [], [], [], []
-    done = False
-    while not done:
-        v = info["visual_state"]
-        if record_heuristics:
-            es_decision, les_decision = decide_both(v, env.config)
-            es.append(es_decision.action.tolist())
-            les.append(les_decision.action.tolist())
-        action = np.asarray(policy.act(v, info), dtype=np.float32)
-        _, reward, terminated, truncated, info = env.step(action)
-        actions.append(action.tolist())
-        rewards.append(reward)
-        done = terminated or truncated
-    record = {"scene_seed": scene_seed, "pushes": info["pushes"], "terminal": info["terminal"],
-              "actions": actions, "rewards": rewards}
-    if record_heuristics:
-        record.update(es_actions=es, les_actions=les)
-    return record
-
-
 def summarize(records: list[dict]) -> dict:
     """Rates and push statistics of a list of episode records."""
     n = len(records)
     endings = [r["terminal"] for r in records]
-    counts = {t: endings.count(t) for t in ("singulated", "fell", "invalid", "max_steps")}
-    success = counts["singulated"]
-    pushes = np.array([r["pushes"] for r in records if r["terminal"] == "singulated"], dtype=float)
-    valid = n - counts["invalid"]
+    counts = {str(t): endings.count(t) for t in Ending}
+    success = counts[Ending.SINGULATED]
+    pushes = np.array([r["pushes"] for r in records if r["terminal"] == Ending.SINGULATED], dtype=float)
+    valid = n - counts[Ending.INVALID]
     return {
         "episodes": n,
         "success_rate": success / n if n else 0.0,
         "success_ci": list(wilson_interval(success, n)),
         "success_rate_code": success / valid if valid else 0.0,
         "success_ci_code": list(wilson_interval(success, valid)),
-        "fell_rate": counts["fell"] / n if n else 0.0,
-        "fell_ci": list(wilson_interval(counts["fell"], n)),
-        "max_steps_rate": counts["max_steps"] / n if n else 0.0,
-        "invalid_rate": counts["invalid"] / n if n else 0.0,
+        "fell_rate": counts[Ending.FELL] / n if n else 0.0,
+        "fell_ci": list(wilson_interval(counts[Ending.FELL], n)),
+        "max_steps_rate": counts[Ending.MAX_STEPS] / n if n else 0.0,
+        "invalid_rate": counts[Ending.INVALID] / n if n else 0.0,
         "terminal_counts": counts,
         "mean_pushes": float(pushes.mean()) if len(pushes) else math.nan,
         "std_pushes": float(pushes.std(ddof=1)) if len(pushes) > 1 else math.nan,
@@ -118,8 +72,6 @@ def summarize(records: list[dict]) -> dict:
 def _worker_run(job: tuple) -> list[tuple[int, dict]]:
     policy_name, model, config_dict, reward, chunk = job
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from .policies import make_policy
-
     config = SingulationConfig.from_dict(config_dict)
     env = SingulationEnv(config, reward=reward)
     policy = make_policy(policy_name, config, model=model)
@@ -135,10 +87,6 @@ def evaluate(policy: str, episodes: int = 200, seed: int = DEFAULT_EVALUATION_SE
     The dict holds policy, episodes, seed, scene_set, the summary of ``summarize``,
     the config, and ``records`` (one per episode, in scene order).
     """
-    from tqdm.auto import tqdm
-
-    from .policies import make_policy
-
     config = config or SingulationConfig()
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -165,8 +113,6 @@ def evaluate(policy: str, episodes: int = 200, seed: int = DEFAULT_EVALUATION_SE
                     records[index] = record
                 bar.update(len(done))
     bar.close()
-    from . import __version__
-
     return {
         "policy": policy,
         "model": model,
@@ -212,13 +158,7 @@ def results_table(results_list: list[dict]) -> str:
 
 def save_results(results: dict, path: str | Path) -> Path:
     """Write results as JSON atomically (a temporary file, then a rename): an old file is never half-written."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(results, f, indent=1, allow_nan=True)
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, json.dumps(results, indent=1, allow_nan=True))
 
 
 def load_results(path: str | Path) -> dict:

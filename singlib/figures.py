@@ -8,17 +8,36 @@ writes ``<name>.png`` and ``<name>.pdf`` atomically. Images are drawn with
 from __future__ import annotations
 
 import math
-import os
 from contextlib import contextmanager
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Arc, Polygon, Rectangle
+from scipy.stats import t
 
+from .actions import action_to_push
+from .agents import shipped_model
+from .autoencoder import load_autoencoder, reconstruct
 from .config import SingulationConfig
-from .heuristics import (contour_image, decide, empty_space_map, limits_distance_map, obstacle_distance_map,
-                         obstacle_mask)
-from .observation import pixel_to_world
+from .ddpg import read_log
+from .env import SingulationEnv
+from .files import atomic_open
+from .geometry import box_corners
+from .heuristics import (
+    contour_image,
+    decide,
+    empty_space_map,
+    limits_distance_map,
+    obstacle_distance_map,
+    obstacle_mask,
+)
+from .observation import codes_from_visual_state, pixel_to_world, visual_state_from_codes
 from .plotting import table_extent
+from .push import plan_push
+from .render import height_colour, render_scene
 
 STYLE = {
     "figure.dpi": 100,
@@ -37,8 +56,6 @@ POLICY_COLOURS = {"es": "#1f77b4", "les": "#ff7f0e", "rl": "#2ca02c", "rl-es": "
 @contextmanager
 def paper_style():
     """The shared style of every figure."""
-    import matplotlib
-    import matplotlib.pyplot as plt
 
     with plt.rc_context(STYLE):
         try:
@@ -57,9 +74,8 @@ def save_figure(fig, name: str, out: str | Path = "figures", formats=("png", "pd
     paths = []
     for fmt in formats:
         path = out / f"{name}.{fmt}"
-        tmp = out / f".{name}.tmp.{fmt}"
-        fig.savefig(tmp, format=fmt, bbox_inches="tight")
-        os.replace(tmp, path)
+        with atomic_open(path, "wb") as f:
+            fig.savefig(f, format=fmt, bbox_inches="tight")
         paths.append(path)
     return paths
 
@@ -97,7 +113,6 @@ def draw_decision(ax, decision, config: SingulationConfig = SingulationConfig(),
 
 def empty_space_map_figure(visual_state: np.ndarray, config: SingulationConfig = SingulationConfig()):
     """The paper's map stages: (a) obstacle mask, (b) contour, (c) ODT, (d) LDM, (e) ESM."""
-    import matplotlib.pyplot as plt
 
     mask = obstacle_mask(visual_state)
     odt = obstacle_distance_map(mask)
@@ -117,7 +132,6 @@ def empty_space_map_figure(visual_state: np.ndarray, config: SingulationConfig =
 def global_vs_local_figure(visual_state: np.ndarray, config: SingulationConfig = SingulationConfig(),
                            threshold: float = 0.9, window_fraction: float = 0.25):
     """(a) V, (b) ES on the global map, (c) LES on the local window: the paper's 'global vs local' figure."""
-    import matplotlib.pyplot as plt
 
     es = decide(visual_state, local=False, config=config, threshold=threshold)
     les = decide(visual_state, local=True, config=config, threshold=threshold, window_fraction=window_fraction)
@@ -141,14 +155,7 @@ def environment_figure(seed: int = 7, action=(0.2, 0.2), config: SingulationConf
     p1 (where the finger comes down), the direction theta from +x, and d (from
     the target centre to p2); nothing is simulated.
     """
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Arc, Polygon, Rectangle
 
-    from .actions import action_to_push
-    from .env import SingulationEnv
-    from .geometry import box_corners
-    from .push import plan_push
-    from .render import height_colour
 
     env = SingulationEnv(config)
     env.reset(seed=seed)
@@ -192,12 +199,7 @@ def environment_figure(seed: int = 7, action=(0.2, 0.2), config: SingulationConf
 
 def visual_state_figure(seed: int = 7, autoencoder_path=None, config: SingulationConfig = SingulationConfig()):
     """The paper's state figure: H, M, V of one scene and the autoencoder's reconstruction V_dec."""
-    import matplotlib.pyplot as plt
 
-    from .autoencoder import load_autoencoder, reconstruct
-    from .observation import codes_from_visual_state, visual_state_from_codes
-    from .env import SingulationEnv
-    from .learning import shipped_model
 
     _, info = SingulationEnv(config).reset(seed=seed)
     model = load_autoencoder(autoencoder_path or shipped_model("autoencoder")).model
@@ -220,7 +222,6 @@ def success_figure(results: list[dict], paper: dict | None = None):
     the same keys; several results of one policy (training seeds) are shown as dots around their mean.
     paper: optional {policy: (success %, mean pushes)} drawn as black ticks.
     """
-    import matplotlib.pyplot as plt
 
     order = [p for p in ("es", "les", "rl", "rl-es", "rl-les", "random") if any(r["policy"] == p for r in results)]
     with paper_style():
@@ -233,8 +234,6 @@ def success_figure(results: list[dict], paper: dict | None = None):
                 lo, hi = (100 * v for v in runs[0]["success_ci"])
                 ax_s.bar(i, rates[0], color=colour, yerr=[[max(rates[0] - lo, 0)], [max(hi - rates[0], 0)]], capsize=4)
             else:  # seeds: the mean, a 95 % t interval over seeds, and each seed as a dot
-                from scipy.stats import t
-
                 half = t.ppf(0.975, len(rates) - 1) * rates.std(ddof=1) / math.sqrt(len(rates))
                 ax_s.bar(i, rates.mean(), color=colour, yerr=half, capsize=4)
                 ax_s.scatter(np.full(len(rates), i), rates, color="black", s=10, zorder=3)
@@ -263,7 +262,6 @@ def ablation_figure(groups: dict, checkpoints=("best", "last"), paper: dict | No
     ``experiments/ablations.py``'s ablations.json. Each seed is a dot, the mean a bar; paper: optional
     {policy: (success %, ...)} drawn as black ticks.
     """
-    import matplotlib.pyplot as plt
 
     policies = ("rl", "rl-es", "rl-les")
     names = list(groups)
@@ -298,7 +296,6 @@ def error_distribution_figure(errors: dict, bins: int = 20):
     errors: {(policy, heuristic): array of e}, e.g. {("rl", "es"): ..., ("rl-es", "es"): ..., ...}.
     Drawn as densities so that policies with different numbers of pushes compare.
     """
-    import matplotlib.pyplot as plt
 
     edges = np.linspace(0, 1, bins + 1)
     with paper_style():
@@ -325,10 +322,7 @@ def transitions_figure(seed: int, policies: dict, config: SingulationConfig = Si
     policies: {name: policy} (anything with ``act``). Row 1: the initial scene with every push
     (the arrow runs from p1 to p2); row 2: the state after each policy's push.
     """
-    import matplotlib.pyplot as plt
 
-    from .env import SingulationEnv
-    from .render import render_scene
 
     env = SingulationEnv(config)
     env.reset(seed=seed)
@@ -356,4 +350,33 @@ def transitions_figure(seed: int, policies: dict, config: SingulationConfig = Si
             ax.set_xticks([])
             ax.set_yticks([])
         fig.tight_layout()
+    return fig
+
+
+def plot_learning_curves(source, title: str | None = None):
+    """Critic loss, actor loss and mean Q, and validation success per epoch -> matplotlib Figure.
+
+    source: a path to log.csv, or a history dict as returned by train_ddpg.
+    """
+    history = read_log(source) if isinstance(source, (str, Path)) else source
+    epochs = history["epoch"]
+    fig = Figure(figsize=(11, 3.2), layout="constrained")
+    ax_critic, ax_actor, ax_val = fig.subplots(1, 3)
+    ax_critic.plot(epochs, history["critic_loss"], marker=".")
+    ax_critic.set(xlabel="epoch", ylabel="critic loss (MSE)", yscale="log", title="critic")
+    ax_actor.plot(epochs, history["actor_loss"], marker=".", label="actor loss")
+    ax_actor.plot(epochs, history["mean_q"], marker=".", label="mean Q(s, a) of data")
+    ax_actor.set(xlabel="epoch", title="actor")
+    ax_actor.legend(fontsize="small")
+    val = np.asarray(history["validation"], float)
+    if np.isfinite(val).any():
+        ax_val.plot(epochs, val, marker="o")
+        best = int(np.nanargmax(val))
+        ax_val.plot(epochs[best], val[best], "r*", markersize=12, label=f"best: epoch {int(epochs[best])}")
+        ax_val.legend(fontsize="small")
+    else:
+        ax_val.text(0.5, 0.5, "no validation", ha="center", va="center", transform=ax_val.transAxes)
+    ax_val.set(xlabel="epoch", ylabel="success rate", title="validation")
+    if title:
+        fig.suptitle(title)
     return fig

@@ -6,6 +6,7 @@ coordinates (x right, y up), whatever the array's row order.
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from .config import SingulationConfig
@@ -22,7 +23,6 @@ def show_views(info: dict, config: SingulationConfig = SingulationConfig(), titl
 
     Returns the matplotlib Figure.
     """
-    import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
     extent = table_extent(config)
@@ -44,7 +44,6 @@ def show_views(info: dict, config: SingulationConfig = SingulationConfig(), titl
 
 def show_frames(frames: list[np.ndarray], captions: list[str] | None = None, columns: int = 6):
     """RGB frames (e.g. ``env.render()``) in a grid; returns the Figure."""
-    import matplotlib.pyplot as plt
 
     rows = max(1, -(-len(frames) // columns))
     fig, axes = plt.subplots(rows, columns, figsize=(2.3 * columns, 2.5 * rows), squeeze=False)

@@ -1,14 +1,15 @@
-"""Policies: anything with ``act(visual_state, info) -> action``.
+"""Policies: anything with ``act(visual_state, info) -> action``; the random and heuristic ones.
 
 visual_state: (128, 128) float32 V; info: the env's info dict (full state,
 edge distances, ...); action: float32 (2,) in [-1, 1]^2. ``reset(seed)`` is
 called at the start of every episode, so a random policy is reproducible per
 episode, whatever ran before.
+
+The learned policies and the factory ``make_policy`` (any policy by name) live
+in ``singlib.agents``, above the learning code they need.
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 
@@ -58,27 +59,4 @@ class HeuristicPolicy(Policy):
 
 
 HEURISTIC_POLICIES = ("random", "es", "les")
-LEARNED_POLICIES = ("rl", "rl-es", "rl-les")
-POLICY_NAMES = (*HEURISTIC_POLICIES, *LEARNED_POLICIES)
-
-
-class ModelNotFoundError(FileNotFoundError):
-    """A learned policy was asked for but no trained model exists (yet)."""
-
-
-def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed: int = 0,
-                model: str | None = None) -> Policy:
-    """A policy by name: 'random', 'es', 'les', or a learned 'rl', 'rl-es', 'rl-les' (from ``model``)."""
-    if name == "random":
-        return RandomPolicy(seed)
-    if name in ("es", "les"):
-        return HeuristicPolicy(name == "les", config)
-    if name in LEARNED_POLICIES:
-        from .learning import LearnedPolicy, shipped_model
-
-        path = Path(model) if model else shipped_model(name)
-        if not path.exists():
-            raise ModelNotFoundError(f"no trained model for policy {name!r} at {path}: train one with "
-                                     "`singlib train` and pass --model, or regenerate the shipped ones")
-        return LearnedPolicy.load(path, name=name)
-    raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
+"""The policies that need no trained model; ``singlib.agents.make_policy`` builds any policy by name."""

@@ -19,14 +19,26 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
+from scipy.stats import norm, t, ttest_ind
 
-from .evaluation import evaluate, load_results, save_results
+from . import figures
+from .agents import LEARNED_POLICIES, make_policy, run_name, shipped_model
+from .autoencoder import AutoencoderConfig, load_autoencoder
+from .config import __version__
+from .dataset import collect
+from .env import SingulationEnv
+from .evaluation import evaluate, load_results, save_results, wilson_interval
+from .files import atomic_write_text
+from .similarity import angle_errors, bootstrap_difference, episode_labels, summary
+from .terminal import Ending
+from .training import train_autoencoder_on_dataset, train_many
 
 PAPER = {"es": (97.9, None, None), "les": (98.8, None, None), "rl": (89.1, 2.67, 1.31),
          "rl-es": (94.8, 4.08, 2.73), "rl-les": (92.3, 3.67, 2.39)}
 """The paper's success %, mean and std of pushes."""
-LEARNED = ("rl", "rl-es", "rl-les")
+LEARNED = LEARNED_POLICIES
 
 
 @dataclass
@@ -60,9 +72,7 @@ def _stage(settings: ReproduceSettings, name: str, work):
 
 def _save_timings(settings: ReproduceSettings):
     path = settings.out / "timings.json"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(settings.timings, indent=1))
-    tmp.replace(path)
+    atomic_write_text(path, json.dumps(settings.timings, indent=1))
 
 
 def _load_timings(settings: ReproduceSettings):
@@ -84,14 +94,10 @@ def _evaluate_cached(path: Path, policy: str, settings: ReproduceSettings, model
 
 def aggregate(runs: list[dict]) -> dict:
     """Seeds of one policy: success mean with a t interval over seeds, the pooled Wilson interval, pushes."""
-    from scipy.stats import t
-
-    from .evaluation import wilson_interval
-
     rates = np.array([r["success_rate"] for r in runs])
-    successes = sum(r["terminal_counts"]["singulated"] for r in runs)
+    successes = sum(r["terminal_counts"][Ending.SINGULATED] for r in runs)
     episodes = sum(r["episodes"] for r in runs)
-    pushes = [rec["pushes"] for r in runs for rec in r["records"] if rec["terminal"] == "singulated"]
+    pushes = [rec["pushes"] for r in runs for rec in r["records"] if rec["terminal"] == Ending.SINGULATED]
     half = t.ppf(0.975, len(rates) - 1) * rates.std(ddof=1) / math.sqrt(len(rates)) if len(rates) > 1 else math.nan
     return {"policy": runs[0]["policy"], "seeds": len(runs), "success_rate": float(rates.mean()),
             "success_seed_ci": [float(rates.mean() - half), float(rates.mean() + half)],
@@ -109,8 +115,6 @@ def compare_success(a: dict, b: dict) -> dict:
     episodes pooled, which ignores seed-to-seed variation) and p_seeds (two-sided Welch t-test on the
     per-seed rates; NaN with fewer than 2 seeds a side -- with 3 a side it is only a rough guide).
     """
-    from scipy.stats import norm, ttest_ind
-
     pa, pb, na, nb = a["success_rate"], b["success_rate"], a["episodes"], b["episodes"]
     pooled = (pa * na + pb * nb) / (na + nb)
     if 0 < pooled < 1:
@@ -128,8 +132,6 @@ def compare_success(a: dict, b: dict) -> dict:
 
 def similarity_analysis(results: dict) -> dict:
     """Errors of every learned policy against ES and LES, pooled over seeds, and the paper's comparisons."""
-    from .similarity import angle_errors, bootstrap_difference, episode_labels, summary
-
     out = {"per_push": {}, "first_push": {}, "tests": {}}
     errors = {}
     for first_only, key in ((False, "per_push"), (True, "first_push")):
@@ -174,8 +176,6 @@ def _table_row(name, agg, paper):
 
 def write_results_md(settings: ReproduceSettings, aggregates: dict, similarity: dict, command: str) -> Path:
     """results.md: the paper's table beside ours, the similarity result, the deviations and the timings."""
-    from . import __version__
-
     lines = [f"# singlib reproduction of Kiatos et al. — {'quick run' if settings.quick else 'full run'}", "",
              f"Command: `{command}` · singlib {__version__} · {time.strftime('%Y-%m-%d %H:%M %Z')}", "",
              f"{settings.episodes} evaluation scenes (seed 1), T_max = 15. Learned policies: "
@@ -212,23 +212,13 @@ def write_results_md(settings: ReproduceSettings, aggregates: dict, similarity: 
               f"selection on validation scenes; DDPG batch {settings.batch_size} and {settings.epochs} epochs "
               "(paper 32 and 50) for the CPU budget."]
     path = settings.out / "results.md"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
+    atomic_write_text(path, "\n".join(lines) + "\n")
     return path
 
 
 def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, policies_for_transitions=None,
                  save: bool = True) -> list[str]:
     """Every figure of the paper into out/ (PNG and PDF). Returns the names made."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from . import figures
-    from .env import SingulationEnv
-
     _, info = SingulationEnv().reset(seed=4)
     made = {
         "environment": figures.environment_figure(),
@@ -250,9 +240,6 @@ def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, 
 
 def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -> Path:
     """Run every stage into settings.out; returns the path of results.md."""
-    from .learning import shipped_model, train_autoencoder_on_dataset, train_many
-    from .policies import make_policy
-
     out = settings.out
     out.mkdir(parents=True, exist_ok=True)
     _load_timings(settings)
@@ -261,8 +248,6 @@ def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -
         ae_path = shipped_model("autoencoder")
     else:
         data, ae_path, agents = out / "dataset", out / "autoencoder.pt", out / "agents"
-        from .dataset import collect
-
         manifest = data / "manifest.json"
         if manifest.exists() and "1 collect" not in settings.timings:
             # Collected before this run (e.g. by `singlib collect`): count the time its manifest records.
@@ -270,22 +255,18 @@ def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -
         _stage(settings, "1 collect", lambda: collect(settings.transitions, data, seed=0, workers=settings.workers,
                                                       progress=False))
         if not ae_path.exists():
-            from .autoencoder import AutoencoderConfig
-
             _stage(settings, "2 autoencoder", lambda: train_autoencoder_on_dataset(
                 data, ae_path, max_images=settings.ae_images, ae_config=AutoencoderConfig(epochs=settings.ae_epochs),
                 progress=False))
         elif "2 autoencoder" not in settings.timings:
             # Trained before this run (e.g. by `singlib train-ae`): count the time its file records.
-            from .autoencoder import load_autoencoder
-
             settings.timings["2 autoencoder"] = float(load_autoencoder(ae_path).extra.get("seconds", 0.0))
             _save_timings(settings)
         _stage(settings, "3 agents", lambda: train_many(data, ae_path, agents, seeds=settings.seeds,
                                                         workers=settings.workers, progress=False,
                                                         ddpg_overrides={"epochs": settings.epochs,
                                                                         "batch_size": settings.batch_size}))
-        models = {p: [agents / f"{p}_seed{s}" / "actor.pt" for s in settings.seeds] for p in LEARNED}
+        models = {p: [agents / run_name(p, s) / "actor.pt" for s in settings.seeds] for p in LEARNED}
 
     evaluations = out / "evaluations"
     evaluations.mkdir(exist_ok=True)
@@ -300,8 +281,8 @@ def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -
     results = _stage(settings, "4 evaluate", evaluate_all)
     aggregates = {p: aggregate(runs) for p, runs in results.items()}
     similarity, errors = _stage(settings, "5 similarity", lambda: similarity_analysis(results))
-    (out / "similarity.json").write_text(json.dumps(similarity, indent=1))
-    (out / "aggregates.json").write_text(json.dumps(aggregates, indent=1))
+    atomic_write_text(out / "similarity.json", json.dumps(similarity, indent=1))
+    atomic_write_text(out / "aggregates.json", json.dumps(aggregates, indent=1))
     transitions = {"es": make_policy("es"), "les": make_policy("les")}
     for policy in LEARNED:
         transitions[policy] = make_policy(policy, model=str(models[policy][0]))

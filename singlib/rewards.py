@@ -1,4 +1,5 @@
-"""The paper's three rewards (SPEC 5), as plain functions of (state before the push, action, ending).
+"""The paper's three rewards (its equations 2 and 3; ``environment.md``, "Rewards"), as plain functions of
+(state before the push, action, ending).
 
 * ``"sparse"`` (RL): +1 singulated, -1 fell, otherwise -1 / T_max.
 * ``"es"`` (RL-ES) and ``"les"`` (RL-LES): +1 singulated, -1 fell, otherwise
@@ -22,6 +23,8 @@ import numpy as np
 
 from .actions import action_to_push
 from .config import SingulationConfig
+from .heuristics import es_decision, les_decision
+from .terminal import Ending
 
 REWARD_SCHEMES = ("sparse", "es", "les")
 
@@ -34,26 +37,33 @@ def angle_error(theta_p, theta_h):
     return 0.5 * (1.0 - np.cos(np.abs(np.asarray(theta_h) - np.asarray(theta_p))))
 
 
+def outcome_rewards(singulated, fell, errors, max_steps: int) -> np.ndarray:
+    """The one reward formula, on arrays: +1 where singulated, -1 where fell, else the step reward.
+
+    singulated, fell: bool arrays (N,); errors: None for the sparse reward (step -1 / T_max), else the angle errors
+    e (N,) in [0, 1] of the shaped rewards (step (-1 - e) / (2 T_max)). Returns float64 (N,).
+    """
+    singulated, fell = np.asarray(singulated, bool), np.asarray(fell, bool)
+    if errors is None:
+        step = np.full(singulated.shape, -1.0 / max_steps)
+    else:
+        step = (-1.0 - np.asarray(errors, np.float64)) / (2 * max_steps)
+    return np.where(singulated, 1.0, np.where(fell, -1.0, step))
+
+
 def sparse_reward(terminal: str | None, max_steps: int) -> float:
     """The vanilla RL reward of one push given how it ended (see ``singlib.terminal``)."""
-    if terminal == "singulated":
-        return 1.0
-    if terminal == "fell":
-        return -1.0
-    return -1.0 / max_steps
+    return float(outcome_rewards(terminal == Ending.SINGULATED, terminal == Ending.FELL, None, max_steps))
 
 
 def shaped_reward(theta_p: float, theta_h: float, terminal: str | None, max_steps: int) -> float:
     """The RL-ES / RL-LES reward: the terminal rewards of RL, else (-1 - e) / (2 T_max)."""
-    if terminal in ("singulated", "fell"):
-        return sparse_reward(terminal, max_steps)
-    return float((-1.0 - angle_error(theta_p, theta_h)) / (2 * max_steps))
+    return float(outcome_rewards(terminal == Ending.SINGULATED, terminal == Ending.FELL,
+                                 angle_error(theta_p, theta_h), max_steps))
 
 
 def heuristic_angle(scheme: str, visual_state: np.ndarray, config: SingulationConfig = SingulationConfig()) -> float:
     """theta_h (rad) of the ES ("es") or LES ("les") decision on a visual state."""
-    from .heuristics import es_decision, les_decision
-
     decision = es_decision(visual_state, config) if scheme == "es" else les_decision(visual_state, config)
     return decision.theta
 
@@ -64,7 +74,7 @@ def reward_function(scheme: str, config: SingulationConfig = SingulationConfig()
         return lambda visual_state, action, terminal: sparse_reward(terminal, config.max_steps)
     if scheme in ("es", "les"):
         def reward(visual_state, action, terminal):
-            if terminal in ("singulated", "fell"):
+            if terminal in (Ending.SINGULATED, Ending.FELL):
                 return sparse_reward(terminal, config.max_steps)  # no need for the heuristic
             theta_p = action_to_push(action, config)[0]
             return shaped_reward(theta_p, heuristic_angle(scheme, visual_state, config), terminal, config.max_steps)

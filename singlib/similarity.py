@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.stats import mannwhitneyu
 
 from .rewards import angle_error
 
@@ -49,8 +50,6 @@ def bootstrap_difference(a: np.ndarray, b: np.ndarray, resamples: int = 5000, se
     bootstrap then resamples whole groups, because pushes of one episode are not
     independent. Also returns the two-sided Mann-Whitney U p-value (pushes as if independent).
     """
-    from scipy.stats import mannwhitneyu
-
     a, b = np.asarray(a, float), np.asarray(b, float)
     rng = np.random.default_rng(seed)
 

@@ -1,4 +1,6 @@
-"""How an episode ends (SPEC 4), checked in this order after every push.
+"""How an episode ends (the paper's section III-C; ``environment.md``, "Episode end"), checked in this order
+after every push. ``Ending`` spells the four endings once; a member compares equal to its string value
+(``Ending.FELL == "fell"``), which is what records and JSON files hold.
 
 * ``"fell"``: the target's centre has left the table;
 * ``"singulated"``: the exact footprint distance from the target to every
@@ -13,22 +15,40 @@ before the test, so they count in no distance.
 
 from __future__ import annotations
 
+from enum import StrEnum
+
 from .geometry import Box
 from .scene import is_singulated
 
-TERMINALS = ("singulated", "fell", "invalid", "max_steps")
-"""Every ending; the first three are true terminal states (Gymnasium ``terminated``)."""
+
+class Ending(StrEnum):
+    """How an episode ended. ``terminated`` for the first three (true terminal states), ``truncated`` for
+    MAX_STEPS (a time limit: a learner bootstraps through it)."""
+
+    SINGULATED = "singulated"
+    FELL = "fell"
+    INVALID = "invalid"
+    MAX_STEPS = "max_steps"
+
+    @property
+    def terminated(self) -> bool:
+        """A true terminal state (Gymnasium ``terminated``), not a time limit."""
+        return self is not Ending.MAX_STEPS
+
+
+TERMINALS = tuple(Ending)
+"""Every ending, in the order they are checked after a push."""
 
 
 def terminal_reason(boxes: list[Box], target_fell: bool, invalid: bool, pushes: int,
-                    singulation_distance: float, max_steps: int) -> str | None:
+                    singulation_distance: float, max_steps: int) -> Ending | None:
     """The ending after a push, or None. boxes[0] is the target; pushes counts this one."""
     if target_fell:
-        return "fell"
+        return Ending.FELL
     if is_singulated(boxes, singulation_distance):
-        return "singulated"
+        return Ending.SINGULATED
     if invalid:
-        return "invalid"
+        return Ending.INVALID
     if pushes >= max_steps:
-        return "max_steps"
+        return Ending.MAX_STEPS
     return None

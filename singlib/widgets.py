@@ -11,9 +11,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import ipywidgets as w
+import matplotlib.pyplot as plt
 import numpy as np
+from IPython.display import display
 
 from .config import SingulationConfig
+from .env import SingulationEnv
+from .figures import global_vs_local_figure
 from .geometry import Box
 from .heuristics import HeuristicDecision, decide
 from .observation import heightmap_and_mask, visual_state
@@ -42,8 +47,6 @@ class MapExplorer:
 
     def __init__(self, seed: int = 0, config: SingulationConfig | None = None, threshold: float = 0.9,
                  window_fraction: float = 0.25):
-        import ipywidgets as w
-
         self.config = config or SingulationConfig()
         half = self.config.half_workspace
         self.boxes: list[Box] = []
@@ -76,8 +79,6 @@ class MapExplorer:
     # --- the scene ------------------------------------------------------------------------
     def load_seed(self, seed: int):
         """Replace the scene by the random scene of ``seed`` (as ``env.reset(seed=seed)`` draws it)."""
-        from .env import SingulationEnv
-
         env = SingulationEnv(self.config)
         env.reset(seed=int(seed))
         self.set_boxes(env.sim.boxes())
@@ -159,15 +160,10 @@ class MapExplorer:
     # --- display ---------------------------------------------------------------------------------
     def figure(self):
         """The current state as a Figure: V, ES on the global map, LES on the local map."""
-        from .figures import global_vs_local_figure
-
         r = self.result
         return global_vs_local_figure(r.visual_state, self.config, r.threshold, r.window_fraction)
 
     def _redraw(self):
-        import matplotlib.pyplot as plt
-        from IPython.display import display
-
         with self._figure_output:
             self._figure_output.clear_output(wait=True)
             fig = self.figure()
@@ -176,8 +172,6 @@ class MapExplorer:
 
     def widget(self):
         """The controls and the figure as one ipywidgets box (draws the figure once now)."""
-        import ipywidgets as w
-
         c = self.controls
         self._figure_output = w.Output()
         self._redraw()

@@ -9,13 +9,13 @@ import torch
 from torch import nn
 
 from singlib import ddpg
+from singlib.figures import plot_learning_curves
 from singlib.ddpg import (
     DDPGAgent,
     DDPGConfig,
     critic_target,
     load_actor,
     load_agent,
-    plot_learning_curves,
     preactivation_penalty,
     save_actor,
     soft_update,

@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from singlib.evaluation import (evaluate, load_results, run_episode, save_results, scene_seeds, summarize,
-                                wilson_interval)
+from singlib.agents import ModelNotFoundError, make_policy
 from singlib.env import SingulationEnv
-from singlib.policies import ModelNotFoundError, make_policy
+from singlib.evaluation import evaluate, load_results, save_results, summarize, wilson_interval
+from singlib.rollout import run_episode, scene_seeds
 
 
 def test_scene_sets_are_fixed_and_disjoint():

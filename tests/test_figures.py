@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt
 from singlib import figures
 from singlib.env import SingulationEnv
 from singlib.evaluation import evaluate
-from singlib.policies import make_policy
+from singlib.agents import make_policy
 from singlib.reproduce import aggregate, compare_success, similarity_analysis
 from singlib.similarity import angle_errors, bootstrap_difference, episode_labels, summary
 

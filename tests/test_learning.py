@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from singlib.dataset import load_dataset
-from singlib.learning import ActorInput, LearnedPolicy, POLICY_OF_SCHEME, training_arrays
+from singlib.actor_input import ActorInput, training_arrays
+from singlib.agents import POLICY_OF_SCHEME, LearnedPolicy
 
 
 def cli(*args):
@@ -102,8 +103,8 @@ def test_visual_state_figure_shows_the_reconstruction(pipeline):
 
 def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch):
     """Ship tiny models into a temporary model folder and run the quick reproduction on them."""
-    from singlib import learning
-    from singlib.learning import ship_models
+    from singlib import agents as agents_module
+    from singlib.agents import ship_models
     from singlib.reproduce import ReproduceSettings, reproduce
 
     _, _, ae, agents = pipeline
@@ -113,7 +114,7 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch):
     sizes = ship_models(ae, actors, logs={p: agents["es"] / "log.csv" for p in actors}, model_dir=model_dir)
     assert set(sizes) == {"autoencoder.pt", "actor_rl.pt", "actor_rl-es.pt", "actor_rl-les.pt"}
     assert sizes["autoencoder.pt"] < ae.stat().st_size * 0.75, "float16 weights"
-    monkeypatch.setattr(learning, "MODEL_DIR", model_dir)
+    monkeypatch.setattr(agents_module, "MODEL_DIR", model_dir)
     shipped = LearnedPolicy.load(model_dir / "actor_rl-es.pt")         # tied to the shipped autoencoder
     original = LearnedPolicy.load(agents["es"] / "actor.pt", ae)
     v = np.zeros((128, 128), np.float32)

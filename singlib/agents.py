@@ -1,0 +1,138 @@
+"""The learned agents as policies, the shipped models, and ``make_policy``: any policy by name.
+
+* ``LearnedPolicy``: autoencoder + scaler + actor as a policy ``act(V, info)``.
+* ``make_policy(name)``: 'random', 'es', 'les' (``singlib.policies``) or a learned 'rl', 'rl-es', 'rl-les'.
+* The reward schemes map to the paper's agents: sparse -> RL, es -> RL-ES, les -> RL-LES
+  (``SCHEME_OF_POLICY``); a training run of one agent lives in a folder named ``run_name(policy, seed)``.
+* ``shipped_model`` / ``ship_models``: the models inside the package (``singlib/models/``).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .actor_input import ActorInput
+from .config import SingulationConfig
+from .ddpg import load_actor
+from .files import atomic_torch_save, file_digest, load_torch_file
+from .observation import codes_from_visual_state
+from .policies import HEURISTIC_POLICIES, HeuristicPolicy, Policy, RandomPolicy
+
+MODEL_DIR = Path(__file__).parent / "models"
+"""Where the shipped models live (inside the package)."""
+SCHEME_OF_POLICY = {"rl": "sparse", "rl-es": "es", "rl-les": "les"}
+"""The reward scheme each learned policy is trained with."""
+POLICY_OF_SCHEME = {v: k for k, v in SCHEME_OF_POLICY.items()}
+LEARNED_POLICIES = tuple(SCHEME_OF_POLICY)
+POLICY_NAMES = (*HEURISTIC_POLICIES, *LEARNED_POLICIES)
+
+_RUN_NAME = re.compile(r"^(?P<policy>[a-z-]+)_seed(?P<seed>\d+)$")
+
+
+def run_name(policy: str, seed: int) -> str:
+    """The folder name of one agent's training run: ``<policy>_seed<seed>``, e.g. ``rl-es_seed2``."""
+    if policy not in LEARNED_POLICIES:
+        raise ValueError(f"policy must be one of {list(LEARNED_POLICIES)}, got {policy!r}")
+    return f"{policy}_seed{int(seed)}"
+
+
+def parse_run_name(name: str) -> tuple[str, int]:
+    """Inverse of ``run_name``: 'rl-es_seed2' -> ('rl-es', 2); ValueError for any other name."""
+    match = _RUN_NAME.match(Path(name).name)
+    if not match or match["policy"] not in LEARNED_POLICIES:
+        raise ValueError(f"{name!r} is not a run folder name <policy>_seed<k> with policy in {list(LEARNED_POLICIES)}")
+    return match["policy"], int(match["seed"])
+
+
+def shipped_model(name: str) -> Path:
+    """Path of a shipped model: 'autoencoder' or a policy name 'rl', 'rl-es', 'rl-les'."""
+    return MODEL_DIR / ("autoencoder.pt" if name == "autoencoder" else f"actor_{name}.pt")
+
+
+class ModelNotFoundError(FileNotFoundError):
+    """A learned policy was asked for but no trained model exists (yet)."""
+
+
+class LearnedPolicy(Policy):
+    """A trained actor behind the autoencoder: V -> latent -> standardised -> + edges -> actor -> action."""
+
+    def __init__(self, actor, actor_input: ActorInput, name: str = "rl"):
+        self.actor = actor
+        self.actor_input = actor_input
+        self.name = name
+
+    @classmethod
+    def load(cls, actor_path, autoencoder_path=None, name: str = "rl") -> LearnedPolicy:
+        """From files; the autoencoder defaults to the one the actor file names, else the shipped one."""
+        actor, _, extra = load_actor(actor_path)
+        if autoencoder_path is None:
+            recorded = extra.get("autoencoder_path")
+            autoencoder_path = recorded if recorded and Path(recorded).exists() else shipped_model("autoencoder")
+        actor_input = ActorInput(autoencoder_path)
+        expected = extra.get("autoencoder_digest")
+        if expected and expected != file_digest(autoencoder_path):
+            raise ValueError(f"actor {actor_path} was trained with another autoencoder than {autoencoder_path} "
+                             f"(digest {expected}); pass the matching --autoencoder")
+        return cls(actor, actor_input, name)
+
+    def act(self, visual_state, info):
+        codes = codes_from_visual_state(visual_state)[None]
+        obs = self.actor_input(codes, np.asarray(info["edge_distances"])[None])
+        return self.actor.act(obs[0])
+
+
+def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed: int = 0,
+                model: str | None = None) -> Policy:
+    """A policy by name: 'random', 'es', 'les', or a learned 'rl', 'rl-es', 'rl-les' (from ``model``)."""
+    if name == "random":
+        return RandomPolicy(seed)
+    if name in ("es", "les"):
+        return HeuristicPolicy(name == "les", config)
+    if name in LEARNED_POLICIES:
+        path = Path(model) if model else shipped_model(name)
+        if not path.exists():
+            raise ModelNotFoundError(f"no trained model for policy {name!r} at {path}: train one with "
+                                     "`singlib train` and pass --model, or regenerate the shipped ones")
+        return LearnedPolicy.load(path, name=name)
+    raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
+
+
+def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_dir=MODEL_DIR) -> dict:
+    """Copy a trained autoencoder and actors into the package, their weights stored as float16.
+
+    actors: {policy name ('rl', 'rl-es', 'rl-les'): actor file}; logs: {policy: log.csv}.
+    Half precision halves the files (the autoencoder's two 8192 x 256 layers
+    dominate) and loads back into float32 networks; the shipped actors are
+    re-tied to the shipped autoencoder's digest. Returns {name: bytes}.
+    """
+    model_dir = Path(model_dir)
+    model_dir.mkdir(parents=True, exist_ok=True)
+
+    def halved(state: dict) -> dict:
+        return {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
+
+    payload = torch.load(autoencoder_path, map_location="cpu", weights_only=True)
+    payload["state_dict"] = halved(payload["state_dict"])
+    payload["extra"] = {**payload.get("extra", {}), "shipped_from": str(autoencoder_path), "stored_as": "float16"}
+    payload["extra"].pop("history", None)
+    ae_target = model_dir / "autoencoder.pt"
+    atomic_torch_save(payload, ae_target)
+    sizes = {"autoencoder.pt": ae_target.stat().st_size}
+    digest = file_digest(ae_target)
+    for policy, path in actors.items():
+        actor_payload = torch.load(path, map_location="cpu", weights_only=True)
+        load_torch_file(path, actor_payload["format"], "actor")  # same format checks as loading
+        actor_payload["actor"] = halved(actor_payload["actor"])
+        actor_payload["extra"] = {**actor_payload.get("extra", {}), "shipped_from": str(path),
+                                  "autoencoder_path": None, "autoencoder_digest": digest, "stored_as": "float16"}
+        target = model_dir / f"actor_{policy}.pt"
+        atomic_torch_save(actor_payload, target)
+        sizes[target.name] = target.stat().st_size
+    for policy, log in (logs or {}).items():
+        shutil.copyfile(log, model_dir / f"log_{policy}.csv")
+    return sizes
