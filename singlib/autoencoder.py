@@ -1,6 +1,7 @@
 """The convolutional autoencoder that compresses the visual state V into the actor's latent.
 
-Read top to bottom: class codes <-> V, the config, the network, the loss, the
+Read top to bottom: class codes <-> V, the class weights (the config is
+``singlib.config.AutoencoderConfig``), the network, the loss, the
 training loop, the diagnostics (IoU, dead units), the latent scaler, save/load.
 
 Data contract. Every function here takes the visual state as **uint8 class
@@ -26,7 +27,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
@@ -36,7 +36,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from .config import DictConfig
+from .config import AutoencoderConfig, parse_class_weights
 from .files import atomic_torch_save, atomic_write_csv, load_torch_file, plain, short_error
 from .observation import check_codes
 
@@ -49,87 +49,8 @@ AUTOENCODER_FORMAT = "singlib.autoencoder/1"
 
 
 # ------------------------------------------------------------------------------------------------
-# Class codes <-> visual state V
+# Class weights and the train / validation split (the config is singlib.config.AutoencoderConfig)
 # ------------------------------------------------------------------------------------------------
-
-# ------------------------------------------------------------------------------------------------
-# Config
-# ------------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class AutoencoderConfig(DictConfig):
-    """Everything that defines an autoencoder and its training. Saved inside every model file."""
-
-    kind = "autoencoder config"
-
-    image_size: int = 128
-    """Side of V (px). paper: 128. Must be a multiple of 16 (four stride-2 convolutions)."""
-    channels: tuple = (16, 32, 64, 128)
-    """Output channels of the 4 encoder convolutions; the decoder mirrors them. code: 16-32-64-128."""
-    latent_dim: int = 256
-    """Size of the latent vector. code: 512. ours: 256 -- the released 512-unit ReLU latent had only
-    154 live units, so 256 is still well above what the authors' model used, and a smaller actor input."""
-    latent_activation: str = "none"
-    """'none' | 'relu' | 'tanh' | 'layernorm', applied after the encoder's last Linear. code: 'relu'.
-    ours: 'none' -- a linear unit cannot die (ReLU units whose input is negative for every image get no
-    gradient and stay at 0 for good: 358 of 512 in the released model, 288 of 512 after 4 epochs on
-    our scenes, against 0 of 256 linear ones), and non-negativity buys nothing because the latent is
-    standardised by ``LatentScaler`` before the actor sees it."""
-    lr: float = 1e-3
-    """Adam learning rate. code (predecessor regression AE): 1e-3."""
-    batch_size: int = 32
-    """Images per gradient step. code (predecessor): 32. Throughput on one CPU thread is the same from
-    32 to 128 (~180 images/s, benchmarks/bench_learning.py), so the authors' value is kept."""
-    epochs: int = 10
-    """Passes over the training images. code: >= 91 run, epoch 35 kept. ours: 10, a CPU budget (one
-    thread trains ~180 images/s, so 10 epochs of 100 000 images take ~1.5 h); the best-validation epoch
-    is kept, so look at history['val_loss'] to see whether more would help."""
-    class_weighting: str = "inverse_sqrt_frequency"
-    """'inverse_sqrt_frequency' | 'none' | 'w_table,w_target,w_obstacle' (e.g. '1,5,2'). Weights of the
-    per-pixel cross-entropy. ours: inverse square root of each class's pixel frequency in the training
-    set, normalised so the average pixel weight is 1. In our scenes the target is ~0.5 % of the pixels
-    and obstacles ~5 % (weights ~0.8 / 11 / 3.7). Unweighted, predicting "no target anywhere" costs
-    almost nothing: on 3 000 scenes from singlib.scene.draw_scene (300 more held out), after 4 epochs,
-    the target IoU was 0.00 unweighted (either latent choice) and 0.19 weighted (0.44 after 12
-    epochs). Full inverse frequency (weights
-    0.35 / 66 / 7) reached the same target IoU after 12 epochs but lower obstacle (0.36 vs 0.46) and
-    table (0.91 vs 0.94) IoU, so the square root is the default."""
-    val_fraction: float = 0.1
-    """Fraction of the images held out for validation by ``split_train_val``. code (predecessor): 0.2
-    ordered split. ours: 0.1, random by group (episode) when groups are given."""
-    seed: int = 0
-    """Seeds the weight initialisation (torch) and the per-epoch shuffles (numpy). ours."""
-
-    def __post_init__(self):
-        if self.image_size <= 0 or self.image_size % 16:
-            raise ValueError(f"image_size must be a positive multiple of 16, got {self.image_size!r}")
-        if len(self.channels) != 4 or any(int(c) != c or c <= 0 for c in self.channels):
-            raise ValueError(f"channels must be 4 positive integers, got {self.channels!r}")
-        if self.latent_dim <= 0:
-            raise ValueError(f"latent_dim must be > 0, got {self.latent_dim!r}")
-        if self.latent_activation not in ("none", "relu", "tanh", "layernorm"):
-            raise ValueError(f"latent_activation must be 'none', 'relu', 'tanh' or 'layernorm', "
-                             f"got {self.latent_activation!r}")
-        if not (self.lr > 0 and self.batch_size > 0 and self.epochs >= 0):
-            raise ValueError("lr and batch_size must be > 0 and epochs >= 0")
-        if not 0 < self.val_fraction < 1:
-            raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction!r}")
-        _parse_fixed_weights(self.class_weighting)  # raises on a malformed string
-
-
-def _parse_fixed_weights(spec: str):
-    """None for the named schemes, else the 3 explicit weights of a 'a,b,c' string."""
-    if spec in ("inverse_sqrt_frequency", "none"):
-        return None
-    try:
-        weights = [float(w) for w in spec.split(",")]
-    except (AttributeError, ValueError):
-        weights = []
-    if len(weights) != 3 or not all(math.isfinite(w) and w > 0 for w in weights):
-        raise ValueError(f"class_weighting must be 'inverse_sqrt_frequency', 'none' or three positive numbers "
-                         f"'w_table,w_target,w_obstacle', got {spec!r}")
-    return weights
-
 
 def class_frequencies(codes: np.ndarray, chunk: int = 1024) -> np.ndarray:
     """Fraction of pixels of each class over a set of codes (N, H, W) -> float64 (3,), sums to 1."""
@@ -146,7 +67,7 @@ def class_weights(codes_train: np.ndarray, config: AutoencoderConfig) -> np.ndar
     (the average weight of a training pixel is 1, so the loss stays on the unweighted scale).
     A class absent from the training set gets weight 0 ... it has nothing to teach.
     """
-    fixed = _parse_fixed_weights(config.class_weighting)
+    fixed = parse_class_weights(config.class_weighting)
     if fixed is not None:
         return np.array(fixed, np.float32)
     if config.class_weighting == "none":

@@ -1,22 +1,102 @@
-"""The ``singlib`` command: ``singlib demo``, ``singlib bench``, ``singlib config``."""
+"""The singlib command.
+
+  singlib demo        a few episodes of a policy, a picture of every push
+  singlib bench       speed figures of the world (resets, pushes, physics, the empty space map)
+  singlib evaluate    a policy on the fixed evaluation scenes: success with a Wilson interval, every episode
+  singlib collect     the offline dataset of random pushes (resumable)
+  singlib train-ae    the cross-entropy autoencoder on a dataset's visual states
+  singlib train       one DDPG agent offline (resumable)
+  singlib train-all   every (reward, seed) agent on worker processes (resumable)
+  singlib reproduce   the paper end to end: every figure and results.md (resumable)
+  singlib ship        copy a run's autoencoder and seed-k actors into the package
+  singlib config      every stage's constants with default, unit and source
+
+`singlib COMMAND --help` lists a command's options with their defaults. The options of a stage are derived from
+its config dataclass in singlib.config (each default lives there, once).
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import inspect
 import json
+import re
 import sys
 from pathlib import Path
 
-from .agents import LEARNED_POLICIES, POLICY_OF_SCHEME, ModelNotFoundError, run_name, ship_models
-from .autoencoder import AutoencoderConfig
+from .agents import LEARNED_POLICIES, POLICY_NAMES, POLICY_OF_SCHEME, ModelNotFoundError, run_name, ship_models
 from .bench import format_benchmark, run_benchmark
-from .config import SingulationConfig
+from .config import (PRESETS, STAGE_CONFIGS, AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig)
 from .dataset import collect
 from .demo import run_demo
 from .evaluation import evaluate, format_summary, save_results
-from .reproduce import ReproduceSettings, reproduce
+from .policies import HEURISTIC_POLICIES
+from .reproduce import ReproductionRun, reproduce
+from .rewards import REWARD_SCHEMES
+from .rollout import SCENE_SET_OFFSETS
 from .training import train_agent, train_autoencoder_on_dataset, train_many
 
+DATA_DEPENDENT_DDPG_FIELDS = ("actor_dim", "full_state_dim", "action_dim", "seed")
+"""DDPGConfig fields that are not options: the input sizes come from the data, the seed from --seed(s)."""
+REPRODUCTION = ReproductionConfig()
+
+
+# --- options derived from the config dataclasses ---------------------------------------------------------------
+
+def _first_sentence(text: str) -> str:
+    match = re.match(r"(.+?[.;])(\s|$)", text)
+    return (match.group(1) if match else text).rstrip(".;")
+
+
+def _show(value) -> str:
+    return " ".join(map(str, value)) if isinstance(value, tuple) else str(value)
+
+
+def add_config_options(parser, config_class, only=None, skip=(), prefix: str = "", defaults: dict | None = None):
+    """One option per field of a config dataclass: ``--<prefix><field-name>``, typed from the default, its help
+    from the field's doc, unit and source, showing the default. The option's own default is None ("the config's")."""
+    group = parser.add_argument_group(f"{config_class.kind} (singlib.config.{config_class.__name__})")
+    for f in dataclasses.fields(config_class):
+        if (only is not None and f.name not in only) or f.name in skip:
+            continue
+        meta, default = f.metadata, (defaults or {}).get(f.name, f.default)
+        unit = f", {meta['unit']}" if meta["unit"] not in ("-", "1") else ""
+        text = f"{_first_sentence(meta['doc'])} [{meta['source']}{unit}] (default: {_show(default)})"
+        options = {"dest": prefix.replace("-", "_") + f.name, "default": None, "help": text.replace("%", "%%")}
+        if isinstance(f.default, bool):
+            options["action"] = argparse.BooleanOptionalAction
+        elif isinstance(f.default, tuple):
+            options.update(nargs="+", type=type(f.default[0]), metavar=f.name.upper())
+        else:
+            options["type"] = type(f.default)
+        if meta.get("choices"):
+            options["choices"] = meta["choices"]
+        group.add_argument(f"--{prefix}{f.name.replace('_', '-')}", **options)
+    return group
+
+
+def config_changes(config_class, args, prefix: str = "") -> dict:
+    """The fields of a config given on the command line (options left out keep the config's defaults)."""
+    changes = {}
+    for f in dataclasses.fields(config_class):
+        value = getattr(args, prefix.replace("-", "_") + f.name, None)
+        if value is not None:
+            changes[f.name] = tuple(value) if isinstance(value, list) else value
+    return changes
+
+
+def config_from_args(config_class, args, prefix: str = "", base=None):
+    """A config from its defaults (or ``base``) and the options given."""
+    return dataclasses.replace(base or config_class(), **config_changes(config_class, args, prefix))
+
+
+def _default(function, name: str):
+    """A function parameter's default, so that the CLI shows the one the library uses."""
+    return inspect.signature(function).parameters[name].default
+
+
+# --- the commands ------------------------------------------------------------------------------------------------
 
 def _demo(args):
     run_demo(episodes=args.episodes, seed=args.seed, policy=args.policy, out=args.out)
@@ -43,20 +123,20 @@ def _evaluate(args):
 
 
 def _collect(args):
-    m = collect(args.transitions, args.out, seed=args.seed, workers=args.workers,
-                episodes_per_chunk=args.episodes_per_chunk, progress=not args.quiet)
+    config = config_from_args(DatasetConfig, args)
+    m = collect(config.transitions, args.out, seed=config.seed, workers=config.workers,
+                episodes_per_chunk=config.episodes_per_chunk, progress=not args.quiet)
     counts = ", ".join(f"{k} {v}" for k, v in m["terminal_counts"].items())
     print(f"dataset {args.out}: {m['transitions']} transitions in {m['episodes']} episodes ({m['states']} states)\n"
           f"  endings: {counts}\n"
-          f"  on disk: {m['bytes_on_disk'] / 1e6:.1f} MB; this run took {m['seconds']:.1f} s with {args.workers} "
+          f"  on disk: {m['bytes_on_disk'] / 1e6:.1f} MB; this run took {m['seconds']:.1f} s with {config.workers} "
           "worker(s)")
     return 0
 
 
 def _train_ae(args):
-    config = AutoencoderConfig(epochs=args.epochs, seed=args.seed, latent_dim=args.latent_dim)
-    report = train_autoencoder_on_dataset(args.dataset, args.out, max_images=args.images, ae_config=config,
-                                          progress=not args.quiet)
+    config = config_from_args(AutoencoderConfig, args)
+    report = train_autoencoder_on_dataset(args.dataset, args.out, ae_config=config, progress=not args.quiet)
     iou = ", ".join(f"{k} {v:.3f}" for k, v in report["iou_val"].items())
     print(f"autoencoder {args.out}: {report['images_train']} training / {report['images_val']} held-out images, "
           f"{report['seconds'] / 60:.1f} min\n  held-out IoU: {iou}\n"
@@ -65,24 +145,19 @@ def _train_ae(args):
 
 
 def _train(args):
-    overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
-                                   ("polyak_convention", args.polyak), ("critic_input", args.critic_input))
-                 if v is not None}
-    if args.no_shuffle:
-        overrides["shuffle"] = False
     out = args.out or f"runs/{run_name(POLICY_OF_SCHEME[args.reward], args.seed)}"
-    report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed, ddpg_overrides=overrides,
-                         validation_scenes=args.validation_scenes, progress=not args.quiet)
+    report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed,
+                         ddpg_overrides=config_changes(DDPGConfig, args), validation_scenes=args.validation_scenes,
+                         progress=not args.quiet)
     print(f"agent {out}/actor.pt ({report['policy']}, seed {args.seed}): best validation success "
           f"{report['best_validation']:.3f} at epoch {report['best_epoch']}, {report['seconds'] / 60:.1f} min")
     return 0
 
 
 def _train_all(args):
-    overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size)) if v is not None}
-    reports = train_many(args.dataset, args.autoencoder, args.out, rewards=args.rewards, seeds=args.seeds,
-                         workers=args.workers, ddpg_overrides=overrides, validation_scenes=args.validation_scenes,
-                         progress=not args.quiet)
+    reports = train_many(args.dataset, args.autoencoder, args.out, rewards=tuple(args.rewards), seeds=tuple(args.seeds),
+                         workers=args.workers, ddpg_overrides=config_changes(DDPGConfig, args),
+                         validation_scenes=args.validation_scenes, progress=not args.quiet)
     for r in reports:
         print(f"{r['policy']:7s} seed {r['seed']}: best validation {r['best_validation']:.3f} at epoch "
               f"{r['best_epoch']}, {r['seconds'] / 60:.1f} min")
@@ -90,18 +165,17 @@ def _train_all(args):
 
 
 def _reproduce(args):
-    if args.quick:
-        settings = ReproduceSettings(out=Path(args.out), quick=True, episodes=args.episodes or 50,
-                                     workers=args.workers)
-    else:
-        settings = ReproduceSettings(out=Path(args.out), episodes=args.episodes or 200, workers=args.workers,
-                                     seeds=tuple(args.seeds), epochs=args.epochs, batch_size=args.batch_size)
+    run = ReproductionRun(out=Path(args.out), quick=args.quick,
+                          config=config_from_args(ReproductionConfig, args),
+                          dataset=config_from_args(DatasetConfig, args),
+                          autoencoder=config_from_args(AutoencoderConfig, args, prefix="ae-"),
+                          ddpg_overrides=config_changes(DDPGConfig, args))
     command = "singlib reproduce " + " ".join(sys.argv[2:])
-    path = reproduce(settings, command=command)
+    path = reproduce(run, command=command)
     print(path.read_text())
     print(f"wrote {path} and the figures in {Path(args.out) / 'figures'}")
     if args.ship and not args.quick:
-        args.run, args.seed = args.out, 0
+        args.run, args.seed = args.out, run.seeds[0]
         _ship(args)
     return 0
 
@@ -116,106 +190,119 @@ def _ship(args):
 
 
 def _config(args):
-    print(SingulationConfig.describe())
+    for config_class in STAGE_CONFIGS:
+        print(f"## {config_class.__name__}: {config_class.__doc__.splitlines()[0]}\n")
+        print(config_class.describe() + "\n")
+    print("## PRESETS: named DDPG schedules of `singlib reproduce --preset`\n")
+    for name, changes in PRESETS.items():
+        print(f"* `{name}`: " + (", ".join(f"{k} = {v}" for k, v in changes.items()) or "DDPGConfig's defaults"))
+
+
+# --- the parser ----------------------------------------------------------------------------------------------------
+
+def _add_quiet(parser, what: str = "progress bars"):
+    parser.add_argument("--quiet", action="store_true", help=f"no {what}")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="singlib", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    first, _, rest = __doc__.partition("\n\n")
+    parser = argparse.ArgumentParser(prog="singlib", description=first.rstrip("."),
+                                     epilog="commands:\n" + rest.strip("\n"),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    demo = sub.add_parser("demo", help="run a few episodes and save a picture of every push")
-    demo.add_argument("--episodes", type=int, default=3)
-    demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--policy", default="random", choices=["random", "es", "les"])
-    demo.add_argument("--out", default="out", help="folder for demo_<policy>.png")
-    demo.set_defaults(func=_demo)
+    def command(name: str, help_text: str, func):
+        p = sub.add_parser(name, help=help_text, description=help_text[0].upper() + help_text[1:] + ".")
+        p.set_defaults(func=func)
+        return p
 
-    bench = sub.add_parser("bench", help="time resets, pushes, raw physics and the empty space map")
-    bench.add_argument("--resets", type=int, default=200)
-    bench.add_argument("--pushes", type=int, default=500)
-    bench.add_argument("--seed", type=int, default=0)
+    demo = command("demo", "run a few episodes and save a picture of every push", _demo)
+    demo.add_argument("--episodes", type=int, default=_default(run_demo, "episodes"),
+                      help="episodes to run (default: %(default)s)")
+    demo.add_argument("--seed", type=int, default=_default(run_demo, "seed"),
+                      help="seed of the first episode's scene (default: %(default)s)")
+    demo.add_argument("--policy", default=_default(run_demo, "policy"), choices=HEURISTIC_POLICIES,
+                      help="which policy pushes (default: %(default)s)")
+    demo.add_argument("--out", default=_default(run_demo, "out"),
+                      help="folder for demo_<policy>.png (default: %(default)s)")
+
+    bench = command("bench", "time resets, pushes, raw physics and the empty space map", _bench)
+    for name, text in (("resets", "resets to time"), ("pushes", "random pushes to time"),
+                       ("seed", "seed of the first scene")):
+        bench.add_argument(f"--{name}", type=int, default=_default(run_benchmark, name),
+                           help=f"{text} (default: %(default)s)")
     bench.add_argument("--json", action="store_true", help="also print the figures as JSON")
-    bench.add_argument("--quiet", action="store_true", help="no progress bars")
-    bench.set_defaults(func=_bench)
+    _add_quiet(bench)
 
-    ev = sub.add_parser("evaluate", help="run a policy on the fixed evaluation scenes and write JSON")
-    ev.add_argument("--policy", required=True, choices=["random", "es", "les", "rl", "rl-es", "rl-les"])
-    ev.add_argument("--episodes", type=int, default=200)
-    ev.add_argument("--seed", type=int, default=1, help="the scene set's seed (the code's default: 1)")
-    ev.add_argument("--scenes", default="evaluation", choices=["evaluation", "validation"])
-    ev.add_argument("--workers", type=int, default=2, help="processes; results do not depend on it")
-    ev.add_argument("--model", default=None, help="a trained actor for rl* policies")
-    ev.add_argument("--out", default=None, help="JSON file for the results and every episode's record")
-    ev.add_argument("--quiet", action="store_true", help="no progress bar")
-    ev.set_defaults(func=_evaluate)
+    ev = command("evaluate", "run a policy on the fixed evaluation scenes and write JSON", _evaluate)
+    ev.add_argument("--policy", required=True, choices=POLICY_NAMES, help="the policy to evaluate")
+    ev.add_argument("--episodes", type=int, default=REPRODUCTION.episodes,
+                    help="scenes, the same for every policy (default: %(default)s)")
+    ev.add_argument("--seed", type=int, default=REPRODUCTION.evaluation_seed,
+                    help="the scene set's seed (default: %(default)s, the code's)")
+    ev.add_argument("--scenes", default="evaluation", choices=tuple(SCENE_SET_OFFSETS),
+                    help="the scene set; validation scenes are never evaluation scenes (default: %(default)s)")
+    ev.add_argument("--workers", type=int, default=REPRODUCTION.workers,
+                    help="processes; the results do not depend on it (default: %(default)s)")
+    ev.add_argument("--model", default=None,
+                    help="a trained actor.pt for rl, rl-es, rl-les (default: the shipped model)")
+    ev.add_argument("--out", default=None, help="JSON file for the results and every episode's record "
+                    "(default: print only)")
+    _add_quiet(ev, "progress bar")
 
-    co = sub.add_parser("collect", help="collect the offline dataset of random pushes (resumable)")
-    co.add_argument("--transitions", type=int, required=True)
+    co = command("collect", "collect the offline dataset of random pushes (resumable)", _collect)
     co.add_argument("--out", required=True, help="dataset folder (manifest.json + chunk_*.npz)")
-    co.add_argument("--seed", type=int, default=0)
-    co.add_argument("--workers", type=int, default=2, help="processes; the data do not depend on it")
-    co.add_argument("--episodes-per-chunk", type=int, default=100)
-    co.add_argument("--quiet", action="store_true", help="no progress bar")
-    co.set_defaults(func=_collect)
+    add_config_options(co, DatasetConfig)
+    _add_quiet(co, "progress bar")
 
-    ae = sub.add_parser("train-ae", help="train the cross-entropy autoencoder on a dataset's visual states")
-    ae.add_argument("--dataset", required=True)
+    ae = command("train-ae", "train the cross-entropy autoencoder on a dataset's visual states", _train_ae)
+    ae.add_argument("--dataset", required=True, help="a folder written by `singlib collect`")
     ae.add_argument("--out", required=True, help="model file, e.g. runs/autoencoder.pt")
-    ae.add_argument("--images", type=int, default=30000, help="at most this many states, by whole episodes")
-    ae.add_argument("--epochs", type=int, default=10)
-    ae.add_argument("--latent-dim", type=int, default=256)
-    ae.add_argument("--seed", type=int, default=0)
-    ae.add_argument("--quiet", action="store_true")
-    ae.set_defaults(func=_train_ae)
+    add_config_options(ae, AutoencoderConfig, skip=("image_size",))
+    _add_quiet(ae)
 
-    tr = sub.add_parser("train", help="train one asymmetric DDPG agent offline (resumes from its last checkpoint)")
-    tr.add_argument("--reward", required=True, choices=["sparse", "es", "les"])
-    tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--dataset", required=True)
-    tr.add_argument("--autoencoder", required=True)
-    tr.add_argument("--out", default=None, help="checkpoint folder (default runs/<reward>_seed<seed>)")
-    tr.add_argument("--epochs", type=int, default=None, help="default 50 (paper)")
-    tr.add_argument("--batch-size", type=int, default=None, help="default 32 (paper)")
-    tr.add_argument("--polyak", choices=["conventional", "authors"], default=None)
-    tr.add_argument("--critic-input", choices=["full_state", "actor"], default=None,
-                    help="what the critic sees (default full_state, the paper's asymmetric critic; actor: an ablation)")
-    tr.add_argument("--no-shuffle", action="store_true",
-                    help="the stored order every epoch, as the released code (an ablation)")
-    tr.add_argument("--validation-scenes", type=int, default=50)
-    tr.add_argument("--quiet", action="store_true")
-    tr.set_defaults(func=_train)
+    def agent_options(p):
+        p.add_argument("--dataset", required=True, help="a folder written by `singlib collect`")
+        p.add_argument("--autoencoder", required=True, help="a model written by `singlib train-ae`")
+        p.add_argument("--validation-scenes", type=int, default=REPRODUCTION.validation_scenes,
+                       help="validation scenes that pick the best epoch; 0: keep the last (default: %(default)s)")
+        add_config_options(p, DDPGConfig, skip=DATA_DEPENDENT_DDPG_FIELDS)
+        _add_quiet(p)
 
-    ta = sub.add_parser("train-all", help="train every (reward, seed) agent on worker processes (resumable)")
-    ta.add_argument("--dataset", required=True)
-    ta.add_argument("--autoencoder", required=True)
+    tr = command("train", "train one asymmetric DDPG agent offline (resumes from its last checkpoint)", _train)
+    tr.add_argument("--reward", required=True, choices=REWARD_SCHEMES,
+                    help="sparse (RL), es (RL-ES) or les (RL-LES)")
+    tr.add_argument("--seed", type=int, default=DDPGConfig().seed,
+                    help="seeds the initial weights and the shuffles (default: %(default)s)")
+    tr.add_argument("--out", default=None, help="checkpoint folder (default: runs/<policy>_seed<seed>)")
+    agent_options(tr)
+
+    ta = command("train-all", "train every (reward, seed) agent on worker processes (resumable)", _train_all)
     ta.add_argument("--out", required=True, help="folder; each agent in <policy>_seed<seed>/")
-    ta.add_argument("--rewards", nargs="+", default=["sparse", "es", "les"], choices=["sparse", "es", "les"])
-    ta.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    ta.add_argument("--workers", type=int, default=2)
-    ta.add_argument("--epochs", type=int, default=None)
-    ta.add_argument("--batch-size", type=int, default=None)
-    ta.add_argument("--validation-scenes", type=int, default=50)
-    ta.add_argument("--quiet", action="store_true")
-    ta.set_defaults(func=_train_all)
+    ta.add_argument("--rewards", nargs="+", default=list(REWARD_SCHEMES), choices=REWARD_SCHEMES,
+                    help="reward schemes (default: %(default)s)")
+    ta.add_argument("--seeds", nargs="+", type=int, default=list(REPRODUCTION.seeds),
+                    help="training seeds (default: %(default)s)")
+    ta.add_argument("--workers", type=int, default=REPRODUCTION.workers,
+                    help="processes (default: %(default)s)")
+    agent_options(ta)
 
-    rp = sub.add_parser("reproduce", help="the paper end to end: every figure and results.md (resumable)")
-    rp.add_argument("--out", required=True)
-    rp.add_argument("--quick", action="store_true", help="shipped models and 50 scenes: a few minutes")
-    rp.add_argument("--episodes", type=int, default=None, help="evaluation scenes (default 200, quick 50)")
-    rp.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="training seeds of the full run")
-    rp.add_argument("--workers", type=int, default=2)
-    rp.add_argument("--epochs", type=int, default=20, help="DDPG epochs (paper 50; 20 fits this CPU's budget)")
-    rp.add_argument("--batch-size", type=int, default=128, help="DDPG batch (paper 32)")
-    rp.add_argument("--ship", action="store_true", help="then ship the seed-0 agents and the autoencoder")
-    rp.set_defaults(func=_reproduce)
+    rp = command("reproduce", "the paper end to end: every figure and results.md (resumable)", _reproduce)
+    rp.add_argument("--out", required=True, help="the run's folder; a second call resumes it")
+    rp.add_argument("--quick", action="store_true",
+                    help=f"the shipped models on {REPRODUCTION.quick_episodes} scenes: a few minutes")
+    rp.add_argument("--ship", action="store_true", help="then ship the first seed's agents and the autoencoder")
+    add_config_options(rp, ReproductionConfig)
+    add_config_options(rp, DatasetConfig, only=("transitions",))
+    add_config_options(rp, AutoencoderConfig, only=("images", "epochs"), prefix="ae-")
+    add_config_options(rp, DDPGConfig, only=("epochs", "batch_size"), defaults=PRESETS[REPRODUCTION.preset])
 
-    sh = sub.add_parser("ship", help="copy a full run's autoencoder and seed-k actors into the package (float16)")
+    sh = command("ship", "copy a full run's autoencoder and seed-k actors into the package (float16)", _ship)
     sh.add_argument("--run", required=True, help="the folder of `singlib reproduce --out`")
-    sh.add_argument("--seed", type=int, default=0)
-    sh.set_defaults(func=_ship)
+    sh.add_argument("--seed", type=int, default=REPRODUCTION.seeds[0],
+                    help="which seed's agents to ship (default: %(default)s)")
 
-    config = sub.add_parser("config", help="print every constant with its default, unit and source")
-    config.set_defaults(func=_config)
+    command("config", "print every stage's constants with default, unit and source", _config)
     return parser
 
 
@@ -223,7 +310,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     for name in ("episodes", "resets", "pushes", "workers", "transitions", "episodes_per_chunk"):
         if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
-            print(f"singlib {args.command}: --{name} must be at least 1", file=sys.stderr)
+            print(f"singlib {args.command}: --{name.replace('_', '-')} must be at least 1", file=sys.stderr)
             return 2
     try:
         return args.func(args) or 0

@@ -1,9 +1,19 @@
-"""Every constant of the simulated world, with its default, unit and source.
+"""Every constant and default of singlib, one config dataclass per stage, each field once with its unit and source.
+
+| stage | config |
+|---|---|
+| the world, the push, the episode | ``SingulationConfig`` |
+| the heuristics (ES, LES) | ``HeuristicsConfig`` |
+| the offline dataset | ``DatasetConfig`` |
+| the autoencoder | ``AutoencoderConfig`` |
+| one DDPG agent | ``DDPGConfig`` |
+| the whole reproduction | ``ReproductionConfig`` (with the named schedules ``PRESETS``) |
 
 ``source`` says where a default comes from: ``paper`` (the paper's text),
 ``code`` (the authors' released PyBullet code, see ``environment.md``) or
 ``ours`` (a decision singlib made where both are silent or where 2D differs).
-``SingulationConfig.describe()`` prints the table.
+``describe()`` prints a config's table; ``singlib config`` prints them all, and the
+``singlib`` command derives its options from these fields (``singlib.cli``).
 """
 
 from __future__ import annotations
@@ -20,8 +30,9 @@ FAST = os.environ.get("SINGLIB_FAST") == "1"
 ``n_scenes = 12 if FAST else 200``, so that every notebook runs in seconds."""
 
 
-def _const(default, unit: str, source: str, doc: str):
-    return field(default=default, metadata={"unit": unit, "source": source, "doc": doc})
+def _const(default, unit: str, source: str, doc: str, choices: tuple | None = None):
+    """A config field: its default, unit, source (paper / code / ours), meaning and, for a string, its choices."""
+    return field(default=default, metadata={"unit": unit, "source": source, "doc": doc, "choices": choices})
 
 
 class DictConfig:
@@ -45,10 +56,21 @@ class DictConfig:
             raise ValueError(f"unknown {cls.kind} fields: {sorted(unknown)}")
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
+    @classmethod
+    def describe(cls) -> str:
+        """A Markdown table of every field: name, default, unit, source, meaning."""
+        rows = ["| field | default | unit | source | meaning |", "|---|---|---|---|---|"]
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            rows.append(f"| `{f.name}` | {f.default!r} | {m['unit']} | {m['source']} | {m['doc']} |")
+        return "\n".join(rows)
+
 
 @dataclass(frozen=True)
 class SingulationConfig(DictConfig):
     """The world, the push primitive and the episode, in SI units (m, s, kg, rad)."""
+
+    kind = "world config"
 
     # --- the table and the camera ------------------------------------------------
     workspace_size: float = _const(0.5, "m", "paper", "side of the square table; world origin at its centre")
@@ -98,7 +120,8 @@ class SingulationConfig(DictConfig):
     push_distance_range: tuple = _const((0.02, 0.10), "m", "code", "d = low + (a1 + 1) / 2 * (high - low)")
     push_speed: float = _const(0.3, "m/s", "code", "mean finger speed; the time law is quintic")
     p2_from: str = _const("target", "-", "code",
-                          "'target': p2 = target centre + d u (code); 'p1': p2 = p1 + d u (paper)")
+                          "'target': p2 = target centre + d u (code); 'p1': p2 = p1 + d u (paper)",
+                          choices=("target", "p1"))
 
     # --- episode end (SPEC 4) ----------------------------------------------------------
     singulation_distance: float = _const(0.03, "m", "paper", "singulated when every obstacle is farther than this")
@@ -170,11 +193,237 @@ class SingulationConfig(DictConfig):
         """Side of one image pixel (m), 3.9 mm by default."""
         return self.workspace_size / self.image_size
 
-    @classmethod
-    def describe(cls) -> str:
-        """A Markdown table of every field: name, default, unit, source, meaning."""
-        rows = ["| field | default | unit | source | meaning |", "|---|---|---|---|---|"]
-        for f in dataclasses.fields(cls):
-            m = f.metadata
-            rows.append(f"| `{f.name}` | {f.default!r} | {m['unit']} | {m['source']} | {m['doc']} |")
-        return "\n".join(rows)
+
+def parse_class_weights(spec: str):
+    """None for the named class weightings, else the 3 explicit weights of a 'a,b,c' string; ValueError if bad."""
+    if spec in ("inverse_sqrt_frequency", "none"):
+        return None
+    try:
+        weights = [float(w) for w in spec.split(",")]
+    except (AttributeError, ValueError):
+        weights = []
+    if len(weights) != 3 or not all(math.isfinite(w) and w > 0 for w in weights):
+        raise ValueError(f"class_weighting must be 'inverse_sqrt_frequency', 'none' or three positive numbers "
+                         f"'w_table,w_target,w_obstacle', got {spec!r}")
+    return weights
+
+
+@dataclass(frozen=True)
+class HeuristicsConfig(DictConfig):
+    """The two heuristics of the paper's section IV: ES on the global empty space map, LES on a local window."""
+
+    kind = "heuristics config"
+
+    threshold: float = _const(0.9, "1", "paper",
+                              "ES keeps the pixels with ESM > threshold (the top 10 %); LES those of its window above "
+                              "threshold x the window's maximum")
+    window_fraction: float = _const(0.25, "fraction", "paper",
+                                    "LES window area / table area: a square of side image_size * sqrt(fraction)")
+
+    def __post_init__(self):
+        if not 0 <= self.threshold < 1:
+            raise ValueError(f"threshold must be in [0, 1), got {self.threshold!r}")
+        if not 0 < self.window_fraction <= 1:
+            raise ValueError(f"window_fraction must be in (0, 1], got {self.window_fraction!r}")
+
+
+@dataclass(frozen=True)
+class DatasetConfig(DictConfig):
+    """The offline dataset of random pushes (the paper's section V-B)."""
+
+    kind = "dataset config"
+
+    transitions: int = _const(100_000, "transitions", "paper", "random-push transitions to collect")
+    seed: int = _const(0, "-", "ours", "seeds every episode's scene and actions: the data depend on nothing else")
+    episodes_per_chunk: int = _const(100, "episodes", "ours", "episodes per chunk file (the unit of resume)")
+    workers: int = _const(2, "processes", "ours", "collection processes; the data do not depend on it")
+
+    def __post_init__(self):
+        for name in ("transitions", "episodes_per_chunk", "workers"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+@dataclass(frozen=True)
+class AutoencoderConfig(DictConfig):
+    """Everything that defines an autoencoder and its training. Saved inside every model file."""
+
+    kind = "autoencoder config"
+
+    image_size: int = _const(128, "px", "paper",
+        "Side of V (px). paper: 128. Must be a multiple of 16 (four stride-2 convolutions).")
+    channels: tuple = _const((16, 32, 64, 128), "channels", "code",
+        "Output channels of the 4 encoder convolutions; the decoder mirrors them. code: 16-32-64-128.")
+    latent_dim: int = _const(256, "units", "ours",
+        ("Size of the latent vector. code: 512. ours: 256 -- the released 512-unit ReLU latent had only 154 live "
+        "units, so 256 is still well above what the authors' model used, and a smaller actor input."))
+    latent_activation: str = _const("none", "-", "ours",
+        ("'none' | 'relu' | 'tanh' | 'layernorm', applied after the encoder's last Linear. code: 'relu'. ours: "
+        "'none' -- a linear unit cannot die (ReLU units whose input is negative for every image get no gradient "
+        "and stay at 0 for good: 358 of 512 in the released model, 288 of 512 after 4 epochs on our scenes, "
+        "against 0 of 256 linear ones), and non-negativity buys nothing because the latent is standardised by "
+        "``LatentScaler`` before the actor sees it."), choices=("none", "relu", "tanh", "layernorm"))
+    lr: float = _const(1e-3, "1", "code",
+        "Adam learning rate. code (predecessor regression AE): 1e-3.")
+    batch_size: int = _const(32, "images", "code",
+        ("Images per gradient step. code (predecessor): 32. Throughput on one CPU thread is the same from 32 to "
+        "128 (~180 images/s, benchmarks/bench_learning.py), so the authors' value is kept."))
+    epochs: int = _const(6, "passes", "ours",
+        ("Passes over the training images. code: >= 91 run, epoch 35 kept. ours: 6, a CPU budget (the shipped "
+        "model: 21 535 images, 16.5 min on one thread); the best-validation epoch is kept, so look at "
+        "history['val_loss'] to see whether more would help."))
+    images: int = _const(24_000, "images", "ours",
+        ("At most this many dataset states train (and validate) the autoencoder, drawn by whole episodes; the "
+        "shipped model used 24 000 (21 535 for training, the rest held out)."))
+    class_weighting: str = _const("inverse_sqrt_frequency", "-", "ours",
+        ("'inverse_sqrt_frequency' | 'none' | 'w_table,w_target,w_obstacle' (e.g. '1,5,2'). Weights of the per-"
+        "pixel cross-entropy. ours: inverse square root of each class's pixel frequency in the training set, "
+        "normalised so the average pixel weight is 1. In our scenes the target is ~0.5 % of the pixels and "
+        "obstacles ~5 % (weights ~0.8 / 11 / 3.7). Unweighted, predicting \"no target anywhere\" costs almost "
+        "nothing: on 3 000 scenes from singlib.scene.draw_scene (300 more held out), after 4 epochs, the target "
+        "IoU was 0.00 unweighted (either latent choice) and 0.19 weighted (0.44 after 12 epochs). Full inverse "
+        "frequency (weights 0.35 / 66 / 7) reached the same target IoU after 12 epochs but lower obstacle (0.36 "
+        "vs 0.46) and table (0.91 vs 0.94) IoU, so the square root is the default."))
+    val_fraction: float = _const(0.1, "fraction", "ours",
+        ("Fraction of the images held out for validation by ``split_train_val``. code (predecessor): 0.2 ordered "
+        "split. ours: 0.1, random by group (episode) when groups are given."))
+    seed: int = _const(0, "-", "ours",
+        "Seeds the weight initialisation (torch) and the per-epoch shuffles (numpy). ours.")
+
+    def __post_init__(self):
+        if self.image_size <= 0 or self.image_size % 16:
+            raise ValueError(f"image_size must be a positive multiple of 16, got {self.image_size!r}")
+        if len(self.channels) != 4 or any(int(c) != c or c <= 0 for c in self.channels):
+            raise ValueError(f"channels must be 4 positive integers, got {self.channels!r}")
+        if self.latent_dim <= 0:
+            raise ValueError(f"latent_dim must be > 0, got {self.latent_dim!r}")
+        if self.latent_activation not in ("none", "relu", "tanh", "layernorm"):
+            raise ValueError(f"latent_activation must be 'none', 'relu', 'tanh' or 'layernorm', "
+                             f"got {self.latent_activation!r}")
+        if not (self.lr > 0 and self.batch_size > 0 and self.epochs >= 0):
+            raise ValueError("lr and batch_size must be > 0 and epochs >= 0")
+        if not 0 < self.val_fraction < 1:
+            raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction!r}")
+        parse_class_weights(self.class_weighting)  # raises on a malformed string
+
+
+@dataclass(frozen=True)
+class DDPGConfig(DictConfig):
+    """Networks, losses and training schedule. Saved beside every checkpoint and inside every agent file."""
+
+    kind = "DDPG config"
+
+    actor_dim: int = _const(260, "inputs", "ours",
+        "Actor input size = AE latent + 4 edge distances. code: 512 + 4 = 516. ours: 256 + 4 (our AE default).")
+    full_state_dim: int = _const(144, "inputs", "code",
+        "Critic state size = 14 objects x 10 + 4 edge distances. code.")
+    action_dim: int = _const(2, "outputs", "paper",
+        "(a0, a1) in [-1, 1]^2: push direction and distance. paper.")
+    hidden: tuple = _const((512, 512, 512), "units", "paper",
+        "Hidden layer widths of both actor and critic (ReLU). paper / code: 3 x 512.")
+    gamma: float = _const(0.9, "1", "paper",
+        "Discount factor. paper / code.")
+    actor_lr: float = _const(1e-3, "1", "paper",
+        "Adam learning rate of the actor. paper / code.")
+    critic_lr: float = _const(1e-3, "1", "paper",
+        "Adam learning rate of the critic. paper / code.")
+    batch_size: int = _const(32, "transitions", "paper",
+        ("Transitions per gradient step. paper: 32 (code ran 8). On one CPU thread a batch-32 step takes 8-11 ms "
+        "(measured on different days), 20-29 min for 50 epochs of 100 000 transitions; its matrix multiplies "
+        "alone take 5-6 ms. Batch 128 does the same epochs in 12.5-16.6 min (benchmarks/bench_learning.py)."))
+    epochs: int = _const(50, "passes", "paper",
+        "Passes over the fixed dataset. paper: 50 (code ran 100).")
+    polyak: float = _const(0.999, "1", "paper",
+        "Polyak coefficient of the target-network update. paper / code: 0.999; see polyak_convention.")
+    polyak_convention: str = _const("conventional", "-", "ours",
+        ("'conventional': theta' <- polyak theta' + (1 - polyak) theta, a slowly trailing target (the paper's "
+        "wording, ours). 'authors': theta' <- polyak theta + (1 - polyak) theta', the released code, a target "
+        "that is almost the online network (no target network in effect)."), choices=("conventional", "authors"))
+    preactivation_weight: float = _const(0.05, "1", "code",
+        "Weight of the penalty on the actor's pre-tanh output, keeping it out of tanh's flat tails. code.")
+    preactivation_threshold: float = _const(1.0, "1", "code",
+        "The penalty is weight * (m - threshold)^2 when m = mean |pre-tanh| > threshold, else 0. code: 1.")
+    seed: int = _const(0, "-", "ours",
+        "Seeds the initial weights (torch) and the per-epoch shuffles (numpy). ours (code: torch seed 0 always).")
+    shuffle: bool = _const(True, "-", "ours",
+        ("A fresh random order of the transitions every epoch (ours). False: the stored order every epoch, whole "
+        "episodes in sequence, as the released code's DataLoader(shuffle=False) -- an ablation."))
+    critic_input: str = _const("full_state", "-", "paper",
+        ("What the critic sees besides the action. 'full_state': the exact poses and sizes (paper / code, the "
+        "asymmetric actor-critic). 'actor': the actor's own observation (latent + edges) -- an ablation that "
+        "takes the privileged geometry away from the critic."), choices=("full_state", "actor"))
+
+    @property
+    def critic_state_dim(self) -> int:
+        """Width of the critic's state input: full_state_dim, or actor_dim with critic_input='actor'."""
+        return self.actor_dim if self.critic_input == "actor" else self.full_state_dim
+
+    def __post_init__(self):
+        for name in ("actor_dim", "full_state_dim", "action_dim", "batch_size"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.epochs < 0:
+            raise ValueError(f"epochs must be >= 0, got {self.epochs!r}")
+        if not self.hidden or any(int(h) != h or h <= 0 for h in self.hidden):
+            raise ValueError(f"hidden must be positive integers, got {self.hidden!r}")
+        if not 0 <= self.gamma <= 1:
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
+        if not 0 <= self.polyak <= 1:
+            raise ValueError(f"polyak must be in [0, 1], got {self.polyak!r}")
+        if self.polyak_convention not in ("conventional", "authors"):
+            raise ValueError(f"polyak_convention must be 'conventional' or 'authors', got {self.polyak_convention!r}")
+        if self.critic_input not in ("full_state", "actor"):
+            raise ValueError(f"critic_input must be 'full_state' or 'actor', got {self.critic_input!r}")
+        if not isinstance(self.shuffle, bool):
+            raise ValueError(f"shuffle must be True or False, got {self.shuffle!r}")
+        if not (self.actor_lr > 0 and self.critic_lr > 0 and self.preactivation_weight >= 0):
+            raise ValueError("learning rates must be > 0 and preactivation_weight >= 0")
+
+
+
+PRESETS = {
+    "paper": {},
+    "cpu-budget": {"epochs": 20, "batch_size": 128},
+}
+"""Named DDPG schedules of the reproduction, as overrides of ``DDPGConfig``'s defaults. ``paper``: batch 32,
+50 epochs (the paper's). ``cpu-budget``: batch 128, 20 epochs, the schedule of the batch-128 run reported in the
+README (results/full), which fitted this project's 2-core CPU before agents were trained as one batched model."""
+
+
+@dataclass(frozen=True)
+class ReproductionConfig(DictConfig):
+    """``singlib reproduce``: which agents, how many scenes, which schedule. The dataset, autoencoder and DDPG
+    sizes are those stages' own configs (``DatasetConfig``, ``AutoencoderConfig``, ``DDPGConfig`` + ``preset``)."""
+
+    kind = "reproduction config"
+
+    seeds: tuple = _const((0, 1, 2), "seeds", "ours", "training seeds of every learned policy (paper: one agent each)")
+    episodes: int = _const(200, "scenes", "paper", "evaluation scenes of every policy (the same scenes for all)")
+    quick_episodes: int = _const(50, "scenes", "ours", "evaluation scenes of --quick (the shipped models)")
+    evaluation_seed: int = _const(1, "-", "code", "the seed the evaluation scenes are drawn from (the code's default)")
+    validation_scenes: int = _const(50, "scenes", "ours",
+                                    "validation scenes (disjoint from the evaluation ones) that pick each agent's "
+                                    "best epoch")
+    workers: int = _const(2, "processes", "ours", "processes for collection, training and evaluation")
+    preset: str = _const("paper", "-", "ours", "the DDPG schedule, a name in PRESETS", choices=tuple(PRESETS))
+
+    def __post_init__(self):
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {list(PRESETS)}, got {self.preset!r}")
+        if not self.seeds or any(isinstance(s, bool) or int(s) != s or s < 0 for s in self.seeds):
+            raise ValueError(f"seeds must be non-negative integers, got {self.seeds!r}")
+        for name in ("episodes", "quick_episodes", "workers"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
+                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.validation_scenes < 0:
+            raise ValueError(f"validation_scenes must be >= 0, got {self.validation_scenes!r}")
+
+    def ddpg_overrides(self) -> dict:
+        """The preset's changes to DDPGConfig's defaults."""
+        return dict(PRESETS[self.preset])
+
+
+STAGE_CONFIGS = (SingulationConfig, HeuristicsConfig, DatasetConfig, AutoencoderConfig, DDPGConfig,
+                 ReproductionConfig)
+"""Every stage's config, in pipeline order (``singlib config`` prints them all)."""

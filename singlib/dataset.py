@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .config import SingulationConfig
+from .config import DatasetConfig, SingulationConfig
 from .env import SingulationEnv
 from .files import atomic_save_npz, atomic_write_text
 from .heuristics import decide_both
@@ -43,6 +43,8 @@ from .observation import codes_from_visual_state
 from .rewards import REWARD_SCHEMES, angle_error, outcome_rewards
 from .terminal import Ending
 
+DATASET = DatasetConfig()
+"""The dataset stage's defaults."""
 DATASET_FORMAT = "singlib.dataset/1"
 TERMINAL_CODES = {None: 0, Ending.SINGULATED: 1, Ending.FELL: 2, Ending.INVALID: 3, Ending.MAX_STEPS: 4}
 """How a transition's ending is stored in the ``terminal`` array (0: the episode goes on)."""
@@ -149,7 +151,8 @@ def _read_manifest(folder: Path) -> dict:
     return manifest
 
 
-def collect(n_transitions: int, out: str | Path, seed: int = 0, workers: int = 2, episodes_per_chunk: int = 100,
+def collect(n_transitions: int, out: str | Path, seed: int = DATASET.seed, workers: int = DATASET.workers,
+            episodes_per_chunk: int = DATASET.episodes_per_chunk,
             config: SingulationConfig | None = None, progress: bool = True) -> dict:
     """Collect (or finish collecting) a dataset of at least ``n_transitions`` random-push transitions.
 

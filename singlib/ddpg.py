@@ -37,7 +37,6 @@ import hashlib
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
@@ -47,7 +46,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from .config import DictConfig
+from .config import DDPGConfig
 from .files import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain
 
 CHECKPOINT_FORMAT = "singlib.ddpg-checkpoint/1"
@@ -63,83 +62,6 @@ LOG_COLUMNS = ("epoch", "critic_loss", "actor_loss", "mean_q", "validation", "se
 
 DATA_KEYS = ("actor_obs", "full_state", "action", "reward", "done", "next_actor_obs", "next_full_state")
 """The arrays a training dataset must hold (more keys are ignored)."""
-
-
-# ------------------------------------------------------------------------------------------------
-# Config
-# ------------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class DDPGConfig(DictConfig):
-    """Networks, losses and training schedule. Saved beside every checkpoint and inside every agent file."""
-
-    kind = "DDPG config"
-
-    actor_dim: int = 260
-    """Actor input size = AE latent + 4 edge distances. code: 512 + 4 = 516. ours: 256 + 4 (our AE default)."""
-    full_state_dim: int = 144
-    """Critic state size = 14 objects x 10 + 4 edge distances. code."""
-    action_dim: int = 2
-    """(a0, a1) in [-1, 1]^2: push direction and distance. paper."""
-    hidden: tuple = (512, 512, 512)
-    """Hidden layer widths of both actor and critic (ReLU). paper / code: 3 x 512."""
-    gamma: float = 0.9
-    """Discount factor. paper / code."""
-    actor_lr: float = 1e-3
-    """Adam learning rate of the actor. paper / code."""
-    critic_lr: float = 1e-3
-    """Adam learning rate of the critic. paper / code."""
-    batch_size: int = 32
-    """Transitions per gradient step. paper: 32 (code ran 8). On one CPU thread a batch-32 step takes 8-11 ms
-    (measured on different days), 20-29 min for 50 epochs of 100 000 transitions; its matrix multiplies alone take
-    5-6 ms. Batch 128 does the same epochs in 12.5-16.6 min (benchmarks/bench_learning.py)."""
-    epochs: int = 50
-    """Passes over the fixed dataset. paper: 50 (code ran 100)."""
-    polyak: float = 0.999
-    """Polyak coefficient of the target-network update. paper / code: 0.999; see polyak_convention."""
-    polyak_convention: str = "conventional"
-    """'conventional': theta' <- polyak theta' + (1 - polyak) theta, a slowly trailing target (the paper's
-    wording, ours). 'authors': theta' <- polyak theta + (1 - polyak) theta', the released code, a target
-    that is almost the online network (no target network in effect)."""
-    preactivation_weight: float = 0.05
-    """Weight of the penalty on the actor's pre-tanh output, keeping it out of tanh's flat tails. code."""
-    preactivation_threshold: float = 1.0
-    """The penalty is weight * (m - threshold)^2 when m = mean |pre-tanh| > threshold, else 0. code: 1."""
-    seed: int = 0
-    """Seeds the initial weights (torch) and the per-epoch shuffles (numpy). ours (code: torch seed 0 always)."""
-    shuffle: bool = True
-    """A fresh random order of the transitions every epoch (ours). False: the stored order every epoch, whole
-    episodes in sequence, as the released code's DataLoader(shuffle=False) -- an ablation."""
-    critic_input: str = "full_state"
-    """What the critic sees besides the action. 'full_state': the exact poses and sizes (paper / code, the
-    asymmetric actor-critic). 'actor': the actor's own observation (latent + edges) -- an ablation that takes
-    the privileged geometry away from the critic."""
-
-    @property
-    def critic_state_dim(self) -> int:
-        """Width of the critic's state input: full_state_dim, or actor_dim with critic_input='actor'."""
-        return self.actor_dim if self.critic_input == "actor" else self.full_state_dim
-
-    def __post_init__(self):
-        for name in ("actor_dim", "full_state_dim", "action_dim", "batch_size"):
-            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
-        if self.epochs < 0:
-            raise ValueError(f"epochs must be >= 0, got {self.epochs!r}")
-        if not self.hidden or any(int(h) != h or h <= 0 for h in self.hidden):
-            raise ValueError(f"hidden must be positive integers, got {self.hidden!r}")
-        if not 0 <= self.gamma <= 1:
-            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
-        if not 0 <= self.polyak <= 1:
-            raise ValueError(f"polyak must be in [0, 1], got {self.polyak!r}")
-        if self.polyak_convention not in ("conventional", "authors"):
-            raise ValueError(f"polyak_convention must be 'conventional' or 'authors', got {self.polyak_convention!r}")
-        if self.critic_input not in ("full_state", "actor"):
-            raise ValueError(f"critic_input must be 'full_state' or 'actor', got {self.critic_input!r}")
-        if not isinstance(self.shuffle, bool):
-            raise ValueError(f"shuffle must be True or False, got {self.shuffle!r}")
-        if not (self.actor_lr > 0 and self.critic_lr > 0 and self.preactivation_weight >= 0):
-            raise ValueError("learning rates must be > 0 and preactivation_weight >= 0")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -23,11 +23,15 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .agents import make_policy
-from .config import SingulationConfig, __version__
+from .config import ReproductionConfig, SingulationConfig, __version__
 from .env import SingulationEnv
 from .files import atomic_write_text
 from .rollout import DEFAULT_EVALUATION_SEED, run_episode, scene_seeds
 from .terminal import Ending
+
+
+REPRODUCTION = ReproductionConfig()
+"""The reproduction's defaults (evaluation scenes, workers)."""
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -78,8 +82,9 @@ def _worker_run(job: tuple) -> list[tuple[int, dict]]:
     return [(index, run_episode(env, policy, seed)) for index, seed in chunk]
 
 
-def evaluate(policy: str, episodes: int = 200, seed: int = DEFAULT_EVALUATION_SEED, *, scene_set: str = "evaluation",
-             workers: int = 2, config: SingulationConfig | None = None, model: str | None = None,
+def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEFAULT_EVALUATION_SEED, *,
+             scene_set: str = "evaluation", workers: int = REPRODUCTION.workers,
+             config: SingulationConfig | None = None, model: str | None = None,
              reward: str = "sparse", progress: bool = True) -> dict:
     """Evaluate a named policy on ``episodes`` scenes of a scene set; returns the results dict.
 

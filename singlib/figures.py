@@ -26,7 +26,7 @@ from .ddpg import read_log
 from .env import SingulationEnv
 from .files import atomic_open
 from .geometry import box_corners
-from .heuristics import (
+from .heuristics import (DEFAULT_THRESHOLD, DEFAULT_WINDOW_FRACTION,
     contour_image,
     decide,
     empty_space_map,
@@ -130,7 +130,7 @@ def empty_space_map_figure(visual_state: np.ndarray, config: SingulationConfig =
 
 
 def global_vs_local_figure(visual_state: np.ndarray, config: SingulationConfig = SingulationConfig(),
-                           threshold: float = 0.9, window_fraction: float = 0.25):
+                           threshold: float = DEFAULT_THRESHOLD, window_fraction: float = DEFAULT_WINDOW_FRACTION):
     """(a) V, (b) ES on the global map, (c) LES on the local window: the paper's 'global vs local' figure."""
 
     es = decide(visual_state, local=False, config=config, threshold=threshold)

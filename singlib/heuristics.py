@@ -107,14 +107,14 @@ import cv2
 import numpy as np
 
 from .actions import push_to_action
-from .config import SingulationConfig
+from .config import HeuristicsConfig, SingulationConfig
 from .observation import OBSTACLE, TABLE, TARGET
 
-DEFAULT_THRESHOLD = 0.9
-"""ESM value (ES) or fraction of the window maximum (LES) a candidate must exceed."""
+DEFAULT_THRESHOLD = HeuristicsConfig().threshold
+"""ESM value (ES) or fraction of the window maximum (LES) a candidate must exceed (``HeuristicsConfig``)."""
 
-DEFAULT_WINDOW_FRACTION = 0.25
-"""Area of the LES window as a fraction of the table's area (the paper's 1/4)."""
+DEFAULT_WINDOW_FRACTION = HeuristicsConfig().window_fraction
+"""Area of the LES window as a fraction of the table's area (the paper's 1/4; ``HeuristicsConfig``)."""
 
 AT_BEST_PIXEL_TOLERANCE = 0.5
 """|p* - o| (pixels) below which the target counts as already at the best pixel."""

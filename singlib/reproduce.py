@@ -25,8 +25,8 @@ from scipy.stats import norm, t, ttest_ind
 
 from . import figures
 from .agents import LEARNED_POLICIES, make_policy, run_name, shipped_model
-from .autoencoder import AutoencoderConfig, load_autoencoder
-from .config import __version__
+from .autoencoder import load_autoencoder
+from .config import AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig, __version__
 from .dataset import collect
 from .env import SingulationEnv
 from .evaluation import evaluate, load_results, save_results, wilson_interval
@@ -42,23 +42,46 @@ LEARNED = LEARNED_POLICIES
 
 
 @dataclass
-class ReproduceSettings:
-    """Sizes of a run; the defaults are the paper's (the quick run shrinks them)."""
+class ReproductionRun:
+    """One ``singlib reproduce`` run: its folder, the configs of its stages, and the time of every stage so far.
+
+    The sizes are the stages' own configs (``singlib.config``); the DDPG schedule is the reproduction config's
+    preset (the paper's by default) with ``ddpg_overrides`` on top. ``quick`` uses the shipped models on
+    ``config.quick_episodes`` scenes.
+    """
 
     out: Path
     quick: bool = False
-    transitions: int = 100_000
-    ae_images: int = 24_000
-    ae_epochs: int = 6
-    seeds: tuple = (0, 1, 2)
-    epochs: int = 20
-    batch_size: int = 128
-    episodes: int = 200
-    workers: int = 2
+    config: ReproductionConfig = field(default_factory=ReproductionConfig)
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    autoencoder: AutoencoderConfig = field(default_factory=AutoencoderConfig)
+    ddpg_overrides: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 
+    @property
+    def episodes(self) -> int:
+        """Evaluation scenes of every policy."""
+        return self.config.quick_episodes if self.quick else self.config.episodes
 
-def _stage(settings: ReproduceSettings, name: str, work):
+    @property
+    def seeds(self) -> tuple:
+        return self.config.seeds
+
+    @property
+    def workers(self) -> int:
+        return self.config.workers
+
+    @property
+    def ddpg(self) -> DDPGConfig:
+        """The DDPG config every agent trains with (its seed and input size are set per agent)."""
+        return DDPGConfig(**self.ddpg_changes())
+
+    def ddpg_changes(self) -> dict:
+        """The changes to DDPGConfig's defaults: the preset's, then ``ddpg_overrides``."""
+        return {**self.config.ddpg_overrides(), **self.ddpg_overrides}
+
+
+def _stage(settings: ReproductionRun, name: str, work):
     """Run one stage and add its wall time to out/timings.json (kept across resumed runs)."""
     start = time.perf_counter()
     print(f"[reproduce] {name} ...", flush=True)
@@ -70,24 +93,24 @@ def _stage(settings: ReproduceSettings, name: str, work):
     return result
 
 
-def _save_timings(settings: ReproduceSettings):
+def _save_timings(settings: ReproductionRun):
     path = settings.out / "timings.json"
     atomic_write_text(path, json.dumps(settings.timings, indent=1))
 
 
-def _load_timings(settings: ReproduceSettings):
+def _load_timings(settings: ReproductionRun):
     path = settings.out / "timings.json"
     if path.exists() and not settings.quick:
         settings.timings.update(json.loads(path.read_text()))
 
 
-def _evaluate_cached(path: Path, policy: str, settings: ReproduceSettings, model=None) -> dict:
+def _evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=None) -> dict:
     if path.exists():
         results = load_results(path)
         if results["episodes"] == settings.episodes and results.get("model") == (str(model) if model else None):
             return results
-    results = evaluate(policy, episodes=settings.episodes, workers=settings.workers,
-                       model=str(model) if model else None, progress=False)
+    results = evaluate(policy, episodes=settings.episodes, seed=settings.config.evaluation_seed,
+                       workers=settings.workers, model=str(model) if model else None, progress=False)
     save_results(results, path)
     return results
 
@@ -174,11 +197,12 @@ def _table_row(name, agg, paper):
             f"{100 * agg['fell_rate']:.1f} |")
 
 
-def write_results_md(settings: ReproduceSettings, aggregates: dict, similarity: dict, command: str) -> Path:
+def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: dict, command: str) -> Path:
     """results.md: the paper's table beside ours, the similarity result, the deviations and the timings."""
     lines = [f"# singlib reproduction of Kiatos et al. — {'quick run' if settings.quick else 'full run'}", "",
              f"Command: `{command}` · singlib {__version__} · {time.strftime('%Y-%m-%d %H:%M %Z')}", "",
-             f"{settings.episodes} evaluation scenes (seed 1), T_max = 15. Learned policies: "
+             f"{settings.episodes} evaluation scenes (seed {settings.config.evaluation_seed}), T_max = 15. "
+             "Learned policies: "
              + ("the shipped agents (seed 0)." if settings.quick
                 else f"seeds {list(settings.seeds)}, mean over seeds."),
              "", "| policy | paper success % | ours: success % [95 % CI] | paper mean #pushes | ours | paper std "
@@ -209,8 +233,8 @@ def write_results_md(settings: ReproduceSettings, aggregates: dict, similarity: 
               "See `environment.md` (the world, the heuristics, the evaluation) and the README's learning section; "
               "the most important: a 2D pymunk world instead of PyBullet; p2 = target centre + d u (the code); one "
               "push-distance range 0.02-0.10 m; the conventional polyak direction; success over all episodes; model "
-              f"selection on validation scenes; DDPG batch {settings.batch_size} and {settings.epochs} epochs "
-              "(paper 32 and 50) for the CPU budget."]
+              f"selection on validation scenes; DDPG batch {settings.ddpg.batch_size} and {settings.ddpg.epochs} "
+              f"epochs (preset {settings.config.preset!r}; the paper's: 32 and 50)."]
     path = settings.out / "results.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path
@@ -238,7 +262,7 @@ def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, 
     return list(made)
 
 
-def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -> Path:
+def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> Path:
     """Run every stage into settings.out; returns the path of results.md."""
     out = settings.out
     out.mkdir(parents=True, exist_ok=True)
@@ -252,20 +276,21 @@ def reproduce(settings: ReproduceSettings, command: str = "singlib reproduce") -
         if manifest.exists() and "1 collect" not in settings.timings:
             # Collected before this run (e.g. by `singlib collect`): count the time its manifest records.
             settings.timings["1 collect"] = float(json.loads(manifest.read_text()).get("seconds", 0.0))
-        _stage(settings, "1 collect", lambda: collect(settings.transitions, data, seed=0, workers=settings.workers,
+        _stage(settings, "1 collect", lambda: collect(settings.dataset.transitions, data, seed=settings.dataset.seed,
+                                                      workers=settings.workers,
+                                                      episodes_per_chunk=settings.dataset.episodes_per_chunk,
                                                       progress=False))
         if not ae_path.exists():
             _stage(settings, "2 autoencoder", lambda: train_autoencoder_on_dataset(
-                data, ae_path, max_images=settings.ae_images, ae_config=AutoencoderConfig(epochs=settings.ae_epochs),
-                progress=False))
+                data, ae_path, ae_config=settings.autoencoder, progress=False))
         elif "2 autoencoder" not in settings.timings:
             # Trained before this run (e.g. by `singlib train-ae`): count the time its file records.
             settings.timings["2 autoencoder"] = float(load_autoencoder(ae_path).extra.get("seconds", 0.0))
             _save_timings(settings)
         _stage(settings, "3 agents", lambda: train_many(data, ae_path, agents, seeds=settings.seeds,
                                                         workers=settings.workers, progress=False,
-                                                        ddpg_overrides={"epochs": settings.epochs,
-                                                                        "batch_size": settings.batch_size}))
+                                                        ddpg_overrides=settings.ddpg_changes(),
+                                                        validation_scenes=settings.config.validation_scenes))
         models = {p: [agents / run_name(p, s) / "actor.pt" for s in settings.seeds] for p in LEARNED}
 
     evaluations = out / "evaluations"

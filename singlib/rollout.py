@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .config import ReproductionConfig
 from .env import SingulationEnv
 from .heuristics import decide_both
 
 SCENE_SET_OFFSETS = {"evaluation": 0, "validation": 2 ** 31}
-DEFAULT_EVALUATION_SEED = 1
-"""The released code evaluates on seed + 1 = 1 by default."""
+DEFAULT_EVALUATION_SEED = ReproductionConfig().evaluation_seed
+"""The released code evaluates on seed + 1 = 1 by default (``ReproductionConfig.evaluation_seed``)."""
 
 
 def scene_seeds(kind: str = "evaluation", n: int = 200, seed: int = DEFAULT_EVALUATION_SEED) -> list[int]:

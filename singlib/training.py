@@ -33,12 +33,16 @@ from .autoencoder import (
     split_train_val,
     train_autoencoder,
 )
-from .config import SingulationConfig
+from .config import ReproductionConfig, SingulationConfig
 from .dataset import load_dataset
 from .ddpg import DDPGConfig, load_agent, save_actor, train_ddpg
 from .env import SingulationEnv
 from .files import atomic_write_text, file_digest
+from .rewards import REWARD_SCHEMES
 from .rollout import run_episode, scene_seeds
+
+REPRODUCTION = ReproductionConfig()
+"""The reproduction's defaults (validation scenes, seeds, workers)."""
 
 
 def _state_episodes(dataset) -> np.ndarray:
@@ -48,7 +52,7 @@ def _state_episodes(dataset) -> np.ndarray:
     return episodes
 
 
-def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int = 30000, ae_config=None,
+def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int | None = None, ae_config=None,
                                  progress: bool = True) -> dict:
     """Train the autoencoder on up to ``max_images`` states of a dataset; save model + scaler to out_path.
 
@@ -57,6 +61,7 @@ def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int = 30000,
     on the held-out scenes, dead latent units, the history, seconds.
     """
     config = ae_config or AutoencoderConfig()
+    max_images = config.images if max_images is None else max_images
     start = time.perf_counter()
     dataset = load_dataset(dataset_dir)
     episodes = _state_episodes(dataset)
@@ -83,7 +88,8 @@ def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int = 30000,
     return report
 
 
-def validation_callback(actor_input: ActorInput, scenes: int = 50, seed: int = 1,
+def validation_callback(actor_input: ActorInput, scenes: int = REPRODUCTION.validation_scenes,
+                        seed: int = REPRODUCTION.evaluation_seed,
                         config: SingulationConfig | None = None):
     """``validate(agent, epoch)``: the agent's success rate on ``scenes`` validation scenes (one process)."""
     env = SingulationEnv(config or SingulationConfig())
@@ -98,7 +104,7 @@ def validation_callback(actor_input: ActorInput, scenes: int = 50, seed: int = 1
 
 
 def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int = 0, ddpg_overrides: dict | None = None,
-                validation_scenes: int = 50, progress: bool = True) -> dict:
+                validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True) -> dict:
     """Train one agent (reward ``scheme``) and write out_dir/{last,best}.pt, log.csv, config.json, actor.pt.
 
     Resumes from out_dir/last.pt. Returns a report with the best epoch and its validation success.
@@ -132,8 +138,9 @@ def _train_job(job: dict) -> dict:
     return train_agent(progress=False, **job)
 
 
-def train_many(dataset_dir, autoencoder_path, out_dir, rewards=("sparse", "es", "les"), seeds=(0, 1, 2),
-               workers: int = 2, ddpg_overrides: dict | None = None, validation_scenes: int = 50,
+def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, seeds=REPRODUCTION.seeds,
+               workers: int = REPRODUCTION.workers, ddpg_overrides: dict | None = None,
+               validation_scenes: int = REPRODUCTION.validation_scenes,
                progress: bool = True) -> list[dict]:
     """Train an agent for every (reward, seed), ``workers`` at a time; each resumes from its own checkpoint.
 

@@ -25,7 +25,7 @@ def test_every_field_has_unit_source_and_doc():
 def test_round_trip_through_a_dict():
     c = SingulationConfig(max_steps=10, p2_from="p1")
     assert SingulationConfig.from_dict(c.to_dict()) == c
-    with pytest.raises(ValueError, match="unknown config fields"):
+    with pytest.raises(ValueError, match="unknown world config fields"):
         SingulationConfig.from_dict({"speed_of_light": 3e8})
 
 

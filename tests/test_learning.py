@@ -105,7 +105,8 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch):
     """Ship tiny models into a temporary model folder and run the quick reproduction on them."""
     from singlib import agents as agents_module
     from singlib.agents import ship_models
-    from singlib.reproduce import ReproduceSettings, reproduce
+    from singlib.config import ReproductionConfig
+    from singlib.reproduce import ReproductionRun, reproduce
 
     _, _, ae, agents = pipeline
     model_dir = tmp_path / "models"
@@ -124,7 +125,8 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch):
     np.testing.assert_allclose(shipped.act(v, info), original.act(v, info), atol=0.02)
 
     out = tmp_path / "quick"
-    results_md = reproduce(ReproduceSettings(out=out, quick=True, episodes=3, workers=1), command="test")
+    results_md = reproduce(ReproductionRun(out=out, quick=True, config=ReproductionConfig(quick_episodes=3, workers=1)),
+                           command="test")
     text = results_md.read_text()
     for policy in ("ES", "LES", "RL", "RL-ES", "RL-LES"):
         assert f"| {policy} |" in text
@@ -139,7 +141,7 @@ def test_train_ablation_options_are_recorded(pipeline, tmp_path):
     _, data, ae, _ = pipeline
     folder = tmp_path / "ablation"
     cli("train", "--reward", "sparse", "--dataset", data, "--autoencoder", ae, "--out", folder, "--epochs", 1,
-        "--batch-size", 64, "--validation-scenes", 0, "--critic-input", "actor", "--no-shuffle", "--polyak", "authors",
+        "--batch-size", 64, "--validation-scenes", 0, "--critic-input", "actor", "--no-shuffle", "--polyak-convention", "authors",
         "--quiet")
     config = json.loads((folder / "config.json").read_text())["config"]
     assert config["critic_input"] == "actor" and config["shuffle"] is False
