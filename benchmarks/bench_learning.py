@@ -27,7 +27,7 @@ from singlib.autoencoder import AutoencoderConfig, encode, train_autoencoder
 from singlib.ddpg import DDPGConfig, train_ddpg
 
 DATASET = 100_000
-"""Transitions (and, for the AE, images) the projections are made for (SPEC 7)."""
+"""Transitions (and, for the AE, images) the projections are made for (the paper's 100 K transitions, section IV-B)."""
 GOAL_MINUTES = 15.0
 """Target wall time for training one DDPG agent."""
 

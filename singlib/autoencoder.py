@@ -11,7 +11,8 @@ turned into the float network input V = codes / 2 (0 table, 0.5 target,
 1 obstacle, the authors' encoding, one channel) one batch at a time. Where the
 codes come from (a dataset file, the simulator) is not this module's business.
 
-Deviations from the authors' autoencoder (reference-code-notes section 7), all ours:
+Deviations from the authors' autoencoder (summarised in environment.md,
+"Deviations from the paper and from the authors' code"), all ours:
 
 * latent 256 with no activation instead of 512 with ReLU (358 of the released
   model's 512 ReLU units are dead; see ``AutoencoderConfig.latent_dim``);

@@ -76,7 +76,7 @@ class SingulationConfig(DictConfig):
     workspace_size: float = _const(0.5, "m", "paper", "side of the square table; world origin at its centre")
     image_size: int = _const(128, "px", "paper", "side of the heightmap, mask and visual state")
 
-    # --- scene distribution (SPEC 1); sizes are HALF-extents ----------------------
+    # --- scene distribution (environment.md, "Starting state"); sizes are HALF-extents
     half_length_range: tuple = _const((0.01, 0.03), "m", "code", "half-length ~ U(low, high)")
     half_width_min: float = _const(0.01, "m", "code", "half-width ~ U(half_width_min, half-length)")
     half_height_range: tuple = _const((0.005, 0.02), "m", "code", "half-height ~ U(low, high)")
@@ -112,7 +112,7 @@ class SingulationConfig(DictConfig):
     settle_timeout: float = _const(3.0, "s", "ours", "a settle gives up after this much simulated time")
     settle_check_every: int = _const(6, "steps", "ours", "how often the settle test looks at the velocities")
 
-    # --- the push-target primitive (SPEC 3) -------------------------------------------
+    # --- the push-target primitive (the paper's section III-C; environment.md, "Action space")
     finger_size: float = _const(0.015, "m", "code", "side of the square finger")
     patch_size: float = _const(0.017, "m", "code",
                                "free-space check size; the patch tested is a square of side patch_size * sqrt(2)")
@@ -123,11 +123,11 @@ class SingulationConfig(DictConfig):
                           "'target': p2 = target centre + d u (code); 'p1': p2 = p1 + d u (paper)",
                           choices=("target", "p1"))
 
-    # --- episode end (SPEC 4) ----------------------------------------------------------
+    # --- episode end (the paper's section IV-B, "Terminal states"; environment.md, "Episode end")
     singulation_distance: float = _const(0.03, "m", "paper", "singulated when every obstacle is farther than this")
     max_steps: int = _const(15, "pushes", "code", "T_max; the paper never gives the number")
 
-    # --- full state (SPEC 2) -------------------------------------------------------------
+    # --- full state (environment.md, "Observation space") ------------------------------------
     full_state_radius: float = _const(0.16, "m", "code",
                                       "obstacles within this footprint distance enter the full state")
     max_objects: int = _const(14, "rows", "code", "rows of the full state (target + 13 obstacles)")
@@ -229,7 +229,7 @@ class HeuristicsConfig(DictConfig):
 
 @dataclass(frozen=True)
 class DatasetConfig(DictConfig):
-    """The offline dataset of random pushes (the paper's section V-B)."""
+    """The offline dataset of random pushes (the paper's section IV-B: 100 K transitions of random pushes)."""
 
     kind = "dataset config"
 

@@ -1,4 +1,4 @@
-"""The offline dataset (SPEC 7): random pushes, stored once, relabelled for every reward.
+"""The offline dataset (the paper's section IV-B): random pushes, stored once, relabelled for every reward.
 
 ``collect(n_transitions, out, seed, workers)`` runs episodes of up to T_max
 uniformly random pushes from random scenes and stores every transition with

@@ -4,7 +4,7 @@ Read top to bottom: the config, the networks, the three easy-to-get-wrong pieces
 pre-activation penalty, soft update), one gradient step, the training loop with checkpoints and
 resume, the agent files, the learning-curve plot.
 
-Offline: the agent learns from a fixed dataset of uniformly random pushes (SPEC 7) and never
+Offline: the agent learns from a fixed dataset of uniformly random pushes (the paper's section IV-B) and never
 collects new transitions, so there is no exploration noise and no replay buffer. An "epoch" is one
 pass over the dataset in a fresh random order.
 
@@ -13,7 +13,8 @@ the 4 edge distances (what a robot could observe); the critic Q(s, a) gets s = t
 (poses and sizes from the simulator), which is only needed at training time. The shipped models are
 actors only.
 
-Differences from the authors' code (reference-code-notes section 8), and why:
+Differences from the authors' code (summarised in environment.md, "Deviations from the paper and from the
+authors' code"), and why:
 
 * polyak: the default is the paper's wording read conventionally, theta' <- 0.999 theta' + 0.001 theta.
   The released code gives 0.999 to the *online* weights (effectively no target network); that is

@@ -19,10 +19,15 @@ the actor sees the image and the edges, the critic the full state.
 ``info`` also carries ``heightmap`` (m), ``target_mask`` and more.
 
 ## Rewards
-``reward="sparse"`` (the paper's RL): +1 singulated, -1 fell, else -1/15.
+The paper's three (section IV-B; ``singlib.rewards``), chosen by ``reward``:
+
+* ``"sparse"`` (RL): +1 singulated, -1 fell, else -1/15;
+* ``"es"`` (RL-ES) and ``"les"`` (RL-LES): +1 singulated, -1 fell, else (-1 - e) / 30, with
+  e = (1 - cos|theta_h - theta|) / 2 in [0, 1] the error of the push direction theta against the ES (or LES)
+  direction theta_h in the state before the push: from -1/30 (along the heuristic) to -1/15 (against it).
 
 ## Starting State
-A random scene of SPEC 1 (``reset(seed=...)``), or an explicit one
+A random scene (``reset(seed=...)``; environment.md, "Starting state"), or an explicit one
 (``reset(options={"objects": [...]})``, the first object the target).
 
 ## Episode End
@@ -32,6 +37,17 @@ Terminated when singulated, fell (target centre off the table) or invalid
 ## Arguments
 ``config`` (``SingulationConfig``), ``reward`` (a scheme name), ``render_mode``
 (``None`` or ``"rgb_array"``), ``render_size`` (pixels of the rendered image).
+
+## Example
+>>> import gymnasium as gym
+>>> import singlib
+>>> env = gym.make("singlib/Singulation-v0", reward="es")
+>>> obs, info = env.reset(seed=7)
+>>> obs["visual_state"].shape, obs["edge_distances"].shape
+((128, 128), (4,))
+>>> obs, reward, terminated, truncated, info = env.step([0.25, 0.0])  # theta = pi/4, d = 2 cm
+>>> -1 / 15 <= reward <= -1 / 30 or info["terminal"] in ("singulated", "fell")
+True
 
 ## Version History
 * v0: first version.

@@ -3,7 +3,8 @@
 * **Scenes and episodes** come from ``singlib.rollout`` (``scene_seeds``,
   ``run_episode``). An episode is fully determined by its scene seed and the
   policy, so running them in worker processes gives exactly the numbers of one process.
-* **Metrics** (SPEC 8): success rate = singulated / all episodes, with a Wilson
+* **Metrics** (the paper's section V; environment.md, "The heuristics (ES, LES) and the evaluation"):
+  success rate = singulated / all episodes, with a Wilson
   95 % interval; the released code's rate (invalid endings left out of the
   denominator); fell rate; mean and standard deviation of the number of pushes
   over successful episodes.

@@ -1,6 +1,6 @@
 """The empty-space heuristics ES and LES: push the target toward the emptiest nearby spot.
 
-Idea (Kiatos et al., "Heuristic-based pushing policies"; SPEC 6). If the
+Idea (the paper's section IV-A, "Heuristic-based pushing policies"). If the
 target is moved into empty space, empty space forms around it, which is what
 singulation needs. "Empty" is measured by the **empty space map** (ESM), a
 picture with, for every pixel, how far it is from the nearest obstacle and from

@@ -1,4 +1,4 @@
-"""Scenes: the random clutter of SPEC 1, and scenes written by hand.
+"""Scenes: the random clutter of environment.md's "Starting state", and scenes written by hand.
 
 A random scene is drawn in this order (the authors' generator, in 2D):
 

@@ -30,6 +30,10 @@ class Ending(StrEnum):
     INVALID = "invalid"
     MAX_STEPS = "max_steps"
 
+    def __repr__(self) -> str:
+        # Shown as its string, as it is stored in records and JSON: ['singulated', 'fell'], not <Ending.FELL: ...>.
+        return repr(self.value)
+
     @property
     def terminated(self) -> bool:
         """A true terminal state (Gymnasium ``terminated``), not a time limit."""

@@ -1,4 +1,4 @@
-"""The config: defaults from SPEC, a source for every field, clear errors for impossible values."""
+"""The config: every field with a default and its source (paper, code, ours); clear errors for impossible values."""
 
 import dataclasses
 

@@ -1,4 +1,4 @@
-"""Tests of the empty-space heuristics ES and LES (singlib.heuristics, SPEC 6)."""
+"""Tests of the empty-space heuristics ES and LES (singlib.heuristics; the paper's section IV-A)."""
 
 from __future__ import annotations
 

@@ -141,8 +141,8 @@ def test_train_ablation_options_are_recorded(pipeline, tmp_path):
     _, data, ae, _ = pipeline
     folder = tmp_path / "ablation"
     cli("train", "--reward", "sparse", "--dataset", data, "--autoencoder", ae, "--out", folder, "--epochs", 1,
-        "--batch-size", 64, "--validation-scenes", 0, "--critic-input", "actor", "--no-shuffle", "--polyak-convention", "authors",
-        "--quiet")
+        "--batch-size", 64, "--validation-scenes", 0, "--critic-input", "actor", "--no-shuffle",
+        "--polyak-convention", "authors", "--quiet")
     config = json.loads((folder / "config.json").read_text())["config"]
     assert config["critic_input"] == "actor" and config["shuffle"] is False
     assert config["polyak_convention"] == "authors"
