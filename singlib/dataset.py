@@ -312,14 +312,14 @@ def outcomes_by_agreement(dataset: Dataset, scheme: str = "es", edges=AGREEMENT_
     which = np.clip(np.searchsorted(edges, error, side="right") - 1, 0, len(edges) - 2)
     which[(error < edges[0]) | (error > edges[-1])] = -1
     sparse, shaped = dataset.rewards("sparse"), dataset.rewards(scheme)
-    out = {"scheme": scheme, "edges": edges.tolist(), "count": [], "singulated": [], "fell": [],
+    out = {"scheme": scheme, "edges": edges.tolist(), "count": [], str(Ending.SINGULATED): [], str(Ending.FELL): [],
            "reward_sparse": [], "reward_shaped": []}
     for b in range(len(edges) - 1):
         chosen = which == b
         n = int(chosen.sum())
         out["count"].append(n)
-        for key, values in (("singulated", dataset.terminal == TERMINAL_CODES[Ending.SINGULATED]),
-                            ("fell", dataset.terminal == TERMINAL_CODES[Ending.FELL]),
+        for key, values in ((str(Ending.SINGULATED), dataset.terminal == TERMINAL_CODES[Ending.SINGULATED]),
+                            (str(Ending.FELL), dataset.terminal == TERMINAL_CODES[Ending.FELL]),
                             ("reward_sparse", sparse), ("reward_shaped", shaped)):
             out[key].append(float(values[chosen].mean()) if n else float("nan"))
     return out

@@ -40,6 +40,7 @@ from .env import SingulationEnv
 from .files import atomic_write_text, file_digest
 from .rewards import REWARD_SCHEMES
 from .rollout import run_episode, scene_seeds
+from .terminal import Ending
 
 REPRODUCTION = ReproductionConfig()
 """The reproduction's defaults (validation scenes, seeds, workers)."""
@@ -97,7 +98,7 @@ def validation_callback(actor_input: ActorInput, scenes: int = REPRODUCTION.vali
 
     def validate(agent, epoch) -> float:
         policy = LearnedPolicy(agent.actor, actor_input)
-        wins = sum(run_episode(env, policy, s, record_heuristics=False)["terminal"] == "singulated" for s in seeds)
+        wins = sum(run_episode(env, policy, s, record_heuristics=False)["terminal"] == Ending.SINGULATED for s in seeds)
         return wins / len(seeds)
 
     return validate
