@@ -17,7 +17,7 @@ below it, never from above, so each layer can be read, tested and reused without
 5. **learning** -- ``dataset``, ``autoencoder``, ``ddpg``, ``actor_input``, ``agents`` (learned policies,
    ``make_policy``, the shipped models), ``training``;
 6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``;
-7. **front** -- ``cli``, ``demo``, ``widgets``, ``bench``.
+7. **front** -- ``cli``, ``demo``, ``widgets``, ``bench``, ``exercises`` (the graders of the course).
 """
 
 import gymnasium as _gym
@@ -35,7 +35,7 @@ LAYERS = (
     ("task", ("rewards", "env", "policies", "rollout")),
     ("learning", ("dataset", "autoencoder", "ddpg", "actor_input", "agents", "training")),
     ("paper", ("evaluation", "similarity", "figures", "reproduce")),
-    ("front", ("cli", "demo", "widgets", "bench")),
+    ("front", ("cli", "demo", "widgets", "bench", "exercises")),
 )
 """The package's layers, bottom first: a module imports only from its own layer or those below."""
 

@@ -347,19 +347,32 @@ class HeuristicDecision:
         return self.local_map if self.local and EMPTY_WINDOW not in self.fallbacks else self.esm
 
 
-def _nearest(candidates: np.ndarray, centroid: tuple[float, float]) -> tuple[tuple[int, int], float]:
+def nearest_candidate(candidates: np.ndarray, centroid: tuple[float, float]) -> tuple[tuple[int, int], float]:
+    """p* and |p* - o|: the candidate (row, col) whose centre is nearest the centroid o, and that distance (pixels).
+
+    candidates: int (k >= 1, 2) of (row, col) in row-major order (``np.argwhere``); ties go to the first.
+    """
     delta = candidates - np.asarray(centroid)
     squared = np.einsum("ij,ij->i", delta, delta)
     index = int(np.argmin(squared))                  # argmin returns the first of equal values: row-major
     return (int(candidates[index, 0]), int(candidates[index, 1])), math.sqrt(squared[index])
 
 
-def _toward_centre(centroid: tuple[float, float], n: int) -> float:
-    centre = (n - 1) / 2
-    drow, dcol = centre - centroid[0], centre - centroid[1]
+def image_angle(start, end) -> float:
+    """theta (rad, world frame, from +x toward +y) of the direction from pixel ``start`` to pixel ``end``.
+
+    start, end: (row, col), continuous pixels. Rows grow with -y, so the image step (drow, dcol) is the
+    world direction (dcol, -drow). 0.0 when the two coincide.
+    """
+    drow, dcol = end[0] - start[0], end[1] - start[1]
     if drow == 0 and dcol == 0:
         return 0.0
-    return math.atan2(-drow, dcol)                  # rows grow with -y
+    return math.atan2(-drow, dcol)
+
+
+def _toward_centre(centroid: tuple[float, float], n: int) -> float:
+    centre = (n - 1) / 2
+    return image_angle(centroid, (centre, centre))
 
 
 def _validated_map(V, config: SingulationConfig, threshold: float, window_fraction: float):
@@ -431,13 +444,12 @@ def _decide_on_map(v: np.ndarray, centroid, esm: np.ndarray, has_obstacles: bool
         best, distance_px = None, 0.0
         theta, distance = _toward_centre(centroid, n), d_min
     else:
-        best, distance_px = _nearest(candidates, centroid)
+        best, distance_px = nearest_candidate(candidates, centroid)
         if distance_px < AT_BEST_PIXEL_TOLERANCE:
             fallbacks.append(AT_BEST_PIXEL)
             theta, distance = _toward_centre(centroid, n), d_min
         else:
-            # image step (drow, dcol) is the world direction (dcol, -drow): rows grow with -y
-            theta = math.atan2(-(best[0] - centroid[0]), best[1] - centroid[1])
+            theta = image_angle(centroid, best)
             distance = distance_px * config.pixel_size
     action = push_to_action(theta, distance, config)
     action.setflags(write=False)

@@ -197,6 +197,31 @@ def _table_row(name, agg, paper):
             f"{100 * agg['fell_rate']:.1f} |")
 
 
+def paper_table(aggregates: dict) -> str:
+    """The paper's table beside ours, in Markdown: one row per policy of ``aggregates`` (``aggregate`` dicts).
+
+    Success % with its pooled Wilson interval (and the per-seed rates), pushes (mean, std over successful
+    episodes) and the share of episodes in which the target fell.
+    """
+    lines = ["| policy | paper success % | ours: success % [95 % CI] | paper mean #pushes | ours | paper std "
+             "| ours | ours: fell % |", "|---|---|---|---|---|---|---|---|"]
+    lines += [_table_row(name, aggregates[name], PAPER) for name in PAPER if name in aggregates]
+    return "\n".join(lines)
+
+
+def detectable_difference(sd: float, n_per_side: int, alpha: float = 0.05, power: float = 0.8) -> float:
+    """The smallest difference of two means that a two-sided test at level alpha detects with this power.
+
+    sd: the standard deviation of one measurement (e.g. one seed's success rate); n_per_side: measurements
+    per side. The difference of the two means has standard error sd * sqrt(2 / n); it is detected with
+    probability ``power`` when it is (z_{1 - alpha/2} + z_power) standard errors (normal approximation).
+    """
+    if n_per_side < 1 or sd < 0 or not 0 < alpha < 1 or not 0 < power < 1:
+        raise ValueError(f"need sd >= 0, n_per_side >= 1, alpha and power in (0, 1); got {sd}, {n_per_side}, "
+                         f"{alpha}, {power}")
+    return float((norm.ppf(1 - alpha / 2) + norm.ppf(power)) * sd * math.sqrt(2 / n_per_side))
+
+
 def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: dict, command: str) -> Path:
     """results.md: the paper's table beside ours, the similarity result, the deviations and the timings."""
     lines = [f"# singlib reproduction of Kiatos et al. — {'quick run' if settings.quick else 'full run'}", "",
@@ -205,11 +230,7 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
              "Learned policies: "
              + ("the shipped agents (seed 0)." if settings.quick
                 else f"seeds {list(settings.seeds)}, mean over seeds."),
-             "", "| policy | paper success % | ours: success % [95 % CI] | paper mean #pushes | ours | paper std "
-             "| ours | ours: fell % |", "|---|---|---|---|---|---|---|---|"]
-    for name in ("es", "les", "rl", "rl-es", "rl-les"):
-        if name in aggregates:
-            lines.append(_table_row(name, aggregates[name], PAPER))
+             "", paper_table(aggregates)]
     lines += ["", "The CI is a Wilson interval over all episodes of the policy (pooled over seeds); the per-seed "
               "rates follow in brackets. Pushes: mean and standard deviation over successful episodes.", ""]
     tests = similarity.get("tests", {})
