@@ -111,6 +111,9 @@ class SingulationConfig(DictConfig):
     settle_angular_speed: float = _const(0.1, "rad/s", "code", "... and turns slower than this")
     settle_timeout: float = _const(3.0, "s", "ours", "a settle gives up after this much simulated time")
     settle_check_every: int = _const(6, "steps", "ours", "how often the settle test looks at the velocities")
+    settle_overlap: float = _const(0.001, "m", "ours",
+                                   "a settle also waits (within settle_timeout) until no two footprints overlap "
+                                   "by more than this: the solver separates still boxes slowly")
 
     # --- the push-target primitive (the paper's section III-C; environment.md, "Action space")
     finger_size: float = _const(0.015, "m", "code", "side of the square finger")
@@ -154,7 +157,7 @@ class SingulationConfig(DictConfig):
             if not getattr(self, name) > 0:
                 raise ValueError(f"config field {name!r} must be > 0, got {getattr(self, name)!r}")
         non_negative = ["hug_force", "hug_duration", "target_inset", "placement_clearance", "table_friction",
-                        "shape_friction", "singulation_distance", "full_state_radius"]
+                        "shape_friction", "singulation_distance", "full_state_radius", "settle_overlap"]
         for name in non_negative:
             if getattr(self, name) < 0:
                 raise ValueError(f"config field {name!r} must be >= 0, got {getattr(self, name)!r}")

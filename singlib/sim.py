@@ -25,7 +25,7 @@ import numpy as np
 import pymunk
 
 from .config import SingulationConfig
-from .geometry import Box, effective_friction_radius
+from .geometry import Box, effective_friction_radius, penetration_depths, rectangles_of
 
 MM = 1000.0
 """pymunk length units per metre."""
@@ -189,17 +189,32 @@ class Simulator:
         self.time += n * dt
         self.steps += n
 
-    def settle(self, timeout: float | None = None) -> bool:
-        """Step until everything is still or ``timeout`` seconds (default settle_timeout) have passed.
+    def deepest_overlap(self) -> float:
+        """The largest overlap depth (m, SAT) between two footprints on the table; -inf with fewer than two boxes."""
+        rects = rectangles_of([o.box() for o in self.objects if o.on_table])
+        depth = penetration_depths(rects, rects)
+        np.fill_diagonal(depth, -np.inf)
+        return float(depth.max(initial=-np.inf))
 
-        Obstacles that leave the table on the way are removed. Returns True if the scene settled.
+    def settle(self, timeout: float | None = None) -> bool:
+        """Step until everything is still and nothing overlaps, or ``timeout`` seconds (default settle_timeout) passed.
+
+        Still: every body slower than settle_speed and settle_angular_speed.
+        pymunk separates overlapping boxes by a position correction that leaves
+        their velocities at zero, so a scene can look still while two boxes
+        still overlap by more than a millimetre; the settle then goes on until
+        no two footprints overlap by more than settle_overlap. The overlap is
+        only measured once the scene is still, so a scene without such an
+        overlap takes exactly the steps it took before this rule existed.
+        Obstacles that leave the table on the way are removed. Returns True if
+        the scene settled (still and without overlap) in time.
         """
         cfg = self.config
         timeout = cfg.settle_timeout if timeout is None else timeout
         max_steps = math.ceil(timeout / cfg.time_step)
         done = 0
         while True:
-            if self.check():
+            if self.check() and self.deepest_overlap() <= cfg.settle_overlap:
                 return True
             if done >= max_steps:
                 return False

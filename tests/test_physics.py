@@ -158,3 +158,64 @@ def test_no_body_reaches_an_implausible_speed_over_many_random_episodes():
     assert peak_push < 2.0 * finger_peak, peak_push
     hug_bound = math.sqrt(2 * CFG.hug_force / CFG.object_mass * CFG.workspace_size * math.sqrt(2))
     assert peak_reset < hug_bound, peak_reset
+
+
+def _random_pushes(env: SingulationEnv, scene_seed: int, pushes: int):
+    """Reset to scene_seed and push with actions from default_rng(10000 + scene_seed), as benchmarks/soak_world.py."""
+    env.reset(seed=scene_seed)
+    rng = np.random.default_rng(10000 + scene_seed)
+    for _ in range(pushes):
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2))
+        if terminated or truncated:
+            break
+    return info
+
+
+def test_settle_waits_until_the_boxes_no_longer_overlap():
+    # Found by a soak: after this push the boxes were still while two overlapped by 1.45 mm.
+    env = SingulationEnv()
+    info = _random_pushes(env, 133, 4)
+    assert info["settled"] and info["terminal"] is None
+    assert env.sim.deepest_overlap() <= CFG.settle_overlap
+
+
+def test_settle_separates_two_still_overlapping_boxes_and_times_out_honestly():
+    boxes = [Box(0.0, 0.0, 0.0, 0.02, 0.02, 0.01), Box(0.0385, 0.0, 0.0, 0.02, 0.02, 0.01)]  # 1.5 mm deep
+    sim = build_simulator(boxes, CFG)
+    assert sim.check(), "nothing moves: the old settle called this settled at once"
+    assert sim.deepest_overlap() == pytest.approx(0.0015)
+    assert not sim.settle(timeout=0.0), "a settle cut short while boxes overlap reports it"
+    assert sim.settle()
+    assert sim.deepest_overlap() <= CFG.settle_overlap
+    lone = build_simulator(boxes[:1], CFG)
+    assert lone.settle() and lone.steps == 0 and lone.deepest_overlap() == -math.inf
+
+
+def test_the_overlap_rule_leaves_scenes_without_deep_overlaps_bit_identical():
+    # The overlap is only measured once a scene is still: an episode that never has a deep overlap takes exactly
+    # the physics steps it took before the rule (settle_overlap = 1 m switches the rule off).
+    import dataclasses
+    legacy = SingulationEnv(dataclasses.replace(CFG, settle_overlap=1.0))
+    for seed in (0, 1, 2):
+        a, b = _random_pushes(SingulationEnv(), seed, 15), _random_pushes(legacy, seed, 15)
+        assert a["boxes"] == b["boxes"] and a["pushes"] == b["pushes"]
+    # and it does change the one scene it is for
+    assert _random_pushes(SingulationEnv(), 133, 4)["boxes"] != _random_pushes(legacy, 133, 4)["boxes"]
+
+
+@pytest.mark.slow
+def test_soak_of_ten_thousand_random_episodes(tmp_path):
+    """benchmarks/soak_world.py over 10 000 episodes: no exception, no hang, no push leaving a 1 mm overlap."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "benchmarks" / "soak_world.py"
+    out = tmp_path / "soak.json"
+    subprocess.run([sys.executable, str(script), "--episodes", "10000", "--workers", "2", "--json", str(out)],
+                   check=False, capture_output=True, text=True)
+    summary = json.loads(out.read_text())
+    assert summary["episodes"] == 10000 and summary["pushes"] > 40000
+    assert summary["exceptions"] == [] and summary["hangs"] == []
+    assert summary["max_overlap_after_push_mm"] <= 1.0 and summary["max_overlap_after_reset_mm"] <= 1.0
