@@ -11,8 +11,10 @@ longer than ``--hang-seconds`` is recorded with its seed, never stops the soak.
 1 m: no overlap ever makes the settle wait, the world as it was before the rule) and counts the episodes and steps
 whose boxes differ (the same physics gives bit-identical boxes, so any difference is the rule's doing).
 
-Prints episodes, pushes, the deepest overlap (and where), how many overlaps exceed 1 mm, settle time-outs, exceptions,
-hangs and the wall time; ``--json PATH`` writes the same figures.
+Prints episodes, pushes, the deepest overlap (and where), how many overlaps exceed 1 mm, settle time-outs, observations
+outside the observation space (every key of ``observation="privileged"``), how far a fallen target went past the edge,
+exceptions, hangs and the wall time; ``--json PATH`` writes the same figures. Exits 1 if any push left an overlap above
+1 mm, any observation left its space, or an episode raised or hung.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import itertools
 import json
 import signal
 import sys
@@ -53,23 +56,31 @@ def _boxes_digest(env: SingulationEnv) -> bytes:
 
 
 def run_episode(env: SingulationEnv, episode: int) -> dict:
-    """One random episode: per state (the reset's, then each push's) the deepest overlap, time-out flag and digest."""
-    _, info = env.reset(seed=episode)
+    """One random episode: per state (the reset's, then each push's) the deepest overlap, time-out flag and digest.
+
+    Also how many observations fell outside the observation space, and how far (m) the target's centre got past
+    the table's edge (0 while on the table).
+    """
+    obs, info = env.reset(seed=episode)
     rng = np.random.default_rng(ACTION_SEED_OFFSET + episode)
     overlaps, timeouts, digests = [env.sim.deepest_overlap()], [not info["scene"]["settled"]], [_boxes_digest(env)]
+    outside, beyond = int(not env.observation_space.contains(obs)), 0.0
     done = False
     while not done:
-        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2))
+        obs, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2))
         overlaps.append(env.sim.deepest_overlap())
         timeouts.append(not info["settled"])
         digests.append(_boxes_digest(env))
+        outside += not env.observation_space.contains(obs)
+        target = env.sim.objects[0].box()
+        beyond = max(beyond, max(abs(target.x), abs(target.y)) - env.config.half_workspace)
         done = terminated or truncated
-    return {"overlaps": overlaps, "timeouts": timeouts, "digests": digests}
+    return {"overlaps": overlaps, "timeouts": timeouts, "digests": digests, "outside": outside, "beyond": beyond}
 
 
 def soak_range(first: int, last: int, compare: bool, hang_seconds: int) -> list[dict]:
     """Episodes first..last-1 (one worker); one summary dict per episode."""
-    env = SingulationEnv()
+    env = SingulationEnv(observation="privileged")       # every key, so that every bound is checked
     legacy = SingulationEnv(dataclasses.replace(SingulationConfig(), settle_overlap=LEGACY_SETTLE_OVERLAP))
     signal.signal(signal.SIGALRM, _alarm)
     results = []
@@ -91,7 +102,8 @@ def soak_range(first: int, last: int, compare: bool, hang_seconds: int) -> list[
             overlaps = np.array(record["overlaps"])
             row.update(pushes=len(overlaps) - 1, reset_overlap=float(overlaps[0]),
                        push_overlap=float(overlaps[1:].max()), deep_pushes=int((overlaps[1:] > REPORTED_OVERLAP).sum()),
-                       reset_timeout=bool(record["timeouts"][0]), push_timeouts=int(sum(record["timeouts"][1:])))
+                       reset_timeout=bool(record["timeouts"][0]), push_timeouts=int(sum(record["timeouts"][1:])),
+                       outside=record["outside"], beyond=record["beyond"])
             if compare:
                 row["legacy_pushes"] = len(before["digests"]) - 1
                 differ = [a != b for a, b in zip(record["digests"], before["digests"], strict=False)]
@@ -120,6 +132,8 @@ def summarize(rows: list[dict], compare: bool, seconds: float) -> dict:
         "resets_over_1mm": sum(r["reset_overlap"] > REPORTED_OVERLAP for r in ok),
         "settle_timeouts_push": sum(r["push_timeouts"] for r in ok),
         "settle_timeouts_reset": sum(r["reset_timeout"] for r in ok),
+        "observations_outside_space": sum(r["outside"] for r in ok),
+        "farthest_target_past_edge_m": max(r["beyond"] for r in ok),
         "exceptions": [(r["episode"], r["exception"]) for r in rows if "exception" in r],
         "hangs": [r["episode"] for r in rows if r.get("hang")],
         "slowest_episode_s": max(r["seconds"] for r in rows),
@@ -153,7 +167,7 @@ def main() -> int:
         parser.error("--episodes and --workers must be >= 1")
     start = time.perf_counter()
     edges = np.linspace(0, args.episodes, 8 * args.workers + 1).astype(int)
-    jobs = [(int(a), int(b), args.compare, args.hang_seconds) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+    jobs = [(int(a), int(b), args.compare, args.hang_seconds) for a, b in itertools.pairwise(edges) if b > a]
     if args.workers == 1:
         rows = [r for job in jobs for r in soak_range(*job)]
     else:
@@ -165,7 +179,8 @@ def main() -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(summary, f, indent=1)
-    failed = summary["exceptions"] or summary["hangs"] or summary["pushes_over_1mm"]
+    failed = summary["exceptions"] or summary["hangs"] or summary["pushes_over_1mm"] or summary.get(
+        "observations_outside_space")
     return 1 if failed else 0
 
 

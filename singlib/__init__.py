@@ -40,6 +40,8 @@ LAYERS = (
 """The package's layers, bottom first: a module imports only from its own layer or those below."""
 
 if ENV_ID not in _gym.registry:
-    _gym.register(id=ENV_ID, entry_point="singlib.env:SingulationEnv", max_episode_steps=None)
+    # gym.make wraps the env in a TimeLimit of max_episode_steps; the env truncates at the same push itself.
+    _gym.register(id=ENV_ID, entry_point="singlib.env:SingulationEnv",
+                  max_episode_steps=SingulationConfig().max_steps)
 
 __all__ = ["ENV_ID", "FAST", "LAYERS", "Box", "SingulationConfig", "SingulationEnv", "__version__"]

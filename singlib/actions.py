@@ -7,6 +7,8 @@ d = d_min + (a1 + 1) / 2 * (d_max - d_min) (m), with push_distance_range = (d_mi
 from __future__ import annotations
 
 import math
+import numbers
+import reprlib
 
 import numpy as np
 
@@ -14,18 +16,30 @@ from .config import SingulationConfig
 
 ACTION_TOLERANCE = 1e-6
 """How far outside [-1, 1] an action may be (rounding) before it is rejected."""
+_KIND_NAMES = {"b": "booleans", "U": "strings", "S": "bytes", "O": "not all real numbers", "c": "complex numbers"}
+"""What the error message calls the values of a NumPy dtype kind that is not a number."""
 
 
 def validate_action(action) -> np.ndarray:
     """Check an action and return it as a float64 array of shape (2,), clipped to [-1, 1].
 
-    Raises ValueError for the wrong shape, NaN or infinity, or values outside
+    Raises ValueError for anything but two real numbers (None, strings and
+    booleans included), the wrong shape, NaN or infinity, or values outside
     [-1, 1] by more than ACTION_TOLERANCE.
     """
+    if action is None:
+        raise ValueError("action must be two numbers (a0, a1) in [-1, 1], got None")
     try:
-        a = np.asarray(action, dtype=float)
-    except (TypeError, ValueError) as error:
+        a = np.asarray(action)
+    except (TypeError, ValueError) as error:   # e.g. a ragged list
         raise ValueError(f"action must be two numbers (a0, a1), got {action!r}") from error
+    # Only integer and floating arrays are numbers: NumPy would also turn "0.1" and True into floats.
+    if a.dtype.kind == "O" and all(isinstance(x, numbers.Real) and not isinstance(x, bool) for x in a.flat):
+        a = a.astype(float)
+    if a.dtype.kind not in "iuf":
+        what = _KIND_NAMES.get(a.dtype.kind, a.dtype.name)
+        raise ValueError(f"action must be two numbers (a0, a1), got {reprlib.repr(action)} ({what})")
+    a = a.astype(float)
     if a.shape != (2,):
         raise ValueError(f"action must have shape (2,), got shape {a.shape}")
     if not np.all(np.isfinite(a)):

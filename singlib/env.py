@@ -55,6 +55,9 @@ True
 
 from __future__ import annotations
 
+import numbers
+import reprlib
+from collections.abc import Mapping
 from typing import ClassVar
 
 import gymnasium as gym
@@ -64,11 +67,29 @@ from gymnasium import spaces
 from . import rewards
 from .actions import action_to_push, validate_action
 from .config import SingulationConfig
-from .observation import observe
+from .observation import observation_bounds, observe, visual_image
 from .push import finger_lands_on_object, plan_push
 from .render import render_scene
 from .scene import explicit_scene, random_scene
-from .terminal import Ending, terminal_reason
+from .terminal import terminal_reason
+
+OBSERVATION_MODES = ("image", "pixels", "float", "privileged")
+"""What ``step`` and ``reset`` return as the observation (the env card says what each holds)."""
+
+
+def observation_space(mode: str, config: SingulationConfig = SingulationConfig()) -> spaces.Space:
+    """The observation space of a mode of OBSERVATION_MODES (bounds from ``observation_bounds``)."""
+    n, bounds = config.image_size, observation_bounds(config)
+    image = spaces.Box(0, 255, shape=(1, n, n), dtype=np.uint8)
+    edges = spaces.Box(*bounds["edge_distances"], dtype=np.float32)
+    if mode == "pixels":
+        return image
+    if mode == "image":
+        return spaces.Dict({"visual_state": image, "edge_distances": edges})
+    parts = {"visual_state": spaces.Box(0.0, 1.0, shape=(n, n), dtype=np.float32), "edge_distances": edges}
+    if mode == "privileged":
+        parts["full_state"] = spaces.Box(*bounds["full_state"], dtype=np.float32)
+    return spaces.Dict(parts)
 
 
 class SingulationEnv(gym.Env):
@@ -77,7 +98,7 @@ class SingulationEnv(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, config: SingulationConfig | None = None, reward: str = "sparse",
-                 render_mode: str | None = None, render_size: int = 384):
+                 render_mode: str | None = None, render_size: int = 384, observation: str = "image"):
         self.config = config if config is not None else SingulationConfig()
         if not isinstance(self.config, SingulationConfig):
             raise ValueError(f"config must be a SingulationConfig, got {type(self.config).__name__}")
@@ -87,13 +108,11 @@ class SingulationEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.render_size = int(render_size)
-        n = self.config.image_size
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
+        self.observation_mode = observation
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = spaces.Dict({
-            "visual_state": spaces.Box(0.0, 1.0, shape=(n, n), dtype=np.float32),
-            "edge_distances": spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32),
-            "full_state": spaces.Box(-np.inf, np.inf, shape=(self.config.max_objects * 10 + 4,), dtype=np.float32),
-        })
+        self.observation_space = observation_space(observation, self.config)
         self.sim = None
         self.pushes = 0
         self.terminal = None
@@ -102,6 +121,13 @@ class SingulationEnv(gym.Env):
 
     # --- the Gymnasium API ------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) or seed < 0:
+                raise ValueError(f"seed must be a non-negative integer or None, got {reprlib.repr(seed)}")
+            seed = int(seed)                                 # Gymnasium takes Python ints only
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict such as {{'objects': [...]}} or None, "
+                             f"got {type(options).__name__} {reprlib.repr(options)}")
         super().reset(seed=seed)
         options = options or {}
         unknown = set(options) - {"objects"}
@@ -140,7 +166,10 @@ class SingulationEnv(gym.Env):
         reward = self.reward_fn(before["visual_state"], action, self.terminal)
         info = self._info(push=plan.as_dict(), settled=settled, sim_steps=self.sim.steps - steps_before)
         terminated = self.terminal is not None and self.terminal.terminated
-        return self._observation(), float(reward), terminated, self.terminal == Ending.MAX_STEPS, info
+        # Truncated once max_steps pushes are made, even by a push that also ends the episode: the rule of
+        # Gymnasium's TimeLimit, which gym.make adds, so the raw and the made env answer alike.
+        truncated = self.pushes >= self.config.max_steps
+        return self._observation(), float(reward), terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -148,8 +177,16 @@ class SingulationEnv(gym.Env):
         return render_scene(self.sim.boxes(), self.config, plan=self.last_plan, size=self.render_size)
 
     # --- helpers ---------------------------------------------------------------------------
-    def _observation(self) -> dict:
-        return {k: self._views[k].copy() for k in ("visual_state", "edge_distances", "full_state")}
+    def _observation(self):
+        views, mode = self._views, self.observation_mode
+        if mode == "pixels":
+            return visual_image(views["visual_state"])
+        obs = {"visual_state": views["visual_state"].copy(), "edge_distances": views["edge_distances"].copy()}
+        if mode == "image":
+            obs["visual_state"] = visual_image(views["visual_state"])
+        if mode == "privileged":
+            obs["full_state"] = views["full_state"].copy()
+        return obs
 
     def _info(self, **extra) -> dict:
         views = self._views

@@ -196,3 +196,33 @@ def observe(boxes: list[Box], config: SingulationConfig = SingulationConfig()) -
         "full_state": full_state(boxes, config),
         "edge_distances": edge_distances(boxes[0], config),
     }
+
+
+def visual_image(visual_state: np.ndarray) -> np.ndarray:
+    """V as an image that image libraries recognise: uint8, channel first, (1, s, s), V x 255 rounded.
+
+    Table 0, target 128, obstacle 255; divided by 255 (as Stable-Baselines3 does) it is V to within 0.002.
+    """
+    return np.rint(np.asarray(visual_state, np.float32) * 255).astype(np.uint8)[None]
+
+
+def observation_bounds(config: SingulationConfig = SingulationConfig()) -> dict:
+    """The real bounds of edge_distances (4,) and full_state (max_objects * 10 + 4,): {name: (low, high)}, float32.
+
+    Obstacles are on the table (one whose centre leaves it is removed); the target's centre is on it until the
+    push that ends the episode 'fell', which leaves it past the edge by less than a table side (a push moves it
+    at most d_max plus a few box sizes; a soak of 10 000 random episodes saw 0.2 m). So the target's centre is in
+    [-W/2 - W, W/2 + W]^2 with W the table side, and every bound below follows from that, the box sizes an
+    explicit scene may have (half-extents up to W/2) and the layout of ``full_state``.
+    """
+    side, half = config.workspace_size, config.half_workspace
+    reach = half + side                                            # farthest a target centre can be, per axis
+    edge_low, edge_high = (half - reach) / config.edge_scale, (half + reach) / config.edge_scale
+    rel = side / 2 + reach                                         # |obstacle centre - target centre| per axis
+    # a row: relative x, y, z; the yaw quaternion's w, x, y, z (components of a unit quaternion); l, w, h
+    row_low = [-rel, -rel, -half, -1.0, -1.0, -1.0, -1.0, 0.0, 0.0, 0.0]
+    row_high = [rel, rel, half, 1.0, 1.0, 1.0, 1.0, half, half, half]
+    low = np.concatenate([np.tile(row_low, config.max_objects), np.full(4, edge_low)]).astype(np.float32)
+    high = np.concatenate([np.tile(row_high, config.max_objects), np.full(4, edge_high)]).astype(np.float32)
+    return {"edge_distances": (np.full(4, edge_low, np.float32), np.full(4, edge_high, np.float32)),
+            "full_state": (low, high)}

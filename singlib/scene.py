@@ -139,7 +139,7 @@ def build_simulator(boxes: list[Box], config: SingulationConfig = SingulationCon
 def random_scene(rng: np.random.Generator, config: SingulationConfig = SingulationConfig()) -> tuple[Simulator, dict]:
     """A settled random scene whose target is not yet singulated.
 
-    Returns the simulator and facts about the draw: attempts, hugged, settled, removed.
+    Returns the simulator and facts about the draw: attempts, hugged, settled, removed, singulated (False).
     Raises RuntimeError if max_scene_attempts draws were all singulated.
     """
     for attempt in range(1, config.max_scene_attempts + 1):
@@ -151,11 +151,34 @@ def random_scene(rng: np.random.Generator, config: SingulationConfig = Singulati
         removed = clean_up(sim, config)
         # A hug can shove the target off the table: such a scene is drawn again, like a singulated one.
         if not sim.target_fell() and not is_singulated(sim.boxes(), config.singulation_distance):
-            return sim, {"attempts": attempt, "hugged": hug, "settled": settled, "removed": len(removed)}
+            return sim, {"attempts": attempt, "hugged": hug, "settled": settled, "removed": len(removed),
+                         "singulated": False}
     raise RuntimeError(f"no unsingulated scene in {config.max_scene_attempts} draws; check the scene config")
 
 
 SCENE_FIELDS = ("x", "y", "yaw", "half_extents")
+
+
+def _is_finite_number(value) -> bool:
+    """A real, finite number; booleans are not numbers here (True would silently be 1 m)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) and math.isfinite(value)
+
+
+def _check_target(target: Box, config: SingulationConfig):
+    """An explicit target must be visible in V in any pose and lie wholly on the table, as a drawn one does.
+
+    Visible: a rectangle at least sqrt(2) pixels across covers a pixel centre however it is turned (its
+    inscribed axis-aligned square is a pixel wide); a narrower one can vanish from V, and ES and LES need it.
+    """
+    least = config.pixel_size / math.sqrt(2)
+    if target.half_width < least or target.half_length < least:
+        raise ValueError(f"target: half-extents ({target.half_length}, {target.half_width}) m are smaller than "
+                         f"{least * 1000:.2f} mm: the target could cover no pixel of the {config.image_size} px "
+                         f"image (ES, LES and the agents need to see it)")
+    reach = np.abs(target.corners()).max()
+    if reach > config.half_workspace:
+        raise ValueError(f"target: its footprint reaches {reach:.4f} m from the table's centre, off the table "
+                         f"[-{config.half_workspace}, {config.half_workspace}]^2; a target must lie wholly on it")
 
 
 def boxes_from_dicts(objects, config: SingulationConfig = SingulationConfig()) -> list[Box]:
@@ -163,8 +186,10 @@ def boxes_from_dicts(objects, config: SingulationConfig = SingulationConfig()) -
 
     objects: a list of dicts ``{"x", "y", "yaw", "half_extents": (l, w, h)}`` in
     metres and radians, the first one the target. Raises ValueError naming the
-    object and field for missing fields, non-finite or non-positive sizes,
-    centres off the table, or footprints overlapping by more than 0.1 mm.
+    object and field for missing fields, values that are not finite numbers
+    (booleans included), non-positive sizes, centres off the table, a target
+    narrower than sqrt(2) pixels or not wholly on the table, or footprints
+    overlapping by more than 0.1 mm.
     """
     if isinstance(objects, dict) or not hasattr(objects, "__len__") or len(objects) == 0:
         raise ValueError("options['objects'] must be a non-empty list of object dicts, the first one the target")
@@ -182,11 +207,10 @@ def boxes_from_dicts(objects, config: SingulationConfig = SingulationConfig()) -
         if unknown:
             raise ValueError(f"{name} has unknown field(s) {unknown}; allowed: {SCENE_FIELDS}")
         for f in ("x", "y", "yaw"):
-            if not isinstance(obj[f], numbers.Real) or not math.isfinite(obj[f]):
+            if not _is_finite_number(obj[f]):
                 raise ValueError(f"{name}: field {f!r} must be a finite number, got {obj[f]!r}")
         half = obj["half_extents"]
-        if (not hasattr(half, "__len__") or len(half) != 3
-                or not all(isinstance(h, numbers.Real) and math.isfinite(h) for h in half)):
+        if not hasattr(half, "__len__") or len(half) != 3 or not all(_is_finite_number(h) for h in half):
             raise ValueError(f"{name}: field 'half_extents' must be three finite numbers (l, w, h) in m, got {half!r}")
         if min(half) <= 0:
             raise ValueError(f"{name}: field 'half_extents' must be positive (half-sizes in m), got {tuple(half)}")
@@ -196,6 +220,7 @@ def boxes_from_dicts(objects, config: SingulationConfig = SingulationConfig()) -
             raise ValueError(f"{name}: its centre ({obj['x']}, {obj['y']}) is off the table "
                              f"[-{config.half_workspace}, {config.half_workspace}]^2")
         boxes.append(Box(float(obj["x"]), float(obj["y"]), float(obj["yaw"]), *map(float, half)))
+    _check_target(boxes[0], config)
     if len(boxes) > 1:
         depth = penetration_depths(rectangles_of(boxes), rectangles_of(boxes))
         np.fill_diagonal(depth, -np.inf)
@@ -207,7 +232,13 @@ def boxes_from_dicts(objects, config: SingulationConfig = SingulationConfig()) -
 
 
 def explicit_scene(objects, config: SingulationConfig = SingulationConfig()) -> tuple[Simulator, dict]:
-    """A simulator holding a scene written by hand (validated; no rejection, no hug)."""
+    """A simulator holding a scene written by hand (validated; no rejection, no hug).
+
+    A scene whose target is already singulated (a lone target, say, to study a
+    push) is kept, not rejected: the facts say ``singulated: True``, and its
+    first push ends the episode (singulated, unless the target falls).
+    """
     sim = build_simulator(boxes_from_dicts(objects, config), config)
     settled = sim.settle()
-    return sim, {"attempts": 1, "hugged": False, "settled": settled, "removed": 0}
+    singulated = is_singulated(sim.boxes(), config.singulation_distance)
+    return sim, {"attempts": 1, "hugged": False, "settled": settled, "removed": 0, "singulated": singulated}

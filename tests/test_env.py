@@ -4,6 +4,7 @@ import hashlib
 import math
 import subprocess
 import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -12,12 +13,95 @@ from gymnasium.utils.env_checker import check_env
 
 import singlib
 from singlib import SingulationConfig
-from singlib.env import SingulationEnv
+from singlib.env import OBSERVATION_MODES, SingulationEnv
 
 
-def test_registered_and_passes_gymnasium_check_env():
+def test_registered_and_passes_gymnasium_check_env_without_a_warning():
     env = gym.make(singlib.ENV_ID)
-    check_env(env.unwrapped, skip_render_check=False)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=False)
+        for mode in OBSERVATION_MODES:
+            check_env(SingulationEnv(observation=mode), skip_render_check=True)
+    assert [str(w.message) for w in caught] == []
+
+
+def test_the_registered_spec_tells_the_episode_length():
+    assert gym.spec(singlib.ENV_ID).max_episode_steps == SingulationConfig().max_steps
+    assert gym.make(singlib.ENV_ID).spec.max_episode_steps == 15
+
+
+def _tuples(env, seed: int, actions):
+    obs, info = env.reset(seed=seed)
+    out = [(obs["visual_state"].tobytes(), info["full_state"].tobytes())]
+    for a in actions:
+        obs, reward, terminated, truncated, info = env.step(a)
+        out.append((obs["visual_state"].tobytes(), reward, terminated, truncated, info["terminal"]))
+        if terminated or truncated:
+            break
+    return out
+
+
+def test_the_made_env_and_the_raw_env_answer_alike_and_truncate_once():
+    rng = np.random.default_rng(4)
+    actions = rng.uniform(-1, 1, (15, 2))
+    made = gym.make(singlib.ENV_ID, disable_env_checker=True)
+    for seed in range(4):
+        assert _tuples(made, seed, actions) == _tuples(SingulationEnv(), seed, actions)
+    # A push that singulates on the last allowed push: terminated, and truncated as Gymnasium's TimeLimit says.
+    config = SingulationConfig(max_steps=1)
+    scene = [{"x": 0.0, "y": 0.0, "yaw": 0.0, "half_extents": (0.015, 0.015, 0.01)},
+             {"x": -0.045, "y": 0.0, "yaw": 0.0, "half_extents": (0.01, 0.01, 0.005)}]
+    answers = []
+    for env in (SingulationEnv(config), gym.make(singlib.ENV_ID, config=config, max_episode_steps=config.max_steps,
+                                                 disable_env_checker=True)):
+        env.reset(options={"objects": scene})
+        _, reward, terminated, truncated, info = env.step([0.0, 0.0])
+        answers.append((reward, terminated, truncated, info["terminal"]))
+    assert answers[0] == answers[1] == (1.0, True, True, "singulated")
+
+
+def test_observation_modes():
+    n = SingulationConfig().image_size
+    shapes = {"image": {"visual_state": ((1, n, n), np.uint8), "edge_distances": ((4,), np.float32)},
+              "float": {"visual_state": ((n, n), np.float32), "edge_distances": ((4,), np.float32)},
+              "privileged": {"visual_state": ((n, n), np.float32), "edge_distances": ((4,), np.float32),
+                             "full_state": ((144,), np.float32)}}
+    for mode, expected in shapes.items():
+        env = SingulationEnv(observation=mode)
+        obs, info = env.reset(seed=5)
+        assert {k: (v.shape, v.dtype) for k, v in obs.items()} == expected, mode
+        assert env.observation_space.contains(obs)
+        assert "full_state" in info, "the dataset and the critic read the full state from info"
+    assert "full_state" not in SingulationEnv().observation_space.spaces, "privileged only when asked for"
+    image, _ = SingulationEnv().reset(seed=5)
+    float_v, info = SingulationEnv(observation="float").reset(seed=5)
+    np.testing.assert_array_equal(float_v["visual_state"], info["visual_state"])
+    np.testing.assert_allclose(image["visual_state"][0] / 255, info["visual_state"], atol=0.002)
+    assert set(np.unique(image["visual_state"])) == {0, 128, 255}
+    pixels, _ = SingulationEnv(observation="pixels").reset(seed=5)
+    np.testing.assert_array_equal(pixels, image["visual_state"])
+    with pytest.raises(ValueError, match="observation must be one of"):
+        SingulationEnv(observation="latent")
+
+
+def test_observations_stay_within_their_bounds_when_the_target_falls():
+    env = SingulationEnv(observation="privileged")
+    edge = [{"x": 0.22, "y": 0.0, "yaw": 0.0, "half_extents": (0.015, 0.015, 0.01)},
+            {"x": 0.18, "y": 0.0, "yaw": 0.0, "half_extents": (0.01, 0.01, 0.005)}]
+    env.reset(options={"objects": edge})
+    obs, _, _, _, info = env.step([0.0, 1.0])
+    assert info["terminal"] == "fell" and obs["edge_distances"][0] < 0
+    assert env.observation_space.contains(obs)
+    rng = np.random.default_rng(3)
+    for seed in range(10):
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            assert env.observation_space.contains(obs)
+            obs, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2))
+            done = terminated or truncated
+        assert env.observation_space.contains(obs)
 
 
 def test_reset_returns_the_documented_info():
@@ -35,11 +119,11 @@ def test_reset_returns_the_documented_info():
 
 def _episode_digest(seed: int, actions) -> str:
     env = SingulationEnv()
-    obs, _ = env.reset(seed=seed)
-    h = hashlib.sha256(obs["visual_state"].tobytes() + obs["full_state"].tobytes())
+    obs, info = env.reset(seed=seed)
+    h = hashlib.sha256(obs["visual_state"].tobytes() + info["full_state"].tobytes())
     for a in actions:
-        obs, reward, terminated, truncated, _info = env.step(a)
-        h.update(obs["full_state"].tobytes() + np.float64(reward).tobytes())
+        obs, reward, terminated, truncated, info = env.step(a)
+        h.update(info["full_state"].tobytes() + np.float64(reward).tobytes())
         if terminated or truncated:
             break
     return h.hexdigest()
@@ -64,9 +148,9 @@ def test_same_seed_same_scene_and_episode_in_two_other_processes():
 def test_reset_without_seed_continues_the_stream():
     env = SingulationEnv()
     env.reset(seed=1)
-    first = env.reset()[0]["full_state"]
+    first = env.reset()[1]["full_state"]
     env.reset(seed=1)
-    second = env.reset()[0]["full_state"]
+    second = env.reset()[1]["full_state"]
     np.testing.assert_array_equal(first, second)
 
 
@@ -81,7 +165,7 @@ def test_step_reports_push_and_ends_cleanly():
         if terminated or truncated:
             break
     assert info["terminal"] in ("singulated", "fell", "invalid", "max_steps")
-    assert truncated == (info["terminal"] == "max_steps")
+    assert truncated == (info["pushes"] == 15) and (info["terminal"] == "max_steps") <= truncated
     assert reward in (1.0, -1.0, -1 / 15)
     with pytest.raises(RuntimeError, match="reset"):
         env.step([0.0, 0.0])
@@ -127,12 +211,39 @@ def test_obstacles_that_leave_the_table_are_removed():
 @pytest.mark.parametrize("action, message", [
     ([math.nan, 0.0], "finite"), ([0.0, math.inf], "finite"), ([0.0, 0.0, 0.0], "shape"),
     ([[0.0, 0.0]], "shape"), ([1.5, 0.0], r"\[-1, 1\]"), ([0.0, -1.01], r"\[-1, 1\]"), ("left", "two numbers"),
+    (["0.1", "0.2"], "two numbers.*strings"), ([True, False], "two numbers.*booleans"), (None, "got None$"),
+    ([0.1, None], "two numbers"),
 ])
 def test_bad_actions_raise_a_clear_value_error(action, message):
     env = SingulationEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match=message):
         env.step(action)
+
+
+def test_numbers_of_any_numeric_type_are_actions():
+    env = SingulationEnv()
+    for action in ([0, 1], np.float32([0.25, 0.0]), (np.int64(0), -0.5), [np.float64(0.1), 0.2]):
+        env.reset(seed=0)
+        env.step(action)
+
+
+@pytest.mark.parametrize("seed", [True, False, -1, 1.5, "7", np.bool_(True)])
+def test_bad_seeds_raise_a_clear_value_error(seed):
+    with pytest.raises(ValueError, match=r"^seed must be a non-negative integer or None, got"):
+        SingulationEnv().reset(seed=seed)
+
+
+def test_a_numpy_integer_seed_is_that_seed():
+    a, b = SingulationEnv().reset(seed=np.int64(9))[1], SingulationEnv().reset(seed=9)[1]
+    np.testing.assert_array_equal(a["full_state"], b["full_state"])
+
+
+def test_options_must_be_a_dict():
+    with pytest.raises(ValueError, match=r"^options must be a dict .* got str 'notadict'$"):
+        SingulationEnv().reset(options="notadict")
+    with pytest.raises(ValueError, match=r"got list"):
+        SingulationEnv().reset(options=[{"x": 0}])
 
 
 def test_actions_outside_by_rounding_are_accepted():

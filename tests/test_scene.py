@@ -150,6 +150,12 @@ GOOD = {"x": 0.0, "y": 0.0, "yaw": 0.0, "half_extents": (0.02, 0.01, 0.01)}
     ([GOOD, {**GOOD, "x": 0.03}], "objects 0 and 1 overlap by 10.0 mm"),
     ([{**GOOD, "colour": "red"}], "unknown field"),
     ([GOOD] + [{**GOOD, "x": -0.2 + 0.05 * i, "y": 0.2} for i in range(14)], "at most"),
+    ([{**GOOD, "x": True}], "'x' must be a finite number, got True"),
+    ([GOOD, {**GOOD, "x": 0.1, "yaw": False}], "object 1: field 'yaw' must be a finite number"),
+    ([{**GOOD, "half_extents": (0.02, 0.01, True)}], "three finite numbers"),
+    ([{**GOOD, "half_extents": (0.001, 0.0015, 0.01)}], "smaller than 2.76 mm"),
+    ([{**GOOD, "x": 0.25}], "off the table .* a target must lie wholly on it"),
+    ([{**GOOD, "y": -0.235, "yaw": 0.7}], "a target must lie wholly on it"),
 ])
 def test_bad_explicit_scenes_raise_a_clear_value_error(objects, message):
     with pytest.raises(ValueError, match=message):
@@ -163,3 +169,24 @@ def test_explicit_scene_is_built_as_given_without_rejection():
     _, info = env.reset(options={"objects": [GOOD]})  # already singulated: allowed for explicit scenes
     assert info["obstacles"] == 0
     assert info["boxes"][0] == pytest.approx((0.0, 0.0, 0.0, 0.02, 0.01, 0.01))
+
+
+def test_an_explicit_scene_singulated_at_reset_says_so_and_ends_at_the_first_push():
+    env = SingulationEnv()
+    _, info = env.reset(options={"objects": [GOOD]})
+    assert info["scene"]["singulated"] is True and info["terminal"] is None
+    _, reward, terminated, _, info = env.step([0.5, -1.0])
+    assert terminated and info["terminal"] == "singulated" and reward == 1.0
+    _, info = env.reset(options={"objects": [GOOD, {**GOOD, "x": 0.045}]})
+    assert info["scene"]["singulated"] is False
+    assert env.reset(seed=0)[1]["scene"]["singulated"] is False, "random scenes are never singulated at reset"
+
+
+def test_the_smallest_allowed_target_is_seen_in_any_pose():
+    least = CFG.pixel_size / math.sqrt(2) + 1e-6
+    rng = np.random.default_rng(8)
+    from singlib.observation import heightmap_and_mask
+    for _ in range(300):
+        target = Box(rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(0, 2 * math.pi), least, least, 0.01)
+        boxes_from_dicts([{"x": target.x, "y": target.y, "yaw": target.yaw, "half_extents": (least, least, 0.01)}])
+        assert heightmap_and_mask([target], CFG)[1].any()
