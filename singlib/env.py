@@ -8,15 +8,29 @@ the target: to leave more than 3 cm between it and every other box.
 ## Action Space
 ``Box(-1, 1, (2,), float32)``: a = (a0, a1), theta = pi * a0 (direction of the
 push in the world frame, from +x toward +y) and d = 0.02 + (a1 + 1) / 2 * 0.08 m.
-NaN, infinity, a wrong shape or values outside [-1, 1] raise ValueError.
+Anything but two real numbers (None, strings, booleans), NaN, infinity, a wrong
+shape or values outside [-1, 1] raise ValueError.
 
 ## Observation Space
-``Dict``: ``visual_state`` (128 x 128 float32 in {0, 0.5, 1}: table, target,
-obstacle), ``edge_distances`` (4 float32, target centre to the right, left,
-top and bottom table edges / 0.5 m) and ``full_state`` (144 float32, the
-critic's ground-truth input). This is what an asymmetric actor-critic needs:
-the actor sees the image and the edges, the critic the full state.
-``info`` also carries ``heightmap`` (m), ``target_mask`` and more.
+``observation=`` picks what ``reset`` and ``step`` return (``info`` always
+carries everything: ``visual_state``, ``edge_distances``, ``full_state``,
+``heightmap`` (m), ``target_mask`` and more):
+
+* ``"image"`` (default): ``Dict(visual_state=Box(0, 255, (1, 128, 128), uint8),
+  edge_distances=Box(-1, 2, (4,), float32))``; V as a channel-first image
+  (table 0, target 128, obstacle 255), the edges the target centre's distances
+  to the right, left, top and bottom table edges / 0.5 m. Stable-Baselines3's
+  ``MultiInputPolicy`` builds a CNN on it; a state takes 16 KiB in a buffer.
+* ``"pixels"``: the image alone, ``Box(0, 255, (1, 128, 128), uint8)``, for ``CnnPolicy``.
+* ``"float"``: ``Dict(visual_state=Box(0, 1, (128, 128), float32)`` in {0, 0.5, 1},
+  ``edge_distances)``: V as the heuristics read it.
+* ``"privileged"``: ``"float"`` plus ``full_state`` (144 float32), the exact
+  poses and sizes the paper's critic sees. Only an asymmetric actor-critic
+  should use it: it is not what a robot's camera gives.
+
+The paper's actor input (autoencoder latent + edges, 260 float32) comes from
+the wrapper ``singlib.wrappers.LatentObservation``. Bounds are real: a fallen
+target's centre is less than a table side past the edge.
 
 ## Rewards
 The paper's three (section IV-B; ``singlib.rewards``), chosen by ``reward``:
@@ -27,16 +41,24 @@ The paper's three (section IV-B; ``singlib.rewards``), chosen by ``reward``:
   direction theta_h in the state before the push: from -1/30 (along the heuristic) to -1/15 (against it).
 
 ## Starting State
-A random scene (``reset(seed=...)``; environment.md, "Starting state"), or an explicit one
-(``reset(options={"objects": [...]})``, the first object the target).
+A random scene (``reset(seed=...)``, a non-negative int; environment.md,
+"Starting state"), or an explicit one (``reset(options={"objects": [...]})``,
+the first object the target, which must lie wholly on the table and be at least
+sqrt(2) pixels (2.8 mm) wide on each side). An explicit scene already
+singulated (a lone target) is allowed: ``info["scene"]["singulated"]`` says so
+and its first push ends the episode.
 
 ## Episode End
 Terminated when singulated, fell (target centre off the table) or invalid
-(finger landing on an object); truncated after 15 pushes.
+(finger landing on an object); truncated after 15 pushes (``max_steps``), also
+when that push terminates, as Gymnasium's ``TimeLimit`` does: ``gym.make``
+registers ``max_episode_steps=15`` and returns the same answers. With a config
+of another ``max_steps``, pass ``max_episode_steps=config.max_steps`` to ``gym.make``.
 
 ## Arguments
 ``config`` (``SingulationConfig``), ``reward`` (a scheme name), ``render_mode``
-(``None`` or ``"rgb_array"``), ``render_size`` (pixels of the rendered image).
+(``None`` or ``"rgb_array"``), ``render_size`` (pixels of the rendered image),
+``observation`` (a mode above).
 
 ## Example
 >>> import gymnasium as gym
