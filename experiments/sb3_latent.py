@@ -61,7 +61,8 @@ def main() -> None:
     parser.add_argument("--eval-scenes", type=int, default=50, help="evaluation scenes for the success rate")
     parser.add_argument("--seed", type=int, default=0, help="seeds SB3, the env's scenes and the random baseline")
     parser.add_argument("--batch-size", type=int, default=64, help="minibatch of each update (default 64)")
-    parser.add_argument("--train-freq", type=int, default=4, help="one update every this many pushes (default 4)")
+    parser.add_argument("--train-freq", type=int, default=1,
+                        help="one update every this many steps of the envs (each step pushes in every env; default 1)")
     parser.add_argument("--learning-starts", type=int, default=1000,
                         help="uniformly random pushes before learning starts (default 1000)")
     parser.add_argument("--envs", type=int, default=1,
@@ -86,8 +87,8 @@ def main() -> None:
     model.learn(total_timesteps=args.steps)
     seconds = time.perf_counter() - start
     print(f"{args.algo.upper()} on the latent observation: {args.steps} pushes in {seconds:.1f} s = "
-          f"{args.steps / seconds:.0f} pushes/s (learning included; {args.envs} env(s), batch {args.batch_size}, "
-          f"an update every {args.train_freq} pushes after {args.learning_starts} random ones)")
+          f"{args.steps / seconds:.0f} pushes/s (learning included: {model._n_updates} updates of batch "
+          f"{args.batch_size} after {args.learning_starts} random pushes; {args.envs} env(s))")
     if train_env is not env:
         train_env.close()
     seeds = scene_seeds("evaluation", args.eval_scenes)
