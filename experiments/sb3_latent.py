@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from singlib.env import SingulationEnv
-from singlib.evaluation import scene_seeds
+from singlib.rollout import scene_seeds
 from singlib.wrappers import LatentObservation
 
 try:  # an optional dependency: say how to get it instead of a traceback

@@ -15,7 +15,7 @@ below it, never from above, so each layer can be read, tested and reused without
    the heuristics' direction), ``env`` (the Gymnasium environment), ``policies`` (the interface, random, ES/LES)
    and ``rollout`` (the scene sets and one recorded episode);
 5. **learning** -- ``dataset``, ``autoencoder``, ``ddpg``, ``actor_input``, ``agents`` (learned policies,
-   ``make_policy``, the shipped models), ``training``;
+   ``make_policy``, the shipped models), ``training``, ``wrappers`` (the actor's input as a Gymnasium observation);
 6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``;
 7. **front** -- ``cli``, ``demo``, ``widgets``, ``bench``, ``exercises`` (the graders of the course).
 """
@@ -33,7 +33,7 @@ LAYERS = (
     ("world", ("geometry", "sim", "scene", "observation", "actions", "push", "terminal", "render", "plotting")),
     ("heuristics", ("heuristics",)),
     ("task", ("rewards", "env", "policies", "rollout")),
-    ("learning", ("dataset", "autoencoder", "ddpg", "actor_input", "agents", "training")),
+    ("learning", ("dataset", "autoencoder", "ddpg", "actor_input", "agents", "training", "wrappers")),
     ("paper", ("evaluation", "similarity", "figures", "reproduce")),
     ("front", ("cli", "demo", "widgets", "bench", "exercises")),
 )

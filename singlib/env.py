@@ -65,9 +65,9 @@ of another ``max_steps``, pass ``max_episode_steps=config.max_steps`` to ``gym.m
 >>> import singlib
 >>> env = gym.make("singlib/Singulation-v0", reward="es")
 >>> obs, info = env.reset(seed=7)
->>> obs["visual_state"].shape, obs["edge_distances"].shape
-((128, 128), (4,))
->>> obs, reward, terminated, truncated, info = env.step([0.25, 0.0])  # theta = pi/4, d = 2 cm
+>>> obs["visual_state"].shape, obs["visual_state"].dtype, obs["edge_distances"].shape
+((1, 128, 128), dtype('uint8'), (4,))
+>>> obs, reward, terminated, truncated, info = env.step([0.25, 0.0])  # theta = pi/4, d = 6 cm
 >>> -1 / 15 <= reward <= -1 / 30 or info["terminal"] in ("singulated", "fell")
 True
 

@@ -19,8 +19,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .actor_input import ActorInput
+from .agents import shipped_model
 from .env import SingulationEnv
-from .learning import ActorInput, shipped_model
 from .observation import codes_from_visual_state, observation_bounds
 
 

@@ -11,7 +11,8 @@ import pytest
 
 import singlib
 from singlib.env import SingulationEnv
-from singlib.learning import ActorInput, shipped_model
+from singlib.actor_input import ActorInput
+from singlib.agents import shipped_model
 from singlib.observation import codes_from_visual_state
 from singlib.wrappers import LatentObservation
 
