@@ -7,8 +7,9 @@ The env is ``LatentObservation(SingulationEnv())``: the shipped autoencoder's st
 distances (260 numbers), so SB3's ``MlpPolicy`` is a small MLP. This is the SB3 way, not the paper's: the agent
 learns online from its own pushes, its critic sees the same 260 numbers as its actor (no privileged full state),
 and it trains for minutes, not on 100 000 offline pushes. It prints the measured training speed (pushes per second,
-the learning updates included) and the success rate of the trained policy (deterministic) on the first
-``--eval-scenes`` of the library's 200 evaluation scenes, beside that of uniformly random pushes on the same scenes.
+the learning updates included) beside that of the wrapped env alone, and the success rate of the trained policy
+(deterministic) on the first ``--eval-scenes`` of the library's 200 evaluation scenes, beside that of uniformly random
+pushes on the same scenes.
 """
 
 from __future__ import annotations
@@ -39,6 +40,18 @@ GAMMA = 0.9
 def make_env() -> LatentObservation:
     """One training env (a module-level function: worker processes build their env with it)."""
     return LatentObservation(SingulationEnv())
+
+
+def pushes_per_second(env: LatentObservation, pushes: int = 200) -> float:
+    """Speed of the wrapped env alone (physics, rendering V, encoding it) under uniformly random pushes."""
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(pushes):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2))
+        if terminated or truncated:
+            env.reset()
+    return pushes / (time.perf_counter() - start)
 
 
 def success_rate(env: LatentObservation, act, seeds) -> float:
@@ -83,12 +96,14 @@ def main() -> None:
         model = TD3("MlpPolicy", train_env, action_noise=noise, **common)
     else:
         model = SAC("MlpPolicy", train_env, **common)
+    env_speed = pushes_per_second(env)
     start = time.perf_counter()
     model.learn(total_timesteps=args.steps)
     seconds = time.perf_counter() - start
     print(f"{args.algo.upper()} on the latent observation: {args.steps} pushes in {seconds:.1f} s = "
           f"{args.steps / seconds:.0f} pushes/s (learning included: {model._n_updates} updates of batch "
-          f"{args.batch_size} after {args.learning_starts} random pushes; {args.envs} env(s))")
+          f"{args.batch_size} after {args.learning_starts} random pushes; {args.envs} env(s)); "
+          f"the wrapped env alone: {env_speed:.0f} pushes/s")
     if train_env is not env:
         train_env.close()
     seeds = scene_seeds("evaluation", args.eval_scenes)
