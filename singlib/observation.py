@@ -211,7 +211,7 @@ def observation_bounds(config: SingulationConfig = SingulationConfig()) -> dict:
 
     Obstacles are on the table (one whose centre leaves it is removed); the target's centre is on it until the
     push that ends the episode 'fell', which leaves it past the edge by less than a table side (a push moves it
-    at most d_max plus a few box sizes; a soak of 10 000 random episodes saw 0.2 m). So the target's centre is in
+    at most d_max plus a few box sizes; a soak of 10 000 random episodes saw 0.13 m). So the target's centre is in
     [-W/2 - W, W/2 + W]^2 with W the table side, and every bound below follows from that, the box sizes an
     explicit scene may have (half-extents up to W/2) and the layout of ``full_state``.
     """
