@@ -99,7 +99,7 @@ def _default(function, name: str):
 # --- the commands ------------------------------------------------------------------------------------------------
 
 def _demo(args):
-    run_demo(episodes=args.episodes, seed=args.seed, policy=args.policy, out=args.out)
+    run_demo(episodes=args.episodes, seed=args.seed, policy=args.policy, out=args.out, gif=args.gif)
 
 
 def _bench(args):
@@ -225,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="which policy pushes (default: %(default)s)")
     demo.add_argument("--out", default=_default(run_demo, "out"),
                       help="folder for demo_<policy>.png (default: %(default)s)")
+    demo.add_argument("--gif", action="store_true", help="also write each episode as demo_<policy>_seed<S>.gif")
 
     bench = command("bench", "time resets, pushes, raw physics and the empty space map", _bench)
     for name, text in (("resets", "resets to time"), ("pushes", "random pushes to time"),

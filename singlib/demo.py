@@ -1,4 +1,8 @@
-"""The demo (``singlib demo``): a few episodes pushed by a policy, drawn as a strip of frames per episode."""
+"""The demo (``singlib demo``): a few episodes pushed by a policy, drawn as a strip of frames per episode.
+
+With ``gif=True`` (``singlib demo --gif``) every episode is also written as an animated GIF of its
+pushes, ``demo_<policy>_seed<S>.gif``, from the frames the env records (``singlib.render``).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ from .agents import make_policy
 from .config import SingulationConfig
 from .env import SingulationEnv
 from .files import atomic_open
+from .render import episode_frames, write_gif
 
 
 def run_episode_frames(env: SingulationEnv, policy, seed: int, max_frames: int = 16) -> tuple[list, list[str]]:
@@ -26,8 +31,11 @@ def run_episode_frames(env: SingulationEnv, policy, seed: int, max_frames: int =
 
 
 def run_demo(episodes: int = 3, seed: int = 0, policy: str = "random", out: str | Path = "out",
-             config: SingulationConfig | None = None) -> Path:
-    """Run ``episodes`` episodes and save ``demo_<policy>.png`` in ``out``; returns the picture's path."""
+             config: SingulationConfig | None = None, gif: bool = False) -> Path:
+    """Run ``episodes`` episodes and save ``demo_<policy>.png`` in ``out``; returns the picture's path.
+
+    gif: also write each episode (seeds seed, seed + 1, ...) as ``demo_<policy>_seed<S>.gif``.
+    """
     import matplotlib  # here, not at the top: Agg (files only) must not replace a notebook's backend
 
     matplotlib.use("Agg")
@@ -56,6 +64,12 @@ def run_demo(episodes: int = 3, seed: int = 0, policy: str = "random", out: str 
     plt.close(fig)
     endings = [c[-1].split(": ")[-1] for _, c in rows]
     print(f"wrote {path} ({episodes} episodes: {', '.join(endings)})")
+    if gif:
+        recording = SingulationEnv(config, record_frames=True)
+        for i in range(episodes):
+            frames, captions = episode_frames(recording, agent, seed + i)
+            gif_path = write_gif(frames, out / f"demo_{policy}_seed{seed + i}.gif", captions)
+            print(f"wrote {gif_path} ({len(frames)} frames, {frames[-1].time - frames[0].time:.1f} s simulated)")
     return path
 
 

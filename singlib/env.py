@@ -36,7 +36,11 @@ Terminated when singulated, fell (target centre off the table) or invalid
 
 ## Arguments
 ``config`` (``SingulationConfig``), ``reward`` (a scheme name), ``render_mode``
-(``None`` or ``"rgb_array"``), ``render_size`` (pixels of the rendered image).
+(``None`` or ``"rgb_array"``), ``render_size`` (pixels of the rendered image),
+``record_frames`` (default False): when True, ``info["frames"]`` holds the
+motion as ``singlib.sim.Frame``s, the start state after a reset and the finger's
+stroke and the settling at 24 frames per simulated second after a step
+(``singlib.render.animate_episode`` plays them); the physics is the same either way.
 
 ## Example
 >>> import gymnasium as gym
@@ -77,7 +81,7 @@ class SingulationEnv(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, config: SingulationConfig | None = None, reward: str = "sparse",
-                 render_mode: str | None = None, render_size: int = 384):
+                 render_mode: str | None = None, render_size: int = 384, record_frames: bool = False):
         self.config = config if config is not None else SingulationConfig()
         if not isinstance(self.config, SingulationConfig):
             raise ValueError(f"config must be a SingulationConfig, got {type(self.config).__name__}")
@@ -87,6 +91,7 @@ class SingulationEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.render_size = int(render_size)
+        self.record_frames = bool(record_frames)
         n = self.config.image_size
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Dict({
@@ -113,7 +118,8 @@ class SingulationEnv(gym.Env):
             self.sim, facts = random_scene(self.np_random, self.config)
         self.pushes, self.terminal, self.last_plan = 0, None, None
         self._views = observe(self.sim.boxes(), self.config)
-        return self._observation(), self._info(scene=facts)
+        extra = {"frames": [self.sim.frame()]} if self.record_frames else {}
+        return self._observation(), self._info(scene=facts, **extra)
 
     def step(self, action):
         if self.sim is None:
@@ -128,9 +134,14 @@ class SingulationEnv(gym.Env):
         invalid = finger_lands_on_object(boxes, plan, self.config)
         steps_before = self.sim.steps
         settled = True
-        if not invalid:
-            self.sim.push(plan.p1, plan.p2)
-            settled = self.sim.settle()
+        if self.record_frames:
+            self.sim.start_recording()
+        try:
+            if not invalid:
+                self.sim.push(plan.p1, plan.p2)
+                settled = self.sim.settle()
+        finally:
+            extra = {"frames": self.sim.stop_recording()} if self.record_frames else {}
         self.pushes += 1
         self.last_plan = plan
         boxes = self.sim.boxes()
@@ -138,7 +149,7 @@ class SingulationEnv(gym.Env):
                                         self.config.singulation_distance, self.config.max_steps)
         self._views = observe(boxes, self.config)
         reward = self.reward_fn(before["visual_state"], action, self.terminal)
-        info = self._info(push=plan.as_dict(), settled=settled, sim_steps=self.sim.steps - steps_before)
+        info = self._info(push=plan.as_dict(), settled=settled, sim_steps=self.sim.steps - steps_before, **extra)
         terminated = self.terminal is not None and self.terminal.terminated
         return self._observation(), float(reward), terminated, self.terminal == Ending.MAX_STEPS, info
 

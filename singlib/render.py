@@ -1,16 +1,28 @@
-"""Top-down pictures of a scene (RGB uint8 arrays), for ``env.render()`` and figures.
+"""Top-down pictures of a scene (RGB uint8 arrays), for ``env.render()`` and figures, and animated pushes.
 
 Obstacles are shaded by height (light = short, dark = tall), the target is red,
 the last push is drawn as the finger square at p1 and an arrow to p2.
+
+Pushes that move: an env made with ``record_frames=True`` puts the motion in
+``info["frames"]`` (``singlib.sim.Frame``: every box and the finger, 24 times
+a simulated second). ``episode_frames`` runs a policy for one episode and keeps
+them all; ``animate_episode`` turns them into a matplotlib animation,
+``show_episode`` into one that plays inline in Jupyter (HTML and JavaScript,
+no ffmpeg), and ``write_gif`` into a GIF file (Pillow).
 """
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import cv2
 import numpy as np
+from PIL import Image
 
 from .config import SingulationConfig
 from .geometry import Box, box_corners
+from .sim import FRAME_RATE, Frame
 
 TABLE_RGB = (236, 232, 222)
 TARGET_RGB = (214, 39, 40)
@@ -32,10 +44,11 @@ def height_colour(height: float, config: SingulationConfig) -> tuple[int, int, i
 
 
 def render_scene(boxes: list[Box], config: SingulationConfig = SingulationConfig(), plan=None,
-                 size: int = 384) -> np.ndarray:
+                 size: int = 384, finger: tuple[float, float, float] | None = None) -> np.ndarray:
     """An RGB image (size, size, 3) uint8 of the table seen from above; boxes[0] is the target.
 
-    plan: an optional ``PushPlan`` drawn as the finger at p1 and an arrow p1 -> p2.
+    plan: an optional ``PushPlan`` drawn as an arrow p1 -> p2, with the finger at p1 unless ``finger`` is given.
+    finger: an optional finger pose (x, y, yaw) in m, m, rad (a ``Frame``'s), drawn as the finger square.
     """
     shift = 4  # sub-pixel precision of OpenCV drawing: coordinates in 1/16 pixel
     image = np.empty((size, size, 3), np.uint8)
@@ -53,10 +66,121 @@ def render_scene(boxes: list[Box], config: SingulationConfig = SingulationConfig
         polygon(b.corners(), height_colour(b.height, config), (20, 20, 20))
     if boxes:
         polygon(boxes[0].corners(), TARGET_RGB, (90, 0, 0))
+    if finger is None and plan is not None:
+        finger = (*plan.p1, plan.theta)
+    if finger is not None:
+        square = box_corners(np.array([finger]), np.full((1, 2), config.finger_size / 2))[0]
+        polygon(square, FINGER_RGB)
     if plan is not None:
-        finger = box_corners(np.array([[*plan.p1, plan.theta]]), np.full((1, 2), config.finger_size / 2))[0]
-        polygon(finger, FINGER_RGB)
         a, b = _to_pixels(np.array([plan.p1, plan.p2]), config, size)
         cv2.arrowedLine(image, tuple(int(v) for v in np.round(a)), tuple(int(v) for v in np.round(b)),
                         FINGER_RGB, max(1, size // 192), cv2.LINE_AA, tipLength=0.2)
     return image
+
+
+# --------------------------------------------------------------------------- pushes that move
+def render_frame(frame: Frame, config: SingulationConfig = SingulationConfig(), size: int = 192,
+                 caption: str | None = None) -> np.ndarray:
+    """One recorded frame as an RGB image (size, size, 3) uint8, with an optional caption in its top-left corner."""
+    image = render_scene(list(frame.boxes), config, size=size, finger=frame.finger)
+    if caption:
+        scale = size / 512
+        cv2.putText(image, caption, (4, max(10, round(26 * scale))), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0),
+                    1, cv2.LINE_AA)
+    return image
+
+
+def episode_frames(env, policy, seed: int) -> tuple[list[Frame], list[str]]:
+    """Run one episode of ``policy`` on ``env`` (made with ``record_frames=True``) and keep every frame.
+
+    policy: anything with ``reset(seed)`` and ``act(visual_state, info)``. Returns the frames (the start
+    state, then each push's stroke and settling, 24 a simulated second) and a caption for each
+    ("push 2", "push 3: singulated").
+    """
+    if not getattr(env, "record_frames", getattr(getattr(env, "unwrapped", None), "record_frames", False)):
+        raise ValueError("episode_frames needs an env made with record_frames=True")
+    policy.reset(seed)
+    _, info = env.reset(seed=seed)
+    frames, captions = list(info["frames"]), [f"seed {seed}: start"]
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(policy.act(info["visual_state"], info))
+        done = terminated or truncated
+        pushed = info["frames"][1:]               # the first frame repeats the end of the previous push
+        frames += pushed
+        label = f"push {info['pushes']}"
+        captions += [label] * (len(pushed) - 1) + [label + (f": {info['terminal']}" if done else "")]
+    return frames, captions
+
+
+def _check_frames(frames, captions):
+    if len(frames) == 0:
+        raise ValueError("no frames to animate (record an episode with record_frames=True)")
+    if captions is not None and len(captions) != len(frames):
+        raise ValueError(f"{len(captions)} captions for {len(frames)} frames")
+
+
+def animate_episode(frames: list[Frame], captions: list[str] | None = None,
+                    config: SingulationConfig = SingulationConfig(), every: int = 1, inches: float = 2.6,
+                    dpi: int = 80):
+    """A matplotlib ``FuncAnimation`` of recorded frames (one image axis and a caption title).
+
+    every: show every n-th frame (the last is always shown); the animation plays at the recorded speed
+    (FRAME_RATE / every frames a second). inches, dpi: the square figure's size.
+    """
+    # matplotlib is imported here, not at the top: env.render() uses this module and must stay light.
+    from matplotlib.animation import FuncAnimation
+    from matplotlib.figure import Figure
+
+    _check_frames(frames, captions)
+    shown = list(range(0, len(frames), every))
+    if shown[-1] != len(frames) - 1:
+        shown.append(len(frames) - 1)
+    size = round(inches * dpi)
+    fig = Figure(figsize=(inches, inches + 0.25), dpi=dpi)
+    ax = fig.add_axes((0, 0, 1, inches / (inches + 0.25)))
+    ax.axis("off")
+    picture = ax.imshow(render_frame(frames[0], config, size), interpolation="nearest")
+    title = fig.text(0.5, 1 - 0.12 / (inches + 0.25), "", ha="center", va="center", fontsize=8)
+
+    def draw(k):
+        i = shown[k]
+        picture.set_data(render_frame(frames[i], config, size))
+        title.set_text(f"{captions[i] if captions else ''}  t = {frames[i].time - frames[0].time:.2f} s")
+        return picture, title
+
+    return FuncAnimation(fig, draw, frames=len(shown), interval=1000 * every / FRAME_RATE, blit=False)
+
+
+def show_episode(frames: list[Frame], captions: list[str] | None = None,
+                 config: SingulationConfig = SingulationConfig(), every: int = 2, **kwargs):
+    """An inline Jupyter animation (play, pause, step buttons) of recorded frames: an ``IPython.display.HTML``.
+
+    The frames are embedded as PNG images in the notebook (about 10 kB each at the default size): keep
+    ``every`` (show every n-th frame) at 2 or more for long episodes. kwargs go to ``animate_episode``.
+    """
+    from IPython.display import HTML  # only inside Jupyter
+
+    animation = animate_episode(frames, captions, config, every=every, **kwargs)
+    return HTML(animation.to_jshtml(default_mode="once"))
+
+
+def write_gif(frames: list[Frame], path: str | Path, captions: list[str] | None = None,
+              config: SingulationConfig = SingulationConfig(), size: int = 256, every: int = 1) -> Path:
+    """Write recorded frames as an animated GIF at the recorded speed (Pillow); returns the path.
+
+    The file is written to a temporary name and renamed, so a half-written GIF never appears at ``path``.
+    """
+    _check_frames(frames, captions)
+    shown = list(range(0, len(frames), every))
+    if shown[-1] != len(frames) - 1:
+        shown.append(len(frames) - 1)
+    images = [Image.fromarray(render_frame(frames[i], config, size, captions[i] if captions else None))
+              for i in shown]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    durations = [round(1000 * every / FRAME_RATE)] * (len(images) - 1) + [1000]   # rest a second on the end
+    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
+    os.replace(tmp, path)
+    return path

@@ -34,6 +34,9 @@ MM = 1000.0
 TARGET_LAYER, TALL_LAYER, SHORT_LAYER, FINGER_LAYER = 1, 2, 4, 8
 ALL_OBJECTS = TARGET_LAYER | TALL_LAYER | SHORT_LAYER
 
+FRAME_RATE = 24.0
+"""Frames per simulated second of a recorded push (every 10th physics step at 240 Hz)."""
+
 
 def quintic(tau: float) -> float:
     """Minimum-jerk time law s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1], zero speed at both ends."""
@@ -56,6 +59,20 @@ class SimObject:
         """The object's current footprint pose as a Box (metres, radians)."""
         x, y = self.body.position
         return Box(x / MM, y / MM, self.body.angle, self.half_length, self.half_width, self.half_height)
+
+
+@dataclass(frozen=True)
+class Frame:
+    """The table at one instant of a recorded push, for animations.
+
+    time: simulated time (s) since the simulator was built.
+    boxes: every box on the table at that instant, target first (metres, radians).
+    finger: the finger's pose (x, y, yaw) in m, m, rad while it is on the table, else None.
+    """
+
+    time: float
+    boxes: tuple[Box, ...]
+    finger: tuple[float, float, float] | None
 
 
 class Simulator:
@@ -81,6 +98,10 @@ class Simulator:
         self.finger.filter = pymunk.ShapeFilter(categories=FINGER_LAYER, mask=TARGET_LAYER | TALL_LAYER)
         self.max_speed_seen = 0.0
         """The highest linear speed (m/s) any box has had when looked at: an explosion watch."""
+        self.recording: list[Frame] | None = None
+        """The frames of the recording in progress (``start_recording``), None when not recording."""
+        self._frame_every = 1
+        self._recorded_step = 0
 
     # --- building ------------------------------------------------------------------
     def add_box(self, box: Box) -> SimObject:
@@ -180,12 +201,51 @@ class Simulator:
         """True when the target's centre is off the table."""
         return self._off_table(self.objects[0])
 
+    def frame(self, time: float | None = None) -> Frame:
+        """The current poses of the boxes and of the finger as a Frame (time defaults to ``self.time``)."""
+        finger = None
+        if self.finger_body.space is not None:
+            x, y = self.finger_body.position
+            finger = (x / MM, y / MM, self.finger_body.angle)
+        return Frame(self.time if time is None else time, tuple(self.boxes()), finger)
+
+    # --- recording -------------------------------------------------------------------------
+    def start_recording(self, frame_rate: float = FRAME_RATE):
+        """Record a Frame now and then one every 1 / frame_rate simulated seconds until ``stop_recording``.
+
+        The interval is a whole number of physics steps, round(1 / (frame_rate * time_step)), counted on the
+        simulator's step counter, so frames are evenly spaced in simulated time. Recording only reads
+        poses: the physics and its results are the same with it on or off.
+        """
+        if not frame_rate > 0:
+            raise ValueError(f"frame_rate must be positive (frames per simulated second), got {frame_rate!r}")
+        self._frame_every = max(1, round(1.0 / (frame_rate * self.config.time_step)))
+        self.recording = [self.frame()]
+        self._recorded_step = self.steps
+
+    def stop_recording(self) -> list[Frame]:
+        """End the recording and return its frames; the last one is the state now (even off the interval)."""
+        if self.recording is None:
+            raise RuntimeError("stop_recording() without start_recording()")
+        frames, self.recording = self.recording, None
+        if self._recorded_step != self.steps:
+            frames.append(self.frame())
+        return frames
+
     # --- time ------------------------------------------------------------------------------
     def step(self, n: int = 1):
-        """Advance the physics by n steps of time_step."""
+        """Advance the physics by n steps of time_step (recording a frame on the interval when recording)."""
         dt = self.config.time_step
-        for _ in range(n):
-            self.space.step(dt)
+        if self.recording is None:
+            for _ in range(n):
+                self.space.step(dt)
+        else:
+            start, every = self.steps, self._frame_every
+            for k in range(1, n + 1):
+                self.space.step(dt)
+                if (start + k) % every == 0:
+                    self.recording.append(self.frame(self.time + k * dt))
+                    self._recorded_step = start + k
         self.time += n * dt
         self.steps += n
 
