@@ -24,14 +24,11 @@ import time
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from IPython import display as ipython_display
+from IPython.core.pylabtools import print_figure
 
-matplotlib.use("Agg")            # a script: no inline backend, the PNG is made explicitly below
-
-import numpy as np  # noqa: E402
-from IPython.core.pylabtools import print_figure  # noqa: E402
-from IPython import display as ipython_display  # noqa: E402
-
-import singlib.widgets  # noqa: E402
+import singlib.widgets
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -115,11 +112,15 @@ def main() -> None:
     args = parser.parse_args()
     if args.repeats < 2:
         sys.exit("bench_explorer: --repeats must be at least 2")
+    matplotlib.use("Agg")        # a script: no inline backend, the PNG is made explicitly
     runs = {}
     if args.baseline:
         old = load_baseline(args.baseline)
         counter = DisplayCounter()
-        ipython_display.display = counter       # the old explorer imports display from here when it redraws
+        # The old explorer calls IPython's display(), imported at its top or when it redraws: replace both.
+        ipython_display.display = counter
+        if hasattr(old, "display"):
+            old.display = counter
         runs[f"baseline {args.baseline}"] = measure(old, args.repeats, lambda explorer: counter.count)
     runs["this tree"] = measure(singlib.widgets, args.repeats, lambda explorer: explorer.redraws)
     print(f"map explorer, seed 4, {args.repeats} actions per control; ms from the change to the new picture "

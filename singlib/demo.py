@@ -12,7 +12,8 @@ from .agents import make_policy
 from .config import SingulationConfig
 from .env import SingulationEnv
 from .files import atomic_open
-from .render import episode_frames, write_gif
+from .render import write_gif
+from .rollout import episode_frames
 
 
 def run_episode_frames(env: SingulationEnv, policy, seed: int, max_frames: int = 16) -> tuple[list, list[str]]:

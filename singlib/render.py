@@ -5,15 +5,14 @@ the last push is drawn as the finger square at p1 and an arrow to p2.
 
 Pushes that move: an env made with ``record_frames=True`` puts the motion in
 ``info["frames"]`` (``singlib.sim.Frame``: every box and the finger, 24 times
-a simulated second). ``episode_frames`` runs a policy for one episode and keeps
-them all; ``animate_episode`` turns them into a matplotlib animation,
+a simulated second); ``singlib.rollout.episode_frames`` runs a policy for one
+episode and keeps them all. ``animate_episode`` turns them into a matplotlib animation,
 ``show_episode`` into one that plays inline in Jupyter (HTML and JavaScript,
 no ffmpeg), and ``write_gif`` into a GIF file (Pillow).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
@@ -21,6 +20,7 @@ import numpy as np
 from PIL import Image
 
 from .config import SingulationConfig
+from .files import atomic_open
 from .geometry import Box, box_corners
 from .sim import FRAME_RATE, Frame
 
@@ -90,29 +90,6 @@ def render_frame(frame: Frame, config: SingulationConfig = SingulationConfig(), 
     return image
 
 
-def episode_frames(env, policy, seed: int) -> tuple[list[Frame], list[str]]:
-    """Run one episode of ``policy`` on ``env`` (made with ``record_frames=True``) and keep every frame.
-
-    policy: anything with ``reset(seed)`` and ``act(visual_state, info)``. Returns the frames (the start
-    state, then each push's stroke and settling, 24 a simulated second) and a caption for each
-    ("push 2", "push 3: singulated").
-    """
-    if not getattr(env, "record_frames", getattr(getattr(env, "unwrapped", None), "record_frames", False)):
-        raise ValueError("episode_frames needs an env made with record_frames=True")
-    policy.reset(seed)
-    _, info = env.reset(seed=seed)
-    frames, captions = list(info["frames"]), [f"seed {seed}: start"]
-    done = False
-    while not done:
-        _, _, terminated, truncated, info = env.step(policy.act(info["visual_state"], info))
-        done = terminated or truncated
-        pushed = info["frames"][1:]               # the first frame repeats the end of the previous push
-        frames += pushed
-        label = f"push {info['pushes']}"
-        captions += [label] * (len(pushed) - 1) + [label + (f": {info['terminal']}" if done else "")]
-    return frames, captions
-
-
 def _check_frames(frames, captions):
     if len(frames) == 0:
         raise ValueError("no frames to animate (record an episode with record_frames=True)")
@@ -177,10 +154,7 @@ def write_gif(frames: list[Frame], path: str | Path, captions: list[str] | None 
         shown.append(len(frames) - 1)
     images = [Image.fromarray(render_frame(frames[i], config, size, captions[i] if captions else None))
               for i in shown]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
     durations = [round(1000 * every / FRAME_RATE)] * (len(images) - 1) + [1000]   # rest a second on the end
-    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
-    os.replace(tmp, path)
-    return path
+    with atomic_open(path, "wb") as f:
+        images[0].save(f, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
+    return Path(path)

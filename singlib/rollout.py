@@ -9,6 +9,8 @@
 * **Records.** Every episode keeps its scene seed, pushes, ending, the actions
   taken, and the ES and LES actions on every state it visited (for the
   decision-similarity analysis).
+* **Motion.** ``episode_frames`` keeps an episode as the frames an env with
+  ``record_frames=True`` records, for ``singlib.render``'s animations.
 
 This sits below learning and the paper's evaluation: training validates its
 agents with ``run_episode`` and the evaluation harness runs it on many scenes.
@@ -21,6 +23,7 @@ import numpy as np
 from .config import ReproductionConfig
 from .env import SingulationEnv
 from .heuristics import decide_both
+from .sim import Frame
 
 SCENE_SET_OFFSETS = {"evaluation": 0, "validation": 2 ** 31}
 DEFAULT_EVALUATION_SEED = ReproductionConfig().evaluation_seed
@@ -64,3 +67,26 @@ def run_episode(env: SingulationEnv, policy, scene_seed: int, record_heuristics:
     if record_heuristics:
         record.update(es_actions=es, les_actions=les)
     return record
+
+
+def episode_frames(env: SingulationEnv, policy, scene_seed: int) -> tuple[list[Frame], list[str]]:
+    """Run one episode of ``policy`` on ``env`` (made with ``record_frames=True``) and keep every frame.
+
+    policy: anything with ``reset(seed)`` and ``act(visual_state, info)``. Returns the frames (the start
+    state, then each push's stroke and settling, 24 a simulated second) and a caption for each
+    ("push 2", "push 3: singulated").
+    """
+    if not env.unwrapped.record_frames:
+        raise ValueError("episode_frames needs an env made with record_frames=True")
+    policy.reset(scene_seed)
+    _, info = env.reset(seed=scene_seed)
+    frames, captions = list(info["frames"]), [f"seed {scene_seed}: start"]
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(policy.act(info["visual_state"], info))
+        done = terminated or truncated
+        pushed = info["frames"][1:]               # the first frame repeats the end of the previous push
+        frames += pushed
+        label = f"push {info['pushes']}"
+        captions += [label] * (len(pushed) - 1) + [label + (f": {info['terminal']}" if done else "")]
+    return frames, captions

@@ -87,11 +87,12 @@ def test_recording_misuse_is_reported():
 def test_an_episode_becomes_a_gif_and_an_inline_animation(tmp_path):
     from PIL import Image
 
-    from singlib.policies import make_policy
-    from singlib.render import animate_episode, episode_frames, show_episode, write_gif
+    from singlib.agents import make_policy
+    from singlib.render import animate_episode, show_episode, write_gif
+    from singlib.rollout import episode_frames
 
     env = SingulationEnv(record_frames=True)
-    frames, captions = episode_frames(env, make_policy("es"), seed=0)
+    frames, captions = episode_frames(env, make_policy("es"), scene_seed=0)
     assert len(frames) == len(captions) and captions[0] == "seed 0: start"
     assert captions[-1].startswith(f"push {env.pushes}: {env.terminal}")
     times = [f.time for f in frames]
@@ -110,7 +111,7 @@ def test_an_episode_becomes_a_gif_and_an_inline_animation(tmp_path):
     with Image.open(tmp_path / "episode_mpl.gif") as gif:
         assert gif.n_frames == shown(4)
     with pytest.raises(ValueError, match="record_frames=True"):
-        episode_frames(SingulationEnv(), make_policy("es"), seed=0)
+        episode_frames(SingulationEnv(), make_policy("es"), scene_seed=0)
     with pytest.raises(ValueError, match="no frames"):
         write_gif([], tmp_path / "empty.gif")
 

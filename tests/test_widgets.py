@@ -1,12 +1,15 @@
 """The map explorer's logic, driven through its controls without a notebook kernel."""
 
+import inspect
 import math
 
+import cv2
 import numpy as np
 import pytest
 
+from singlib import heuristics
 from singlib.heuristics import es_decision, les_decision
-from singlib.widgets import MapExplorer
+from singlib.widgets import MapExplorer, describe
 
 
 @pytest.fixture
@@ -73,8 +76,129 @@ def test_changing_the_seed_loads_a_new_scene(explorer):
     assert not np.array_equal(before, explorer.result.visual_state)
 
 
-def test_the_figure_shows_three_panels(explorer):
-    import matplotlib.pyplot as plt
-    fig = explorer.figure()
-    assert len(fig.axes) == 3
-    plt.close(fig)
+def test_the_defaults_are_the_heuristics_own():
+    signature = inspect.signature(MapExplorer).parameters
+    assert signature["threshold"].default is heuristics.DEFAULT_THRESHOLD
+    assert signature["window_fraction"].default is heuristics.DEFAULT_WINDOW_FRACTION
+    explorer = MapExplorer(seed=1)
+    assert explorer.result.threshold == heuristics.DEFAULT_THRESHOLD
+    assert explorer.result.window_fraction == heuristics.DEFAULT_WINDOW_FRACTION
+
+
+def _actions(explorer):
+    """One of every user action, as the front end would do it (name, function)."""
+    c = explorer.controls
+    return [
+        ("threshold", lambda: setattr(c["threshold"], "value", 0.95)),
+        ("window", lambda: setattr(c["window_fraction"], "value", 0.5)),
+        ("seed", lambda: setattr(c["seed"], "value", 9)),
+        ("select", lambda: setattr(c["object"], "value", 2)),
+        ("x", lambda: setattr(c["x"], "value", 0.031)),
+        ("y", lambda: setattr(c["y"], "value", -0.042)),
+        ("yaw", lambda: setattr(c["yaw"], "value", 1.2)),
+        ("add", c["add"].click),
+        ("remove", c["remove"].click),
+        ("threshold back", lambda: setattr(c["threshold"], "value", 0.9)),
+    ]
+
+
+def _assert_consistent(explorer):
+    """Sliders, figure and result show the same scene and numbers."""
+    c, r = explorer.controls, explorer.result
+    assert r.threshold == c["threshold"].value and r.window_fraction == c["window_fraction"].value
+    box = explorer.boxes[c["object"].value]
+    assert (c["x"].value, c["y"].value) == (box.x, box.y)
+    assert c["yaw"].value == pytest.approx(math.remainder(box.yaw, 2 * math.pi), abs=1e-12)
+    es, les = heuristics.decide_both(r.visual_state, explorer.config, r.threshold, r.window_fraction)
+    assert (es.theta, es.distance, les.theta, les.distance) == (r.es.theta, r.es.distance, r.les.theta,
+                                                               r.les.distance)
+    view = explorer._view
+    assert view.summary.get_text() == (f"threshold {r.threshold:.2f}, window {r.window_fraction:.2f}\n"
+                                       f"ES: {describe(r.es)}    LES: {describe(r.les)}")
+    np.testing.assert_array_equal(view.v_image.get_array(), r.visual_state)
+    np.testing.assert_allclose(view.selected_outline.get_xy()[:4], box.corners())
+    for line in view.bars:
+        assert line.get_ydata()[0] == r.threshold
+
+
+def test_every_action_redraws_exactly_once_and_stays_consistent():
+    explorer = MapExplorer(seed=4)
+    explorer.widget()
+    assert explorer.redraws == 1
+    pictures = [explorer._image.value]
+    for name, act in _actions(explorer):
+        before = explorer.redraws
+        act()
+        assert explorer.redraws == before + 1, f"{name}: {explorer.redraws - before} redraws"
+        _assert_consistent(explorer)
+        assert explorer._image.value != pictures[-1], f"{name} did not change the picture"
+        pictures.append(explorer._image.value)
+
+
+def test_selecting_an_object_never_moves_it():
+    explorer = MapExplorer(seed=4)
+    explorer.widget()
+    v = explorer.result.visual_state.copy()
+    for index in [*range(1, len(explorer.boxes)), 0]:
+        boxes = list(explorer.boxes)
+        explorer.controls["object"].value = index
+        assert explorer.boxes == boxes
+        np.testing.assert_array_equal(explorer.result.visual_state, v)
+        _assert_consistent(explorer)
+
+
+def test_a_slider_echo_at_its_step_does_not_move_the_object():
+    """A browser slider shows (and may send back) the value snapped to its step: that is not a move."""
+    explorer = MapExplorer(seed=4)
+    c = explorer.controls
+    c["object"].value = 1
+    box = explorer.boxes[1]
+    for name in ("x", "y", "yaw"):
+        step = c[name].step
+        snapped = c[name].min + round((c[name].value - c[name].min) / step) * step
+        c[name].value = snapped
+        assert explorer.boxes[1] == box, f"the {name} echo moved the object"
+    # One step is a real move: that coordinate changes, the others stay exactly where they were.
+    c["x"].value = snapped_x = round(box.x, 3) + 0.001
+    moved = explorer.boxes[1]
+    assert moved.x == snapped_x and (moved.y, moved.yaw) == (box.y, box.yaw)
+
+
+def test_the_kernel_writes_do_not_echo_from_the_browser():
+    """Sliders that sent the kernel's own values back caused the 0.98-after-0.9 and snap bugs."""
+    explorer = MapExplorer(seed=4)
+    assert all(not explorer.controls[n].continuous_update for n in ("threshold", "window_fraction", "x", "y", "yaw"))
+
+
+def test_the_blitted_picture_is_the_full_drawing():
+    explorer = MapExplorer(seed=4)
+    explorer.widget()
+    for _, act in _actions(explorer)[:5]:
+        act()
+    blitted = cv2.imdecode(np.frombuffer(explorer._image.value, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+    figure = explorer._view.figure
+    figure.canvas.draw()                                  # everything, the normal way
+    full = np.asarray(figure.canvas.buffer_rgba())[..., :3]
+    assert blitted.shape == full.shape
+    different = np.any(blitted != full, axis=-1).mean()
+    assert different < 1e-3, f"{different:.2%} of the pixels differ"
+
+
+def test_the_map_panels_have_colour_bars_that_say_what_one_means():
+    explorer = MapExplorer(seed=4)
+    figure = explorer.figure()
+    assert len(figure.axes) == 5                          # three panels and two colour bars
+    labels = [ax.get_ylabel() for ax in figure.axes[3:]]
+    assert all("1 = emptiest" in label for label in labels), labels
+
+
+def test_bad_moves_and_selections_are_refused_and_leave_the_explorer_working():
+    explorer = MapExplorer(seed=4)
+    explorer.widget()
+    with pytest.raises(ValueError, match="off the table"):
+        explorer.move(1, x=0.4)
+    with pytest.raises(ValueError, match="no object 99"):
+        explorer.select(99)
+    before = explorer.redraws
+    explorer.controls["threshold"].value = 0.97
+    assert explorer.redraws == before + 1 and explorer.result.threshold == 0.97
