@@ -53,6 +53,9 @@ from .plotting import table_extent
 from .scene import boxes_from_dicts
 
 POSE_SLIDERS = ("x", "y", "yaw")
+SLIDER_DECIMALS = 10
+"""A browser slider's value is min + k * step in JavaScript floats (0.9099999999999999 for 0.91): the kernel
+rounds what a slider sends to this many decimals, far below any step, so the numbers read as they are."""
 
 
 @dataclass(frozen=True)
@@ -228,7 +231,7 @@ class MapExplorer:
         self._image: w.Image | None = None
         self._depth = 0          # nesting of actions: only the outermost one recomputes and redraws
         self._syncing = False    # the kernel is writing controls: their notifications are not user actions
-        slider = {"continuous_update": False, "style": {"description_width": "70px"}}
+        slider = {"continuous_update": False, "style": {"description_width": "85px"}}
         self.controls = {
             "seed": w.BoundedIntText(value=seed, min=0, max=2 ** 31 - 1, description="seed"),
             "threshold": w.FloatSlider(value=threshold, min=0.5, max=0.99, step=0.01, description="threshold",
@@ -287,9 +290,10 @@ class MapExplorer:
             self.load_seed(change["new"])
 
     def _on_setting(self, change):
-        if not self._syncing:
-            with self._action():
-                pass                           # the settings are read from the sliders when recomputing
+        if self._syncing:
+            return
+        with self._action(), self._kernel_writes():   # the settings are read from the sliders when recomputing
+            change["owner"].value = round(float(change["new"]), SLIDER_DECIMALS)
 
     def _on_object(self, change):
         if not self._syncing and change["new"] is not None:
@@ -298,7 +302,7 @@ class MapExplorer:
     def _on_pose_slider(self, name: str, change):
         if self._syncing:
             return
-        value, index = float(change["new"]), self.selected
+        value, index = round(float(change["new"]), SLIDER_DECIMALS), self.selected
         shown = self._pose_on_sliders(self.boxes[index])[name]
         if abs(value - shown) <= self.controls[name].step / 2 + 1e-12:
             return                             # the object's own coordinate at the slider's resolution
@@ -407,9 +411,13 @@ class MapExplorer:
         self._view.update(self.result, self.boxes[self.selected])
         return self._view.figure
 
-    def _redraw(self):
+    def png(self) -> bytes:
+        """The current picture as PNG bytes (what the widget shows; ``IPython.display.Image`` shows it still)."""
         self.figure()
-        self._image.value = self._view.png()
+        return self._view.png()
+
+    def _redraw(self):
+        self._image.value = self.png()
         self.redraws += 1
 
     def widget(self) -> w.VBox:

@@ -202,3 +202,13 @@ def test_bad_moves_and_selections_are_refused_and_leave_the_explorer_working():
     before = explorer.redraws
     explorer.controls["threshold"].value = 0.97
     assert explorer.redraws == before + 1 and explorer.result.threshold == 0.97
+
+
+def test_slider_float_noise_is_rounded_away():
+    explorer = MapExplorer(seed=4)
+    c = explorer.controls
+    c["threshold"].value = 0.9099999999999999          # what a browser slider sent for 0.91
+    assert c["threshold"].value == 0.91 and explorer.result.threshold == 0.91
+    c["object"].value = 1
+    c["x"].value = -0.25 + 253 * 0.001                # 0.0030000000000000027
+    assert explorer.boxes[1].x == 0.003 == c["x"].value

@@ -1,0 +1,263 @@
+"""Notebook 03 in a real browser: JupyterLab on 127.0.0.1 and headless Chromium driven by Playwright.
+
+The test copies the notebook into a temporary folder, starts JupyterLab there (a free port, no token, its own
+config and runtime folders), restarts the kernel and runs all cells, then moves the threshold slider and an
+obstacle's x slider with the keyboard, as a user would. It checks that the picture changes, that each action
+redraws exactly once, that selecting an object does not move it, that the notebook's printed numbers are the
+sliders' and that no cell shows an error. The server is stopped in a ``finally`` by the process group of the
+PID the test started.
+
+Chromium: Playwright's own browser download does not work on these machines, so the test uses Debian's
+(``apt-get install chromium``; ``SINGLIB_CHROMIUM`` may name another binary). Without it the test skips,
+except in CI (``CI=true``), where it fails.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOK = "03_map_explorer.ipynb"
+IN_CI = os.environ.get("CI") == "true"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run"]
+SERVER_START_S = 90
+RUN_ALL_S = 180
+ACTION_S = 30
+
+
+def _missing(reason: str):
+    if IN_CI:
+        pytest.fail(f"{reason} (CI must run the browser test: .ci/run installs Chromium)")
+    pytest.skip(reason)
+
+
+def _chromium() -> str:
+    for candidate in (os.environ.get("SINGLIB_CHROMIUM"), shutil.which("chromium"), "/usr/bin/chromium"):
+        if candidate and Path(candidate).is_file():
+            return candidate
+    _missing("no Chromium found: install Debian's package (apt-get install chromium) or set SINGLIB_CHROMIUM")
+    return ""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for_server(process: subprocess.Popen, url: str, log: Path):
+    deadline = time.monotonic() + SERVER_START_S
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise AssertionError(f"JupyterLab exited with {process.returncode}:\n{log.read_text()[-3000:]}")
+        try:
+            with urllib.request.urlopen(url + "api/status", timeout=2) as response:
+                if response.status == 200:
+                    return
+        except OSError:
+            time.sleep(0.5)
+    raise AssertionError(f"JupyterLab did not answer within {SERVER_START_S} s:\n{log.read_text()[-3000:]}")
+
+
+@pytest.fixture
+def jupyterlab(tmp_path):
+    """The base URL of a JupyterLab server started for this test (on a copy of notebook 03), stopped after it."""
+    folder = tmp_path / "notebooks"
+    folder.mkdir()
+    shutil.copy(ROOT / "notebooks" / NOTEBOOK, folder / NOTEBOOK)
+    env = dict(os.environ)
+    for name in ("JUPYTER_CONFIG_DIR", "JUPYTER_DATA_DIR", "JUPYTER_RUNTIME_DIR", "IPYTHONDIR", "MPLCONFIGDIR",
+                 "JUPYTERLAB_SETTINGS_DIR", "JUPYTERLAB_WORKSPACES_DIR"):
+        env[name] = str(tmp_path / name.lower())
+    env.setdefault("OMP_NUM_THREADS", "1")
+    port = _free_port()
+    log = tmp_path / "jupyterlab.log"
+    command = [sys.executable, "-m", "jupyterlab", "--no-browser", "--ip=127.0.0.1", f"--port={port}",
+               "--port-retries=0", "--IdentityProvider.token=", "--ServerApp.password=",
+               f"--ServerApp.root_dir={folder}", "--LabApp.expose_app_in_browser=True",
+               "--LabApp.news_url=None", "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
+               "--LabApp.extension_manager=readonly"]
+    if os.geteuid() == 0:
+        command.append("--allow-root")          # CI and these machines run as root
+    with open(log, "wb") as out:
+        process = subprocess.Popen(command, cwd=folder, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                   start_new_session=True)   # its own process group: the kernels go with it
+    try:
+        url = f"http://127.0.0.1:{port}/"
+        _wait_for_server(process, url, log)
+        yield url
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGTERM)
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait(timeout=10)
+
+
+# JavaScript run in the page (JupyterLab's app is on window.jupyterapp with expose_app_in_browser).
+NOTEBOOK_JS = "() => window.jupyterapp.shell.currentWidget"
+KERNEL_READY_JS = """() => {
+  const panel = window.jupyterapp && window.jupyterapp.shell.currentWidget;
+  const session = panel && panel.sessionContext && panel.sessionContext.session;
+  return !!(session && session.kernel && session.kernel.status === 'idle' && panel.content.widgets.length);
+}"""
+ALL_RUN_JS = """() => {  // after a restart: every code cell ran, in order, in the new kernel
+  const panel = window.jupyterapp.shell.currentWidget;
+  if (panel.sessionContext.session.kernel.status !== 'idle') return false;
+  const counts = panel.content.widgets.filter(c => c.model.type === 'code').map(c => c.model.executionCount);
+  return counts.every((count, i) => count === i + 1);
+}"""
+CLEARED_JS = """() => window.jupyterapp.shell.currentWidget.content.widgets
+  .every(c => c.model.type !== 'code' || (c.model.executionCount === null && c.model.outputs.length === 0))"""
+ERRORS_JS = """() => {
+  const panel = window.jupyterapp.shell.currentWidget;
+  const errors = [];
+  panel.content.widgets.forEach((cell, i) => {
+    if (cell.model.type !== 'code') return;
+    for (const output of cell.model.outputs.toJSON()) {
+      if (output.output_type === 'error') errors.push(`cell ${i}: ${output.ename}: ${output.evalue}`);
+      if (output.output_type === 'stream' && output.name === 'stderr') errors.push(`cell ${i} stderr: ${output.text}`);
+    }
+  });
+  document.querySelectorAll('.jp-OutputArea-output').forEach(node => {
+    if (/Error displaying widget|Error rendering/.test(node.textContent)) errors.push(node.textContent.trim());
+  });
+  return errors;
+}"""
+KERNEL_PRINT_JS = """async (code) => {  // run code in the notebook's kernel, return what it printed
+  const kernel = window.jupyterapp.shell.currentWidget.sessionContext.session.kernel;
+  const future = kernel.requestExecute({code, store_history: false});
+  let text = '';
+  future.onIOPub = msg => {
+    if (msg.header.msg_type === 'stream') text += msg.content.text;
+    if (msg.header.msg_type === 'error') text += 'ERROR ' + msg.content.ename + ': ' + msg.content.evalue;
+  };
+  const late = new Promise(resolve => setTimeout(() => resolve('ERROR the kernel did not answer'), {ACTION_MS}));
+  return await Promise.race([future.done.then(() => text), late]);
+}""".replace("{ACTION_MS}", str(ACTION_S * 1000))
+RUN_LAST_CODE_CELL_JS = """async () => {
+  const panel = window.jupyterapp.shell.currentWidget;
+  const cells = panel.content.widgets;
+  let last = cells.length - 1;
+  while (cells[last].model.type !== 'code') last--;
+  panel.content.activeCellIndex = last;
+  await window.jupyterapp.commands.execute('notebook:run-cell');
+  return last;
+}"""
+CELL_TEXT_JS = """(index) => window.jupyterapp.shell.currentWidget.content.widgets[index].model.outputs.toJSON()
+  .filter(o => o.output_type === 'stream').map(o => o.text).join('')"""
+
+
+def _slider(page, label: str):
+    name = page.locator(".widget-label", has_text=re.compile(f"^{re.escape(label)}$"))
+    return page.locator(".widget-slider", has=name)
+
+
+def _readout(page, label: str) -> str:
+    """A slider's readout as the user sees it, with the typographic minus (U+2212) written as '-'."""
+    return _slider(page, label).locator(".widget-readout").inner_text().strip().replace("\u2212", "-")
+
+
+def _kernel(page, code: str) -> str:
+    text = page.evaluate(KERNEL_PRINT_JS, code)
+    assert not text.startswith("ERROR"), text
+    return text.strip()
+
+
+def _picture(page):
+    return page.locator(".jp-OutputArea-output img").first
+
+
+def _after(page, action, picture_src: str):
+    """Do one user action, then wait until the kernel is idle and the picture has been replaced."""
+    action()
+    page.wait_for_function("(src) => { const img = document.querySelector('.jp-OutputArea-output img');"
+                           " return img && img.src !== src; }", arg=picture_src, timeout=ACTION_S * 1000)
+    page.wait_for_function(KERNEL_READY_JS, timeout=ACTION_S * 1000)
+    return _picture(page).get_attribute("src")
+
+
+def test_the_explorer_in_a_real_browser(jupyterlab):
+    chromium = _chromium()
+    try:
+        from playwright.sync_api import sync_playwright  # a dev extra: without it the test skips (fails in CI)
+    except ImportError:
+        _missing("the Python package playwright is not installed (pip install -e '.[dev]')")
+    url = jupyterlab
+    started = time.monotonic()
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=chromium, headless=True, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1500, "height": 1100})
+            page.goto(f"{url}lab/tree/{NOTEBOOK}")
+            page.wait_for_function(KERNEL_READY_JS, timeout=SERVER_START_S * 1000)
+            # Clear the saved outputs and counts (so that the wait below sees this run), then restart the kernel
+            # and run every cell, as a user does with "Restart Kernel and Run All Cells".
+            page.evaluate("() => window.jupyterapp.commands.execute('notebook:clear-all-cell-outputs')")
+            page.wait_for_function(CLEARED_JS, timeout=ACTION_S * 1000)
+            # (not awaited: the command's promise resolves only once its dialog is answered)
+            page.evaluate("() => { window.jupyterapp.commands.execute('notebook:restart-run-all'); }")
+            page.locator(".jp-Dialog button.jp-mod-accept").click(timeout=ACTION_S * 1000)   # "Restart"
+            page.wait_for_function(ALL_RUN_JS, timeout=RUN_ALL_S * 1000)
+            _picture(page).wait_for(timeout=ACTION_S * 1000)
+            assert page.evaluate(ERRORS_JS) == []
+
+            # After Run All the kernel, the sliders and the printed numbers agree (the 0.98-after-0.9 bug).
+            assert _kernel(page, "print(explorer.result.threshold, explorer.controls['threshold'].value)") == \
+                "0.9 0.9"
+            assert _readout(page, "threshold") == "0.90"
+            redraws = int(_kernel(page, "print(explorer.redraws)"))
+            src = _picture(page).get_attribute("src")
+            before = _picture(page).screenshot()
+
+            # The threshold slider: one key press is one step and one action.
+            handle = _slider(page, "threshold").locator(".noUi-handle")
+            src = _after(page, lambda: (handle.focus(), handle.press("ArrowRight")), src)
+            assert _readout(page, "threshold") == "0.91"
+            assert _kernel(page, "print(explorer.result.threshold)") == "0.91"
+            assert _picture(page).screenshot() != before, "the figure did not change"
+
+            # Selecting an obstacle does not move it (its pose used to snap to the slider step).
+            _kernel(page, "_poses_before = list(explorer.boxes)")
+            src = _after(page, lambda: page.locator(".widget-dropdown select").select_option(label="obstacle 1"), src)
+            assert _kernel(page, "print(explorer.selected, explorer.boxes == _poses_before)") == "1 True"
+            x_before = float(_kernel(page, "print(explorer.boxes[1].x)"))
+
+            # The obstacle's x slider: three steps to the right, three actions.
+            handle = _slider(page, "x (m)").locator(".noUi-handle")
+            handle.focus()
+            for _ in range(3):
+                src = _after(page, lambda h=handle: h.press("ArrowRight"), src)
+            x_after = float(_kernel(page, "print(explorer.boxes[1].x)"))
+            assert x_after == pytest.approx(round(x_before, 3) + 0.003, abs=1e-9)
+            assert _readout(page, "x (m)") == f"{x_after:.3f}"
+            assert int(_kernel(page, "print(explorer.redraws)")) == redraws + 5, "not one redraw per action"
+
+            # The notebook's own numbers cell, run again, prints what the sliders show.
+            index = page.evaluate(RUN_LAST_CODE_CELL_JS)
+            page.wait_for_function(KERNEL_READY_JS, timeout=ACTION_S * 1000)
+            page.wait_for_function(f"() => ({CELL_TEXT_JS})({index}).includes('redraws so far')",
+                                   timeout=ACTION_S * 1000)
+            printed = page.evaluate(CELL_TEXT_JS, index)
+            assert f"threshold {_readout(page, 'threshold')}, window {_readout(page, 'LES window')}" in printed
+            x_shown, y_shown = _readout(page, "x (m)"), _readout(page, "y (m)")
+            assert f"selected obstacle 1: x {x_shown} m, y {y_shown} m" in printed, printed
+            assert f"redraws so far: {redraws + 5}" in printed
+            assert page.evaluate(ERRORS_JS) == []
+        finally:
+            browser.close()
+    print(f"browser test: {time.monotonic() - started:.1f} s from opening the page to the last check")
