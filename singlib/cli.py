@@ -1,6 +1,6 @@
 """The singlib command.
 
-  singlib demo        a few episodes of a policy, a picture of every push
+  singlib demo        a few episodes of a policy, a picture of every push (--gif: each episode animated)
   singlib bench       speed figures of the world (resets, pushes, physics, the empty space map)
   singlib evaluate    a policy on the fixed evaluation scenes: success with a Wilson interval, every episode
   singlib collect     the offline dataset of random pushes (resumable)

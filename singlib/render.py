@@ -107,7 +107,7 @@ def animate_episode(frames: list[Frame], captions: list[str] | None = None,
     """
     # matplotlib is imported here, not at the top: env.render() uses this module and must stay light.
     from matplotlib.animation import FuncAnimation
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # (the same reason)
 
     _check_frames(frames, captions)
     shown = list(range(0, len(frames), every))
