@@ -17,7 +17,9 @@ redraws) is not in these numbers; ``tests/test_browser.py`` checks the new explo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
+import io
 import subprocess
 import sys
 import time
@@ -121,7 +123,8 @@ def main() -> None:
         ipython_display.display = counter
         if hasattr(old, "display"):
             old.display = counter
-        runs[f"baseline {args.baseline}"] = measure(old, args.repeats, lambda explorer: counter.count)
+        with contextlib.redirect_stdout(io.StringIO()):     # its Output.clear_output prints terminal codes
+            runs[f"baseline {args.baseline}"] = measure(old, args.repeats, lambda explorer: counter.count)
     runs["this tree"] = measure(singlib.widgets, args.repeats, lambda explorer: explorer.redraws)
     print(f"map explorer, seed 4, {args.repeats} actions per control; ms from the change to the new picture "
           "(median / 90th percentile), redraws per action")

@@ -1,11 +1,11 @@
 """Notebook 03 in a real browser: JupyterLab on 127.0.0.1 and headless Chromium driven by Playwright.
 
 The test copies the notebook into a temporary folder, starts JupyterLab there (a free port, no token, its own
-config and runtime folders), restarts the kernel and runs all cells, then moves the threshold slider and an
-obstacle's x slider with the keyboard, as a user would. It checks that the picture changes, that each action
-redraws exactly once, that selecting an object does not move it, that the notebook's printed numbers are the
-sliders' and that no cell shows an error. The server is stopped in a ``finally`` by the process group of the
-PID the test started.
+config and runtime folders), restarts the kernel and runs all cells, then, as a user would, moves the threshold
+slider, adds an obstacle, types a seed, selects an obstacle and moves its x slider with the keyboard. It checks
+that the picture changes, that each action redraws exactly once, that selecting an object does not move it, that
+the notebook's printed numbers are the sliders' and that no cell shows an error. The server is stopped in a
+``finally`` by the process group of the PID the test started.
 
 Chromium: Playwright's own browser download does not work on these machines, so the test uses Debian's
 (``apt-get install chromium``; ``SINGLIB_CHROMIUM`` may name another binary). Without it the test skips,
@@ -231,6 +231,15 @@ def test_the_explorer_in_a_real_browser(jupyterlab):
             assert _kernel(page, "print(explorer.result.threshold)") == "0.91"
             assert _picture(page).screenshot() != before, "the figure did not change"
 
+            # The button and the seed box, which used to redraw three and four times.
+            src = _after(page, lambda: page.locator(".widget-button", has_text="add obstacle").click(), src)
+            seed_box = page.locator(".widget-text input").first
+            src = _after(page, lambda: (seed_box.fill("5"), seed_box.press("Enter")), src)
+            scene_5 = "from singlib.env import SingulationEnv; print(5, SingulationEnv().reset(seed=5)[1]['obstacles'])"
+            assert _kernel(page, "print(explorer.controls['seed'].value, len(explorer.boxes) - 1)") == \
+                _kernel(page, scene_5)
+            assert int(_kernel(page, "print(explorer.redraws)")) == redraws + 3, "not one redraw per action"
+
             # Selecting an obstacle does not move it (its pose used to snap to the slider step).
             _kernel(page, "_poses_before = list(explorer.boxes)")
             src = _after(page, lambda: page.locator(".widget-dropdown select").select_option(label="obstacle 1"), src)
@@ -245,7 +254,7 @@ def test_the_explorer_in_a_real_browser(jupyterlab):
             x_after = float(_kernel(page, "print(explorer.boxes[1].x)"))
             assert x_after == pytest.approx(round(x_before, 3) + 0.003, abs=1e-9)
             assert _readout(page, "x (m)") == f"{x_after:.3f}"
-            assert int(_kernel(page, "print(explorer.redraws)")) == redraws + 5, "not one redraw per action"
+            assert int(_kernel(page, "print(explorer.redraws)")) == redraws + 7, "not one redraw per action"
 
             # The notebook's own numbers cell, run again, prints what the sliders show.
             index = page.evaluate(RUN_LAST_CODE_CELL_JS)
@@ -256,7 +265,7 @@ def test_the_explorer_in_a_real_browser(jupyterlab):
             assert f"threshold {_readout(page, 'threshold')}, window {_readout(page, 'LES window')}" in printed
             x_shown, y_shown = _readout(page, "x (m)"), _readout(page, "y (m)")
             assert f"selected obstacle 1: x {x_shown} m, y {y_shown} m" in printed, printed
-            assert f"redraws so far: {redraws + 5}" in printed
+            assert f"redraws so far: {redraws + 7}" in printed
             assert page.evaluate(ERRORS_JS) == []
         finally:
             browser.close()
