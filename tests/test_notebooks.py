@@ -42,3 +42,13 @@ def test_the_readme_lists_every_notebook():
     readme = (ROOT / "README.md").read_text()
     missing = [p.stem for p in NOTEBOOKS if f"`{p.stem}`" not in readme]
     assert not missing, f"README's course table lacks {missing}"
+
+
+MAX_NOTEBOOK_BYTES = 1_500_000
+"""Notebooks are committed with their outputs (animations included); each stays below this size."""
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_each_notebook_stays_small(path):
+    size = path.stat().st_size
+    assert size < MAX_NOTEBOOK_BYTES, f"{path.name} is {size / 1e6:.2f} MB: show fewer frames or a smaller figure"
