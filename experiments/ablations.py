@@ -23,7 +23,6 @@ import argparse
 import json
 import math
 import os
-import shutil
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -32,9 +31,10 @@ import numpy as np
 
 from singlib.agents import parse_run_name
 from singlib.dataset import load_dataset, outcomes_by_agreement
-from singlib.ddpg import DDPGAgent, DDPGConfig, read_log, save_actor
+from singlib.ddpg import CHECKPOINT_FORMAT, REGENERATE_CHECKPOINT, DDPGAgent, DDPGConfig, read_log, save_actor
 from singlib.evaluation import evaluate, load_results, save_results
 from singlib.figures import ablation_figure, save_figure
+from singlib.files import atomic_copy, load_torch_file
 from singlib.reproduce import LEARNED, PAPER, aggregate, compare_success
 
 CHECKPOINTS = ("best", "last")
@@ -57,11 +57,9 @@ def finished_runs(folder: Path) -> dict[str, list[Path]]:
 
 def last_actor(run: Path) -> Path:
     """Write run/actor_last.pt from last.pt (the final epoch's weights) once; returns its path."""
-    import torch
-
     path = run / "actor_last.pt"
     if not path.exists():
-        checkpoint = torch.load(run / "last.pt", map_location="cpu", weights_only=False)
+        checkpoint = load_torch_file(run / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint", REGENERATE_CHECKPOINT)
         agent = DDPGAgent(DDPGConfig.from_dict(checkpoint["config"]))
         agent.load_state_dict(checkpoint["networks"])
         report = json.loads((run / "report.json").read_text())
@@ -108,8 +106,8 @@ def analyse_group(folder: Path, episodes: int, workers: int, copy_logs_to: Path 
         if copy_logs_to is not None:
             for r in runs:
                 (copy_logs_to / r.name).mkdir(parents=True, exist_ok=True)
-                shutil.copy2(r / "log.csv", copy_logs_to / r.name / "log.csv")
-                shutil.copy2(r / "config.json", copy_logs_to / r.name / "config.json")
+                atomic_copy(r / "log.csv", copy_logs_to / r.name / "log.csv")
+                atomic_copy(r / "config.json", copy_logs_to / r.name / "config.json")
     for shaped in ("rl-es", "rl-les"):
         if shaped in out and "rl" in out:
             for checkpoint in CHECKPOINTS:

@@ -1,18 +1,20 @@
 """The actor's input: the autoencoder's standardised latent of V plus the 4 edge distances.
 
 * ``ActorInput``: autoencoder file -> a function (codes (N, 128, 128) uint8, edges (N, 4)) -> float32 (N, L + 4).
-* ``actor_inputs_per_state``: that input for every state of a dataset, cached beside the dataset.
+* ``actor_inputs_per_state``: that input for every state of a dataset, cached beside the dataset, keyed on
+  the digests of the autoencoder file and of the dataset's chunks, and checked against its own digest.
 * ``training_arrays``: the dataset relabelled for one reward scheme, in the form ``singlib.ddpg.train_ddpg`` takes.
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .autoencoder import encode, load_autoencoder
-from .files import atomic_save_npy, file_digest
+from .files import atomic_save_npy, file_digest, verify_digest
 
 
 class ActorInput:
@@ -28,20 +30,40 @@ class ActorInput:
         return np.concatenate([latents, np.asarray(edge_distances, np.float32)], axis=1).astype(np.float32)
 
 
+def cache_path(dataset, actor_input: ActorInput, cache_dir) -> Path:
+    """``cache_dir/actor_inputs_<autoencoder digest>_<dataset digest>.npy``: a new autoencoder file or other
+    chunks give another name, so a stale cache is never read."""
+    return Path(cache_dir) / f"actor_inputs_{file_digest(actor_input.path)}_{dataset.digest}.npy"
+
+
+def _read_cache(path: Path, shape: tuple) -> np.ndarray | None:
+    """The cached array if it is intact (digest) and of the expected shape, float32 and finite; else None."""
+    try:
+        verify_digest(path, "actor-input cache", "it is rebuilt now")
+        cached = np.load(path, allow_pickle=False)
+        if cached.shape != shape or cached.dtype != np.float32 or not np.isfinite(cached).all():
+            raise ValueError(f"{path}: actor-input cache holds {cached.dtype} {cached.shape}, expected float32 "
+                             f"{shape}, finite")
+        return cached
+    except (OSError, ValueError, EOFError) as error:
+        warnings.warn(f"{error} -- rebuilding it", stacklevel=3)
+        return None
+
+
 def actor_inputs_per_state(dataset, actor_input: ActorInput, cache_dir=None) -> np.ndarray:
     """The actor's input for every state of a dataset, float32 (n_states, L + 4).
 
     Encoding ~120 000 images takes a couple of minutes, and all agents trained
-    with one autoencoder share the result, so it is cached in ``cache_dir`` as
-    ``actor_inputs_<autoencoder digest>_<n states>.npy`` (written atomically).
+    with one autoencoder share the result, so it is cached in ``cache_dir``
+    (``cache_path``; written atomically with its digest). A cache that does not
+    match its digest, or is of the wrong shape, is rebuilt with a warning. A
+    dataset made in memory (``dataset.digest`` empty) is never cached.
     """
-    path = None
-    if cache_dir is not None:
-        path = Path(cache_dir) / f"actor_inputs_{file_digest(actor_input.path)}_{len(dataset.v)}.npy"
-        if path.exists():
-            cached = np.load(path)
-            if cached.shape[0] == len(dataset.v):
-                return cached
+    path = cache_path(dataset, actor_input, cache_dir) if cache_dir is not None and dataset.digest else None
+    if path is not None and path.exists():
+        cached = _read_cache(path, (len(dataset.v), actor_input.scaler.mean.shape[0] + 4))
+        if cached is not None:
+            return cached
     per_state = actor_input(dataset.v, dataset.full_state[:, -4:])
     if path is not None:
         atomic_save_npy(path, per_state)

@@ -10,16 +10,15 @@
 from __future__ import annotations
 
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from .actor_input import ActorInput
+from .autoencoder import AUTOENCODER_FORMAT, REGENERATE_AUTOENCODER
 from .config import SingulationConfig
-from .ddpg import load_actor
-from .files import atomic_torch_save, file_digest, load_torch_file
+from .ddpg import ACTOR_FORMAT, REGENERATE_ACTOR, load_actor
+from .files import atomic_copy, atomic_torch_save, file_digest, load_torch_file
 from .observation import codes_from_visual_state
 from .policies import HEURISTIC_POLICIES, HeuristicPolicy, Policy, RandomPolicy
 
@@ -111,12 +110,17 @@ def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_
     re-tied to the shipped autoencoder's digest. Returns {name: bytes}.
     """
     model_dir = Path(model_dir)
+    for name, path in [("autoencoder", autoencoder_path), *((f"{p} actor", a) for p, a in actors.items()),
+                       *((f"{p} training log", log) for p, log in (logs or {}).items())]:
+        if not Path(path).is_file():      # before anything is written: a half-shipped set would mix two runs
+            raise FileNotFoundError(f"no {name} to ship at {path} (is the run folder the --out of a full "
+                                    "`singlib reproduce`?)")
     model_dir.mkdir(parents=True, exist_ok=True)
 
     def halved(state: dict) -> dict:
         return {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
 
-    payload = torch.load(autoencoder_path, map_location="cpu", weights_only=True)
+    payload = load_torch_file(autoencoder_path, AUTOENCODER_FORMAT, "autoencoder", REGENERATE_AUTOENCODER)
     payload["state_dict"] = halved(payload["state_dict"])
     payload["extra"] = {**payload.get("extra", {}), "shipped_from": str(autoencoder_path), "stored_as": "float16"}
     payload["extra"].pop("history", None)
@@ -125,8 +129,8 @@ def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_
     sizes = {"autoencoder.pt": ae_target.stat().st_size}
     digest = file_digest(ae_target)
     for policy, path in actors.items():
-        actor_payload = torch.load(path, map_location="cpu", weights_only=True)
-        load_torch_file(path, actor_payload["format"], "actor")  # same format checks as loading
+        load_actor(path)                     # the checks of loading: digest, format, weights fit the config
+        actor_payload = load_torch_file(path, ACTOR_FORMAT, "actor", REGENERATE_ACTOR)
         actor_payload["actor"] = halved(actor_payload["actor"])
         actor_payload["extra"] = {**actor_payload.get("extra", {}), "shipped_from": str(path),
                                   "autoencoder_path": None, "autoencoder_digest": digest, "stored_as": "float16"}
@@ -134,5 +138,5 @@ def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_
         atomic_torch_save(actor_payload, target)
         sizes[target.name] = target.stat().st_size
     for policy, log in (logs or {}).items():
-        shutil.copyfile(log, model_dir / f"log_{policy}.csv")
+        atomic_copy(log, model_dir / f"log_{policy}.csv")
     return sizes

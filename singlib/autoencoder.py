@@ -47,6 +47,7 @@ CLASS_NAMES = ("table", "target", "obstacle")
 
 AUTOENCODER_FORMAT = "singlib.autoencoder/1"
 """Format string stored in (and required of) every autoencoder file."""
+REGENERATE_AUTOENCODER = "train it again (`singlib train-ae`); the shipped one: reinstall singlib"
 
 
 # ------------------------------------------------------------------------------------------------
@@ -257,7 +258,7 @@ def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
             best_loss, best_epoch = val_loss, epoch
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         if log_path is not None:
-            atomic_write_csv(log_path, keys, zip(*(history[k] for k in keys), strict=False))
+            atomic_write_csv(log_path, keys, zip(*(history[k] for k in keys), strict=False), digest=True)
     bar.close()
     if best_state is not None:
         model.load_state_dict(best_state)
@@ -410,7 +411,7 @@ def load_autoencoder(path) -> LoadedAutoencoder:
     Raises FileNotFoundError if the file is missing and ValueError (naming the file) if it is not
     a singlib autoencoder file, has another format version, or its config does not fit its weights.
     """
-    payload = load_torch_file(path, AUTOENCODER_FORMAT, "autoencoder")
+    payload = load_torch_file(path, AUTOENCODER_FORMAT, "autoencoder", REGENERATE_AUTOENCODER)
     try:
         config = AutoencoderConfig.from_dict(payload["config"])
         model = ConvAutoencoder(config)

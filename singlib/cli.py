@@ -31,6 +31,7 @@ from .config import (PRESETS, STAGE_CONFIGS, AutoencoderConfig, DatasetConfig, D
 from .dataset import collect
 from .demo import run_demo
 from .evaluation import evaluate, format_summary, save_results
+from .files import check_writable, describe_os_error
 from .policies import HEURISTIC_POLICIES
 from .reproduce import ReproductionRun, reproduce
 from .rewards import REWARD_SCHEMES
@@ -313,11 +314,26 @@ def main(argv=None) -> int:
         if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
             print(f"singlib {args.command}: --{name.replace('_', '-')} must be at least 1", file=sys.stderr)
             return 2
+    # What each command writes, checked before any work starts: (file or folder, what it is).
+    outputs = {"evaluate": (False, "evaluation results"), "train-ae": (False, "autoencoder"),
+               "collect": (True, "dataset"), "train": (True, "agent's checkpoints"), "train-all": (True, "agents"),
+               "reproduce": (True, "reproduction"), "demo": (True, "demo pictures")}
     try:
+        if getattr(args, "out", None) and args.command in outputs:
+            folder, kind = outputs[args.command]
+            check_writable(args.out, kind, folder=folder)
         return args.func(args) or 0
     except (FileNotFoundError, ValueError) as error:   # bad input: one clear line, no traceback
-        print(f"singlib {args.command}: {error}", file=sys.stderr)
+        message = describe_os_error(error) if isinstance(error, OSError) else str(error)
+        print(f"singlib {args.command}: {message}", file=sys.stderr)
         return 2
+    except OSError as error:                           # a disk, permission or path problem: one line naming it
+        print(f"singlib {args.command}: {describe_os_error(error)}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"singlib {args.command}: interrupted; every file already written is complete and kept (the same "
+              "command resumes collect, train, train-all and reproduce)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -11,7 +11,12 @@ what both networks and every reward need, so nothing is ever re-simulated:
   picture: only ever a final state, never a state a push starts from);
 * per **transition**: ``state`` and ``next_state`` (indices into the state
   arrays), ``action`` (2 float32), ``terminal`` (a code of ``TERMINAL_CODES``),
-  ``episode`` (global episode number) and ``step``.
+  ``episode`` (global episode number) and ``step``;
+* per **episode**: ``scene_seed``;
+* the chunk's **provenance** (``PROVENANCE_ARRAYS``, 0-d arrays): ``format``, ``seed``, ``chunk`` (its
+  number), ``episodes_per_chunk`` and ``config_digest`` (of the world's config). A chunk says on its own
+  what it was collected with, so a folder whose manifest was lost can still not mix two collections: a
+  resume checks every chunk on disk against its own settings and refuses a foreign one by name.
 
 Layout on disk: ``DIR/manifest.json`` and ``DIR/chunk_00000.npz``, ... Chunk
 k holds episodes [k E, (k + 1) E) (E = ``episodes_per_chunk``); episode i's
@@ -19,17 +24,19 @@ scene and actions come from the seed sequence (seed, i) alone. So a chunk's
 content does not depend on which worker made it or when: any number of
 workers gives the same bytes, an interrupted collection resumes by skipping
 the chunks already on disk, and the dataset is the first N transitions of the
-chunks in order. Every file is written to a temporary name and renamed.
+chunks in order. Every file is written to a temporary name and renamed, with
+its SHA-256 in a sidecar ``<file>.sha256`` (``singlib.files``) that every read
+checks first: a corrupt chunk is named, never half-read.
 """
 
 from __future__ import annotations
 
-import json
+import hashlib
 import time
 import zipfile
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+import zlib
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -37,20 +44,26 @@ from tqdm.auto import tqdm
 
 from .config import DatasetConfig, SingulationConfig
 from .env import SingulationEnv
-from .files import atomic_save_npz, atomic_write_text
+from .files import atomic_save_npz, atomic_write_json, check_writable, digest_of_json, read_json, verify_digest
 from .heuristics import decide_both
 from .observation import codes_from_visual_state
+from .processes import worker_pool
 from .rewards import REWARD_SCHEMES, angle_error, outcome_rewards
 from .terminal import Ending
 
 DATASET = DatasetConfig()
 """The dataset stage's defaults."""
-DATASET_FORMAT = "singlib.dataset/1"
+DATASET_FORMAT = "singlib.dataset/2"
+"""Version 2 added the provenance arrays to every chunk (version 1 chunks: collect again)."""
 TERMINAL_CODES = {None: 0, Ending.SINGULATED: 1, Ending.FELL: 2, Ending.INVALID: 3, Ending.MAX_STEPS: 4}
 """How a transition's ending is stored in the ``terminal`` array (0: the episode goes on)."""
 TERMINAL_NAMES = {code: name for name, code in TERMINAL_CODES.items()}
 STATE_ARRAYS = ("v", "full_state", "es_theta", "les_theta")
 TRANSITION_ARRAYS = ("state", "next_state", "action", "terminal", "episode", "step")
+PROVENANCE_ARRAYS = ("format", "seed", "chunk", "episodes_per_chunk", "config_digest")
+REGENERATE_CHUNK = ("delete it and run `singlib collect` again with the same arguments: it collects the missing "
+                    "chunk again (the same bytes)")
+REGENERATE_MANIFEST = "delete the folder and collect the dataset again (`singlib collect`)"
 
 
 def _episode_rngs(seed: int, episode: int) -> tuple[int, np.random.Generator]:
@@ -110,44 +123,68 @@ def collect_chunk(seed: int, chunk: int, episodes_per_chunk: int, config_dict: d
         "episode": np.array(moves["episode"], np.int32),
         "step": np.array(moves["step"], np.int8),
         "scene_seed": np.array(scene_seeds, np.int64),
-        "format": np.array(DATASET_FORMAT),
+        **_provenance(seed, chunk, episodes_per_chunk, config_dict),
     }
+
+
+def _provenance(seed: int, chunk: int, episodes_per_chunk: int, config_dict: dict) -> dict:
+    """The provenance arrays of a chunk (0-d numpy arrays; see the module docstring)."""
+    return {"format": np.array(DATASET_FORMAT), "seed": np.array(seed, np.int64), "chunk": np.array(chunk, np.int64),
+            "episodes_per_chunk": np.array(episodes_per_chunk, np.int64),
+            "config_digest": np.array(digest_of_json(config_dict))}
 
 
 def _chunk_path(folder: Path, chunk: int) -> Path:
     return folder / f"chunk_{chunk:05d}.npz"
 
 
-def _read_chunk(path: Path) -> dict:
-    """A chunk's arrays; ValueError naming the file if it is corrupt or of another format."""
+def _read_chunk(path: Path, names=None) -> dict:
+    """A chunk's arrays (all, or only ``names``), checked against its digest first; returns them with the
+    chunk's SHA-256 under "sha256". ValueError naming the file if it is corrupt or of another format."""
+    digest = verify_digest(path, "dataset chunk", REGENERATE_CHUNK)
     try:
         with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
-        raise ValueError(f"dataset chunk {path} is corrupt or unreadable: {error}") from error
-    if str(arrays.get("format", "")) != DATASET_FORMAT:
-        raise ValueError(f"dataset chunk {path} has format {str(arrays.get('format', 'none'))!r}; "
-                         f"this singlib reads {DATASET_FORMAT!r} (collect it again)")
-    missing = set(STATE_ARRAYS + TRANSITION_ARRAYS) - set(arrays)
-    if missing:
-        raise ValueError(f"dataset chunk {path} lacks arrays {sorted(missing)}")
+            found = str(data["format"]) if "format" in data.files else "none"
+            if found != DATASET_FORMAT:
+                raise ValueError(f"dataset chunk {path} has format {found!r}; this singlib reads "
+                                 f"{DATASET_FORMAT!r}: collect the dataset again into a new folder")
+            missing = set(STATE_ARRAYS + TRANSITION_ARRAYS + PROVENANCE_ARRAYS) - set(data.files)
+            if missing:
+                raise ValueError(f"dataset chunk {path} lacks arrays {sorted(missing)}")
+            arrays = {name: data[name] for name in (names or data.files)}
+    except (OSError, zipfile.BadZipFile, EOFError, zlib.error, KeyError) as error:
+        # Only a chunk whose digest matches gets here, so this is a singlib bug or a disk changing under us.
+        raise ValueError(f"dataset chunk {path} is corrupt or unreadable ({type(error).__name__}: {error}); "
+                         f"{REGENERATE_CHUNK}") from None
+    arrays["sha256"] = digest
     return arrays
 
 
+def _check_provenance(path: Path, arrays: dict, settings: dict):
+    """Refuse a chunk collected with other settings than this collection's (ValueError naming it)."""
+    k = int(path.stem.split("_")[1])
+    expected = {"seed": settings["seed"], "chunk": k, "episodes_per_chunk": settings["episodes_per_chunk"],
+                "config_digest": digest_of_json(settings["config"])}
+    found = {name: arrays[name].item() for name in expected}
+    clash = [f"{name} {found[name]} (this collection: {expected[name]})" for name in expected
+             if found[name] != expected[name]]
+    if clash:
+        raise ValueError(f"dataset chunk {path} was collected with other settings: {', '.join(clash)}; use "
+                         "another --out folder, or the same arguments as that collection (nothing was overwritten)")
+
+
 def _write_manifest(path: Path, content: dict):
-    atomic_write_text(path, json.dumps(content, indent=1))
+    atomic_write_json(path, content, indent=1, sort_keys=False, digest=True)
 
 
 def _read_manifest(folder: Path) -> dict:
     path = folder / "manifest.json"
     if not path.exists():
         raise FileNotFoundError(f"no dataset at {folder}: {path} is missing (run `singlib collect`)")
-    try:
-        manifest = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise ValueError(f"{path} is not valid JSON: {error}") from error
+    manifest = read_json(path, "dataset manifest", REGENERATE_MANIFEST)
     if manifest.get("format") != DATASET_FORMAT:
-        raise ValueError(f"{path} has format {manifest.get('format')!r}; this singlib reads {DATASET_FORMAT!r}")
+        raise ValueError(f"{path} has format {manifest.get('format')!r}; this singlib reads {DATASET_FORMAT!r}: "
+                         "collect the dataset again into a new folder")
     return manifest
 
 
@@ -166,8 +203,7 @@ def collect(n_transitions: int, out: str | Path, seed: int = DATASET.seed, worke
         raise ValueError(f"the number of transitions must be >= 1, got {n_transitions}")
     if workers < 1 or episodes_per_chunk < 1:
         raise ValueError("workers and episodes_per_chunk must be >= 1")
-    folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = check_writable(out, "dataset", folder=True)
     settings = {"format": DATASET_FORMAT, "seed": seed, "episodes_per_chunk": episodes_per_chunk,
                 "config": config.to_dict()}
     manifest_path = folder / "manifest.json"
@@ -181,11 +217,13 @@ def collect(n_transitions: int, out: str | Path, seed: int = DATASET.seed, worke
                        if _chunk_path(folder, int(k)).exists()}
     else:
         chunk_sizes = {}
-    # Chunks on disk but not in the manifest (an interrupted run): read them to learn their size.
+    # Every chunk on disk must be of this collection (its own provenance says so, manifest or not); those
+    # not in the manifest (an interrupted run) are counted.
     for path in sorted(folder.glob("chunk_*.npz")):
         k = int(path.stem.split("_")[1])
-        if k not in chunk_sizes:
-            chunk_sizes[k] = len(_read_chunk(path)["state"])
+        arrays = _read_chunk(path, names=("state", *PROVENANCE_ARRAYS))
+        _check_provenance(path, arrays, settings)
+        chunk_sizes.setdefault(k, len(arrays["state"]))
 
     def have() -> int:
         total, k = 0, 0
@@ -213,7 +251,7 @@ def collect(n_transitions: int, out: str | Path, seed: int = DATASET.seed, worke
             k = next(pending_chunks)
             save(k, collect_chunk(seed, k, episodes_per_chunk, config.to_dict()))
     else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        with worker_pool(workers) as pool:
             running = {}
             while True:
                 while len(running) < workers and have() < n_transitions:
@@ -263,6 +301,9 @@ class Dataset:
     episode: np.ndarray
     step: np.ndarray
     config: SingulationConfig
+    digest: str = ""
+    """16 hex digits naming exactly these transitions (the SHA-256 of the chunks read and N); "" if made in memory.
+    Caches computed from a dataset are keyed on it."""
 
     def __len__(self) -> int:
         return len(self.state)
@@ -339,12 +380,14 @@ def load_dataset(folder: str | Path, n_transitions: int | None = None, _manifest
     if n_transitions is None:
         n_transitions = int(manifest.get("requested_transitions", sum(sizes.values())))
     parts, total, k = [], 0, 0
+    source = hashlib.sha256()
     while total < n_transitions:
         path = _chunk_path(folder, k)
         if not path.exists():
             raise FileNotFoundError(f"dataset chunk {path} is missing ({total} of {n_transitions} transitions "
                                     "found); run `singlib collect` again with the same arguments to finish it")
         parts.append(_read_chunk(path))
+        source.update(f"{path.name} {parts[-1]['sha256']}\n".encode())
         total += len(parts[-1]["state"])
         k += 1
     # Concatenate, shifting each chunk's state indices by the states before it.
@@ -359,4 +402,5 @@ def load_dataset(folder: str | Path, n_transitions: int | None = None, _manifest
     for name in STATE_ARRAYS:  # drop the states of the last chunk's unused episodes
         joined[name] = joined[name][:used_states]
     config = SingulationConfig.from_dict(manifest["config"]) if "config" in manifest else SingulationConfig()
-    return Dataset(config=config, **joined)
+    source.update(f"transitions {n_transitions}".encode())
+    return Dataset(config=config, digest=source.hexdigest()[:16], **joined)

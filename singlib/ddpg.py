@@ -48,8 +48,12 @@ from torch import nn
 from tqdm import tqdm
 
 from .config import DDPGConfig
-from .files import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain
+from .files import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain, verify_digest
 
+REGENERATE_CHECKPOINT = "delete it to train this agent from scratch"
+REGENERATE_AGENT = "train the agent again into a new folder (`singlib train --out NEW ...`)"
+REGENERATE_ACTOR = ("train it again (`singlib train`); a shipped actor: reinstall singlib or `singlib ship` "
+                    "a full run")
 CHECKPOINT_FORMAT = "singlib.ddpg-checkpoint/1"
 """Format of last.pt: everything needed to resume training (networks, optimisers, history)."""
 AGENT_FORMAT = "singlib.ddpg-agent/1"
@@ -365,7 +369,7 @@ def epoch_order(config: DDPGConfig, n: int, epoch: int) -> np.ndarray:
 
 def _resume(last: Path, config: DDPGConfig, fingerprint: str, agent: DDPGAgent, actor_opt, critic_opt):
     """Load last.pt into the agent and optimisers -> (history, epochs done, best score, best epoch)."""
-    ck = load_torch_file(last, CHECKPOINT_FORMAT, "DDPG checkpoint")
+    ck = load_torch_file(last, CHECKPOINT_FORMAT, "DDPG checkpoint", REGENERATE_CHECKPOINT)
     try:
         saved = ck["config"]
         if _comparable(saved) != _comparable(config.to_dict()):
@@ -424,7 +428,8 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
                                                                    actor_opt, critic_opt)
         atomic_write_json(folder / "config.json", {
             "format": CHECKPOINT_FORMAT, "config": config.to_dict(), "seed": config.seed,
-            "data_rows": n, "data_fingerprint": fingerprint, "torch_version": str(torch.__version__)})
+            "data_rows": n, "data_fingerprint": fingerprint, "torch_version": str(torch.__version__)},
+            digest=True)
 
     steps_per_epoch = math.ceil(n / config.batch_size)
     bar = tqdm(total=steps_per_epoch * (config.epochs - done_epochs), desc="ddpg", unit="step",
@@ -464,7 +469,8 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
                 "critic_optimizer": critic_opt.state_dict(), "history": history,
                 "best_score": best_score, "best_epoch": best_epoch, "data_fingerprint": fingerprint,
             }, folder / "last.pt")
-            atomic_write_csv(folder / "log.csv", LOG_COLUMNS, zip(*(history[k] for k in LOG_COLUMNS), strict=True))
+            atomic_write_csv(folder / "log.csv", LOG_COLUMNS, zip(*(history[k] for k in LOG_COLUMNS), strict=True),
+                             digest=True)
     bar.close()
     return agent, history
 
@@ -482,7 +488,7 @@ def save_agent(path, agent: DDPGAgent, extra: dict | None = None) -> Path:
 
 def load_agent(path) -> DDPGAgent:
     """Read save_agent's file (e.g. best.pt) -> DDPGAgent. Clear ValueError / FileNotFoundError naming the file."""
-    payload = load_torch_file(path, AGENT_FORMAT, "DDPG agent")
+    payload = load_torch_file(path, AGENT_FORMAT, "DDPG agent", REGENERATE_AGENT)
     try:
         agent = DDPGAgent(DDPGConfig.from_dict(payload["config"]))
         agent.load_state_dict(payload["networks"])
@@ -520,11 +526,11 @@ def load_actor(path) -> LoadedActor:
     if not path.is_file():
         raise FileNotFoundError(f"actor file not found: {path}")
     try:
-        payload = load_torch_file(path, ACTOR_FORMAT, "actor")
+        payload = load_torch_file(path, ACTOR_FORMAT, "actor", REGENERATE_ACTOR)
         weights = payload.get("actor")
     except ValueError as actor_error:
         try:
-            payload = load_torch_file(path, AGENT_FORMAT, "actor")
+            payload = load_torch_file(path, AGENT_FORMAT, "actor", REGENERATE_ACTOR)
         except ValueError:
             raise actor_error from None
         weights = payload["networks"]["actor"]
@@ -543,7 +549,11 @@ def load_actor(path) -> LoadedActor:
 # ------------------------------------------------------------------------------------------------
 
 def read_log(path) -> dict:
-    """log.csv -> history dict of per-epoch float lists (keys LOG_COLUMNS present in the file)."""
+    """log.csv -> history dict of per-epoch float lists (keys LOG_COLUMNS present in the file).
+
+    The log is checked against its digest first (ValueError naming the file if it does not match).
+    """
+    verify_digest(path, "training log", "train the agent again (`singlib train`)")
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     if not rows:

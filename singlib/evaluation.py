@@ -16,8 +16,6 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +24,8 @@ from tqdm.auto import tqdm
 from .agents import make_policy
 from .config import ReproductionConfig, SingulationConfig, __version__
 from .env import SingulationEnv
-from .files import atomic_write_text
+from .files import atomic_write_text, read_json
+from .processes import worker_pool
 from .rollout import DEFAULT_EVALUATION_SEED, run_episode, scene_seeds
 from .terminal import Ending
 
@@ -113,7 +112,7 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
         size = max(1, min(10, episodes // (4 * workers)))
         chunks = [indexed[i:i + size] for i in range(0, episodes, size)]
         jobs = [(policy, model, config.to_dict(), reward, chunk) for chunk in chunks]
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        with worker_pool(workers) as pool:
             for done in pool.map(_worker_run, jobs):
                 for index, record in done:
                     records[index] = record
@@ -162,21 +161,21 @@ def results_table(results_list: list[dict]) -> str:
     return "\n".join(rows)
 
 
+REGENERATE_RESULTS = "run `singlib evaluate` again to make it"
+
+
 def save_results(results: dict, path: str | Path) -> Path:
-    """Write results as JSON atomically (a temporary file, then a rename): an old file is never half-written."""
-    return atomic_write_text(path, json.dumps(results, indent=1, allow_nan=True))
+    """Write results as JSON atomically (a temporary file, then a rename), with its digest beside it."""
+    return atomic_write_text(path, json.dumps(results, indent=1, allow_nan=True), digest=True)
 
 
 def load_results(path: str | Path) -> dict:
-    """Read results written by ``save_results``; a clear error for a missing or broken file."""
+    """Read results written by ``save_results``, checked against their digest; one clear line for a missing,
+    corrupt or foreign file."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no evaluation results at {path}")
-    try:
-        with open(path) as f:
-            results = json.load(f)
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise ValueError(f"{path} is not a valid evaluation JSON file: {error}") from error
+    results = read_json(path, "evaluation results", REGENERATE_RESULTS)
     missing = {"policy", "episodes", "success_rate", "records"} - set(results)
     if missing:
         raise ValueError(f"{path} is missing {sorted(missing)}: not singlib evaluation results")

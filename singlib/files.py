@@ -1,12 +1,29 @@
-"""Files: every write singlib makes is atomic, every read of a singlib file fails with one clear line.
+"""Files: every write singlib makes is atomic, every artefact carries its digest, every read fails with one line.
 
 * ``atomic_open`` / ``atomic_write_text`` / ``atomic_write_bytes`` / ``atomic_write_json`` /
   ``atomic_write_csv`` / ``atomic_save_npz`` / ``atomic_save_npy`` / ``atomic_torch_save``: write to a temp
   file beside the target, fsync, then ``os.replace`` -- a crash (or Ctrl-C) mid-write never leaves a truncated
   file where a good one was.
+* **Digests** (``write_digest`` / ``verify_digest`` / ``trust``): an *artefact* -- a file a later step loads:
+  dataset chunks and manifest, caches, the autoencoder, actors, checkpoints, evaluation records, logs, the
+  shipped models -- gets a SHA-256 *sidecar* ``<file>.sha256`` beside it, one line in ``sha256sum`` format
+  (``<64 hex>  <file name>``, so ``sha256sum -c chunk_00000.npz.sha256`` checks it by hand too). The writer
+  computes the digest of the finished temp file and writes the sidecar (atomically) right after renaming the
+  file into place; the loader hashes the file and compares before it parses a byte, so one flipped bit
+  anywhere is caught and named, instead of loading as a different network or failing deep inside zlib.
+  Torch, ``.npz`` and ``.npy`` files always get a sidecar; text, JSON and CSV writers take ``digest=True``
+  for the ones a later step reads (figures and ``results.md`` are for people and get none). A missing sidecar
+  is an error too (otherwise deleting it would switch the check off): a file you trust that has none (written
+  by an older singlib, or copied without it) gets one with ``python -m singlib.files trust FILE...``.
+  A crash in the instant between the two renames leaves a good file beside its old sidecar; it is then
+  reported like a corrupt one, with how to regenerate it.
+* ``digest_of_json``: a short digest of a JSON-able value (a config), to key caches and record provenance.
+* ``check_writable``: fail *before* hours of work if the output location cannot be written;
+  ``describe_os_error``: any ``OSError`` as one line naming the path.
 * ``plain``: metadata as plain JSON-able Python values.
 * ``sha256_file`` / ``file_digest``: digests of a file's bytes.
-* ``load_torch_file``: ``torch.load(weights_only=True)`` with a format check and a one-line error.
+* ``load_torch_file``: digest check, then ``torch.load(weights_only=True)`` with a format check and a one-line
+  error (``weights_only=True``: a torch file can never run code when it is loaded).
 * ``results_root``: the repository's ``results/`` folder (the notebooks read the reported runs from it).
 
 torch is imported inside the two torch functions only: the world and the dataset writers use this module in
@@ -21,6 +38,7 @@ import hashlib
 import io
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -68,11 +86,86 @@ def plain(value):
     raise TypeError(f"metadata must be plain values (str, numbers, lists, dicts), got {type(value).__name__}")
 
 
+# ------------------------------------------------------------------------------------------------
+# Digests: a SHA-256 sidecar beside every artefact
+# ------------------------------------------------------------------------------------------------
+
+DIGEST_SUFFIX = ".sha256"
+"""The sidecar of ``name`` is ``name + DIGEST_SUFFIX``, in the same folder."""
+DEFAULT_REGENERATE = "regenerate it with the singlib command that wrote it"
+
+
+def digest_path(path) -> Path:
+    """Where the digest of ``path`` lives: ``<path>.sha256`` beside it."""
+    path = Path(path)
+    return path.with_name(path.name + DIGEST_SUFFIX)
+
+
+def write_digest(path, digest: str | None = None) -> Path:
+    """Write ``<path>.sha256`` (atomically): ``digest`` (64 hex digits), or the SHA-256 of the file as it is now."""
+    path = Path(path)
+    digest = digest or sha256_file(path)
+    with atomic_open(digest_path(path), "w") as f:
+        f.write(f"{digest}  {path.name}\n")
+    return digest_path(path)
+
+
+def recorded_digest(path) -> str | None:
+    """The SHA-256 recorded in ``<path>.sha256`` (64 hex digits), or None without a readable sidecar."""
+    try:
+        text = digest_path(path).read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+    digest = text.split(" ", 1)[0].strip().lower()
+    return digest if len(digest) == 64 and all(c in "0123456789abcdef" for c in digest) else None
+
+
+def verify_digest(path, kind: str, regenerate: str = DEFAULT_REGENERATE) -> str:
+    """Check ``path`` against its sidecar before anything reads it; returns its SHA-256 (64 hex digits).
+
+    kind: what the file is, for the message ("dataset chunk", "actor", ...); regenerate: how to make it again.
+    Raises FileNotFoundError (no file) or ValueError, one line naming the file: no (readable) sidecar, or
+    the bytes do not match it (corrupt, truncated, edited, or replaced without its digest).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{kind} not found: {path}")
+    expected = recorded_digest(path)
+    if expected is None:
+        raise ValueError(f"{path}: {kind} has no readable digest file {digest_path(path).name} (written by an "
+                         f"older singlib, or copied without it); {regenerate}, or, if you trust this file, "
+                         f"`python -m singlib.files trust {path}`")
+    actual = sha256_file(path)
+    if actual != expected:
+        raise ValueError(f"{path}: {kind} is corrupt (its SHA-256 does not match {digest_path(path).name}); "
+                         f"{regenerate}")
+    return actual
+
+
+def trust(path) -> Path:
+    """Record the current bytes of ``path`` as good: (re)write its sidecar. For files you know are intact."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no file at {path}")
+    return write_digest(path)
+
+
+def digest_of_json(value) -> str:
+    """A short SHA-256 (16 hex digits) of a JSON-able value, canonical (sorted keys): e.g. of a config dict."""
+    text = json.dumps(plain(value), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# ------------------------------------------------------------------------------------------------
+# Atomic writes
+# ------------------------------------------------------------------------------------------------
+
 @contextlib.contextmanager
-def atomic_open(path, mode: str = "wb"):
+def atomic_open(path, mode: str = "wb", digest: bool = False):
     """Open a temp file beside ``path``; on success fsync it and ``os.replace`` it onto ``path``.
 
     If anything fails before the replace, the temp file is deleted and ``path`` is untouched.
+    digest: also write ``<path>.sha256``, the SHA-256 of exactly the bytes renamed into place.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -83,64 +176,123 @@ def atomic_open(path, mode: str = "wb"):
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)         # mkstemp makes the file 0600
+        hex_digest = sha256_file(tmp) if digest else None
         os.replace(tmp, path)        # atomic on POSIX and Windows when both are on the same filesystem
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+    if hex_digest:
+        write_digest(path, hex_digest)
 
 
-def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write a binary file atomically."""
-    with atomic_open(path, "wb") as f:
+def atomic_write_bytes(path, data: bytes, digest: bool = False) -> Path:
+    """Write a binary file atomically (``digest``: and its sidecar)."""
+    with atomic_open(path, "wb", digest=digest) as f:
         f.write(data)
     return Path(path)
 
 
-def atomic_write_text(path, text: str) -> Path:
-    """Write a text file atomically."""
-    with atomic_open(path, "w") as f:
+def atomic_write_text(path, text: str, digest: bool = False) -> Path:
+    """Write a text file atomically (``digest``: and its sidecar)."""
+    with atomic_open(path, "w", digest=digest) as f:
         f.write(text)
     return Path(path)
 
 
-def atomic_write_csv(path, header, rows) -> Path:
+def atomic_write_csv(path, header, rows, digest: bool = False) -> Path:
     """Write a CSV file (header + rows) atomically; floats are written with repr precision."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(header)
     writer.writerows(rows)
-    return atomic_write_text(path, buffer.getvalue())
+    return atomic_write_text(path, buffer.getvalue(), digest=digest)
 
 
-def atomic_write_json(path, obj, indent: int = 2, sort_keys: bool = True) -> Path:
+def atomic_write_json(path, obj, indent: int = 2, sort_keys: bool = True, digest: bool = False) -> Path:
     """Write JSON atomically (indented; sorted keys by default); values pass through ``plain``."""
-    return atomic_write_text(path, json.dumps(plain(obj), indent=indent, sort_keys=sort_keys) + "\n")
+    return atomic_write_text(path, json.dumps(plain(obj), indent=indent, sort_keys=sort_keys) + "\n", digest=digest)
+
+
+def atomic_copy(source, target) -> Path:
+    """Copy a file atomically, with a sidecar for the copy (the source's own sidecar is checked when it has one)."""
+    source = Path(source)
+    if recorded_digest(source) is not None:
+        verify_digest(source, "file to copy")
+    return atomic_write_bytes(target, source.read_bytes(), digest=True)
 
 
 def atomic_save_npz(path, arrays: dict) -> Path:
-    """``np.savez_compressed`` atomically."""
-    with atomic_open(path, "wb") as f:
+    """``np.savez_compressed`` atomically, with its sidecar."""
+    with atomic_open(path, "wb", digest=True) as f:
         np.savez_compressed(f, **arrays)
     return Path(path)
 
 
 def atomic_save_npy(path, array: np.ndarray) -> Path:
-    """``np.save`` atomically."""
-    with atomic_open(path, "wb") as f:
+    """``np.save`` atomically, with its sidecar."""
+    with atomic_open(path, "wb", digest=True) as f:
         np.save(f, array)
     return Path(path)
 
 
-def read_json(path, kind: str) -> dict:
-    """A JSON file singlib wrote; FileNotFoundError or ValueError naming the file and what it is."""
+def read_json(path, kind: str, regenerate: str = DEFAULT_REGENERATE, digest: bool = True) -> dict:
+    """A JSON file singlib wrote, checked against its sidecar (``digest``); one-line FileNotFoundError or
+    ValueError naming the file and what it is."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{kind} not found: {path}")
+    if digest:
+        verify_digest(path, kind, regenerate)
     try:
         return json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ValueError(f"{path}: not a readable {kind} ({short_error(error)})") from None
+        raise ValueError(f"{path}: not a readable {kind} ({short_error(error)}); {regenerate}") from None
+
+
+# ------------------------------------------------------------------------------------------------
+# Output locations and OS errors
+# ------------------------------------------------------------------------------------------------
+
+class OutputLocationError(OSError):
+    """The place a command was told to write to cannot be written (raised before any work starts)."""
+
+
+def check_writable(path, kind: str, folder: bool = False) -> Path:
+    """Fail now, with one line, if ``kind`` (e.g. "evaluation results") cannot be written at ``path``.
+
+    folder=False: ``path`` is a file to be (over)written; True: a folder to create or add files to.
+    Creates the missing parent folders (the write would create them anyway) and a probe file it deletes
+    again, so a read-only disk, a path under a regular file, a name taken by a folder (or by a file, for a
+    folder), and a missing permission are all found before hours of work are done. Raises
+    OutputLocationError (an OSError) whose message names the path.
+    """
+    path = Path(path)
+    where = path if folder else path.parent
+    if folder and path.exists() and not path.is_dir():
+        raise OutputLocationError(f"cannot write the {kind} into {path}: it is a file, not a folder")
+    if not folder and path.is_dir():
+        raise OutputLocationError(f"cannot write the {kind} to {path}: it is a folder (name a file)")
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=where, prefix=".singlib-write-check.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        if isinstance(error, (FileExistsError, NotADirectoryError)):
+            reason = "a part of the path is a file, not a folder"
+        raise OutputLocationError(f"cannot write the {kind} {'into' if folder else 'to'} {path}: {reason}") \
+            from None
+    return path
+
+
+def describe_os_error(error: OSError) -> str:
+    """Any OSError as one line naming its path(s): "<path>: <reason>" (a singlib message passes as it is)."""
+    if error.errno is None or not error.filename:          # our own message, or no path to name
+        return str(error) if error.errno is None else f"{error.strerror or error}"
+    names = f"{error.filename}" + (f" -> {error.filename2}" if error.filename2 else "")
+    return f"{names}: {error.strerror}"
 
 
 def sha256_file(path, chunk: int = 1 << 20) -> str:
@@ -161,22 +313,24 @@ def atomic_torch_save(obj, path) -> Path:
     """``torch.save(obj)`` to ``path`` atomically."""
     import torch  # heavy: only the learning stages need it (see the module docstring)
 
-    with atomic_open(path, "wb") as f:
+    with atomic_open(path, "wb", digest=True) as f:
         torch.save(obj, f)
     return Path(path)
 
 
-def load_torch_file(path, expected_format: str, kind: str) -> dict:
-    """``torch.load(weights_only=True)`` a singlib file and check its format string.
+def load_torch_file(path, expected_format: str, kind: str, regenerate: str = DEFAULT_REGENERATE) -> dict:
+    """Check a singlib torch file against its digest, ``torch.load(weights_only=True)`` it, check its format.
 
-    Raises FileNotFoundError (missing file) or ValueError naming the file: unreadable or
-    corrupt, not a dict with a 'format' key, or another format version than ``expected_format``.
+    Raises FileNotFoundError (missing file) or ValueError naming the file, what it is and ``regenerate``
+    (how to make it again): no digest or not matching it, unreadable, not a dict with a 'format' key,
+    or another format version than ``expected_format``.
     """
     import torch  # heavy: only the learning stages need it (see the module docstring)
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{kind} file not found: {path}")
+    verify_digest(path, f"{kind} file", regenerate)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:   # corrupt, truncated, not a torch file, or holds non-plain objects
@@ -187,3 +341,27 @@ def load_torch_file(path, expected_format: str, kind: str) -> dict:
         raise ValueError(f"{path}: file format is {payload['format']!r}, this version of singlib reads "
                          f"{expected_format!r}")
     return payload
+
+
+def _main(argv: list[str]) -> int:
+    """``python -m singlib.files trust FILE...`` / ``check FILE...``: write or check digests by hand."""
+    if len(argv) < 2 or argv[0] not in ("trust", "check"):
+        print("usage: python -m singlib.files trust|check FILE...", file=sys.stderr)
+        return 2
+    status = 0
+    for name in argv[1:]:
+        try:
+            if argv[0] == "trust":
+                print(f"wrote {trust(name)}")
+            else:
+                verify_digest(name, "file")
+                print(f"{name}: OK")
+        except (OSError, ValueError) as error:
+            print(describe_os_error(error) if isinstance(error, OSError) and error.errno else error,
+                  file=sys.stderr)
+            status = 1
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

@@ -1,6 +1,7 @@
 """``singlib reproduce``: the paper end to end, stage by stage, each stage skipping work already done.
 
-Stages (``--quick`` skips 1-3 and uses the shipped models on fewer scenes):
+Stages of the full run (``--quick`` skips the first three and uses the shipped models on fewer scenes; its
+stages are numbered 1-4):
 
 1. collect the dataset of random pushes;
 2. train the autoencoder;
@@ -9,6 +10,8 @@ Stages (``--quick`` skips 1-3 and uses the shipped models on fewer scenes):
 5. the decision-similarity analysis;
 6. every figure of the paper;
 7. ``results.md``: paper vs ours, with intervals, the deviations and the time of every stage.
+
+Every stage says when it starts and ends, and the long ones show a progress bar (``progress=False``: silent).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from scipy.stats import norm, t, ttest_ind
+from tqdm.auto import tqdm
 
 from . import figures
 from .agents import LEARNED_POLICIES, make_policy, run_name, shipped_model
@@ -30,7 +34,7 @@ from .config import AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionCo
 from .dataset import collect
 from .env import SingulationEnv
 from .evaluation import evaluate, load_results, save_results, wilson_interval
-from .files import atomic_write_text
+from .files import atomic_write_text, check_writable, read_json
 from .similarity import angle_errors, bootstrap_difference, episode_labels, summary
 from .terminal import Ending
 from .training import train_autoencoder_on_dataset, train_many
@@ -56,7 +60,18 @@ class ReproductionRun:
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
     autoencoder: AutoencoderConfig = field(default_factory=AutoencoderConfig)
     ddpg_overrides: dict = field(default_factory=dict)
+    progress: bool = True
     timings: dict = field(default_factory=dict)
+
+    @property
+    def stages(self) -> tuple[str, ...]:
+        """The stages this run goes through, in order (a stage's number is its place here, from 1)."""
+        learning = () if self.quick else ("collect", "autoencoder", "agents")
+        return (*learning, "evaluate", "similarity", "figures", "results.md")
+
+    def stage_key(self, name: str) -> str:
+        """'<number> <name>', e.g. '4 evaluate' in the full run and '1 evaluate' in the quick one."""
+        return f"{self.stages.index(name) + 1} {name}"
 
     @property
     def episodes(self) -> int:
@@ -81,36 +96,41 @@ class ReproductionRun:
         return {**self.config.ddpg_overrides(), **self.ddpg_overrides}
 
 
-def _stage(settings: ReproductionRun, name: str, work):
-    """Run one stage and add its wall time to out/timings.json (kept across resumed runs)."""
+def _stage(settings: ReproductionRun, name: str, work, what: str = ""):
+    """Run one stage, saying when it starts and ends; add its wall time to out/timings.json (kept on resume)."""
+    key = settings.stage_key(name)
+    number = f"{key.split()[0]}/{len(settings.stages)}"
     start = time.perf_counter()
-    print(f"[reproduce] {name} ...", flush=True)
+    print(f"[reproduce] stage {number}: {what or name} ...", flush=True)
     result = work()
     seconds = time.perf_counter() - start
-    settings.timings[name] = settings.timings.get(name, 0.0) + seconds
+    settings.timings[key] = settings.timings.get(key, 0.0) + seconds
     _save_timings(settings)
-    print(f"[reproduce] {name} done in {seconds / 60:.1f} min", flush=True)
+    print(f"[reproduce] stage {number}: {name} done in {seconds / 60:.1f} min", flush=True)
     return result
 
 
 def _save_timings(settings: ReproductionRun):
-    path = settings.out / "timings.json"
-    atomic_write_text(path, json.dumps(settings.timings, indent=1))
+    atomic_write_text(settings.out / "timings.json", json.dumps(settings.timings, indent=1), digest=True)
 
 
 def _load_timings(settings: ReproductionRun):
     path = settings.out / "timings.json"
     if path.exists() and not settings.quick:
-        settings.timings.update(json.loads(path.read_text()))
+        settings.timings.update(read_json(path, "stage timings", "delete it (the times are then counted anew)"))
 
 
 def _evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=None) -> dict:
     if path.exists():
-        results = load_results(path)
-        if results["episodes"] == settings.episodes and results.get("model") == (str(model) if model else None):
-            return results
+        try:
+            results = load_results(path)
+        except ValueError as error:            # a corrupt record of an earlier run: evaluate again
+            print(f"[reproduce] {error}: evaluating again", flush=True)
+        else:
+            if results["episodes"] == settings.episodes and results.get("model") == (str(model) if model else None):
+                return results
     results = evaluate(policy, episodes=settings.episodes, seed=settings.config.evaluation_seed,
-                       workers=settings.workers, model=str(model) if model else None, progress=False)
+                       workers=settings.workers, model=str(model) if model else None, progress=settings.progress)
     save_results(results, path)
     return results
 
@@ -262,31 +282,33 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
 
 
 def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, policies_for_transitions=None,
-                 save: bool = True) -> list[str]:
-    """Every figure of the paper into out/ (PNG and PDF). Returns the names made."""
+                 save: bool = True, progress: bool = False) -> list[str]:
+    """Every figure of the paper into out/ (PNG and PDF), with a bar if ``progress``. Returns the names made."""
     _, info = SingulationEnv().reset(seed=4)
-    made = {
-        "environment": figures.environment_figure(),
-        "visual_state": figures.visual_state_figure(autoencoder_path=autoencoder_path),
-        "empty_space_map": figures.empty_space_map_figure(info["visual_state"]),
-        "global_vs_local": figures.global_vs_local_figure(info["visual_state"]),
-        "success": figures.success_figure([r for runs in results.values() for r in runs],
-                                          paper={k: (v[0], v[1]) for k, v in PAPER.items()}),
-        "error_distribution": figures.error_distribution_figure(errors),
+    makers = {
+        "environment": figures.environment_figure,
+        "visual_state": lambda: figures.visual_state_figure(autoencoder_path=autoencoder_path),
+        "empty_space_map": lambda: figures.empty_space_map_figure(info["visual_state"]),
+        "global_vs_local": lambda: figures.global_vs_local_figure(info["visual_state"]),
+        "success": lambda: figures.success_figure([r for runs in results.values() for r in runs],
+                                                  paper={k: (v[0], v[1]) for k, v in PAPER.items()}),
+        "error_distribution": lambda: figures.error_distribution_figure(errors),
     }
     if policies_for_transitions:
-        made["transitions"] = figures.transitions_figure(4, policies_for_transitions)
-    for name, fig in made.items():
+        makers["transitions"] = lambda: figures.transitions_figure(4, policies_for_transitions)
+    bar = tqdm(makers.items(), desc="figures", unit="figure", disable=not progress)
+    for name, make in bar:
+        bar.set_postfix_str(name)
+        fig = make()
         if save:
             figures.save_figure(fig, name, out)
         plt.close(fig)
-    return list(made)
+    return list(makers)
 
 
 def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> Path:
     """Run every stage into settings.out; returns the path of results.md."""
-    out = settings.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_writable(settings.out, "reproduction", folder=True)
     _load_timings(settings)
     if settings.quick:
         models = {p: [shipped_model(p)] for p in LEARNED}
@@ -294,24 +316,30 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     else:
         data, ae_path, agents = out / "dataset", out / "autoencoder.pt", out / "agents"
         manifest = data / "manifest.json"
-        if manifest.exists() and "1 collect" not in settings.timings:
+        if manifest.exists() and settings.stage_key("collect") not in settings.timings:
             # Collected before this run (e.g. by `singlib collect`): count the time its manifest records.
-            settings.timings["1 collect"] = float(json.loads(manifest.read_text()).get("seconds", 0.0))
-        _stage(settings, "1 collect", lambda: collect(settings.dataset.transitions, data, seed=settings.dataset.seed,
-                                                      workers=settings.workers,
-                                                      episodes_per_chunk=settings.dataset.episodes_per_chunk,
-                                                      progress=False))
+            settings.timings[settings.stage_key("collect")] = float(
+                read_json(manifest, "dataset manifest").get("seconds", 0.0))
+        _stage(settings, "collect", lambda: collect(settings.dataset.transitions, data, seed=settings.dataset.seed,
+                                                    workers=settings.workers,
+                                                    episodes_per_chunk=settings.dataset.episodes_per_chunk,
+                                                    progress=settings.progress),
+               f"collect {settings.dataset.transitions} random pushes")
         if not ae_path.exists():
-            _stage(settings, "2 autoencoder", lambda: train_autoencoder_on_dataset(
-                data, ae_path, ae_config=settings.autoencoder, progress=False))
-        elif "2 autoencoder" not in settings.timings:
+            _stage(settings, "autoencoder", lambda: train_autoencoder_on_dataset(
+                data, ae_path, ae_config=settings.autoencoder, progress=settings.progress),
+                f"train the autoencoder ({settings.autoencoder.epochs} epochs)")
+        elif settings.stage_key("autoencoder") not in settings.timings:
             # Trained before this run (e.g. by `singlib train-ae`): count the time its file records.
-            settings.timings["2 autoencoder"] = float(load_autoencoder(ae_path).extra.get("seconds", 0.0))
+            settings.timings[settings.stage_key("autoencoder")] = float(
+                load_autoencoder(ae_path).extra.get("seconds", 0.0))
             _save_timings(settings)
-        _stage(settings, "3 agents", lambda: train_many(data, ae_path, agents, seeds=settings.seeds,
-                                                        workers=settings.workers, progress=False,
-                                                        ddpg_overrides=settings.ddpg_changes(),
-                                                        validation_scenes=settings.config.validation_scenes))
+        _stage(settings, "agents", lambda: train_many(data, ae_path, agents, seeds=settings.seeds,
+                                                      workers=settings.workers, progress=settings.progress,
+                                                      ddpg_overrides=settings.ddpg_changes(),
+                                                      validation_scenes=settings.config.validation_scenes),
+               f"train {len(LEARNED) * len(settings.seeds)} agents ({settings.ddpg.epochs} epochs each; the bar "
+               "counts finished agents)")
         models = {p: [agents / run_name(p, s) / "actor.pt" for s in settings.seeds] for p in LEARNED}
 
     evaluations = out / "evaluations"
@@ -324,13 +352,16 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
                                for k, path in enumerate(paths)]
         return results
 
-    results = _stage(settings, "4 evaluate", evaluate_all)
+    results = _stage(settings, "evaluate", evaluate_all,
+                     f"evaluate ES, LES and {sum(map(len, models.values()))} agents on {settings.episodes} scenes")
     aggregates = {p: aggregate(runs) for p, runs in results.items()}
-    similarity, errors = _stage(settings, "5 similarity", lambda: similarity_analysis(results))
-    atomic_write_text(out / "similarity.json", json.dumps(similarity, indent=1))
-    atomic_write_text(out / "aggregates.json", json.dumps(aggregates, indent=1))
+    similarity, errors = _stage(settings, "similarity", lambda: similarity_analysis(results), "decision similarity")
+    atomic_write_text(out / "similarity.json", json.dumps(similarity, indent=1), digest=True)
+    atomic_write_text(out / "aggregates.json", json.dumps(aggregates, indent=1), digest=True)
     transitions = {"es": make_policy("es"), "les": make_policy("les")}
     for policy in LEARNED:
         transitions[policy] = make_policy(policy, model=str(models[policy][0]))
-    _stage(settings, "6 figures", lambda: make_figures(out / "figures", results, errors, ae_path, transitions))
-    return write_results_md(settings, aggregates, similarity, command)
+    _stage(settings, "figures", lambda: make_figures(out / "figures", results, errors, ae_path, transitions,
+                                                     progress=settings.progress), "every figure of the paper")
+    return _stage(settings, "results.md", lambda: write_results_md(settings, aggregates, similarity, command),
+                  "results.md")

@@ -13,8 +13,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +36,8 @@ from .config import ReproductionConfig, SingulationConfig
 from .dataset import load_dataset
 from .ddpg import DDPGConfig, load_agent, save_actor, train_ddpg
 from .env import SingulationEnv
-from .files import atomic_write_text, file_digest
+from .files import atomic_write_text, check_writable, file_digest
+from .processes import worker_pool
 from .rewards import REWARD_SCHEMES
 from .rollout import run_episode, scene_seeds
 from .terminal import Ending
@@ -63,6 +63,7 @@ def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int | None =
     """
     config = ae_config or AutoencoderConfig()
     max_images = config.images if max_images is None else max_images
+    check_writable(out_path, "autoencoder")      # before the training, not after it
     start = time.perf_counter()
     dataset = load_dataset(dataset_dir)
     episodes = _state_episodes(dataset)
@@ -112,12 +113,12 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
     """
     if scheme not in POLICY_OF_SCHEME:
         raise ValueError(f"reward must be one of {sorted(POLICY_OF_SCHEME)}, got {scheme!r}")
+    out_dir = check_writable(out_dir, "agent's checkpoints", folder=True)    # before the training, not after it
     start = time.perf_counter()
     actor_input = ActorInput(autoencoder_path)
     dataset = load_dataset(dataset_dir)
     data = training_arrays(dataset, actor_input, scheme, cache_dir=dataset_dir)
     config = DDPGConfig(**{"actor_dim": data["actor_obs"].shape[1], "seed": seed, **(ddpg_overrides or {})})
-    out_dir = Path(out_dir)
     validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
     _, history = train_ddpg(data, config, validate=validate, checkpoint_dir=out_dir, progress=progress)
     best = load_agent(out_dir / "best.pt")
@@ -130,7 +131,7 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
               # Training time over every (resumed) invocation, from the per-epoch log; this call's own time apart.
               "seconds": float(np.nansum(history["seconds"])), "call_seconds": time.perf_counter() - start}
     save_actor(out_dir / "actor.pt", best, extra=report)
-    atomic_write_text(out_dir / "report.json", json.dumps(report, indent=1))
+    atomic_write_text(out_dir / "report.json", json.dumps(report, indent=1), digest=True)
     return report
 
 
@@ -149,13 +150,14 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
     once here, before the workers start, so they all read the cache.
     Returns the reports in (reward, seed) order.
     """
+    check_writable(out_dir, "agents", folder=True)
     actor_inputs_per_state(load_dataset(dataset_dir), ActorInput(autoencoder_path), cache_dir=dataset_dir)
     jobs = [{"dataset_dir": str(dataset_dir), "autoencoder_path": str(autoencoder_path), "scheme": r,
              "out_dir": str(Path(out_dir) / run_name(POLICY_OF_SCHEME[r], s)), "seed": s,
              "ddpg_overrides": ddpg_overrides, "validation_scenes": validation_scenes}
             for r in rewards for s in seeds]
     reports = {}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    with worker_pool(workers) as pool:
         futures = {pool.submit(_train_job, job): i for i, job in enumerate(jobs)}
         for future in tqdm(as_completed(futures), total=len(jobs), desc="agents", disable=not progress):
             reports[futures[future]] = future.result()

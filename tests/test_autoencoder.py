@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from singlib import autoencoder as ae
+from singlib.files import write_digest
 from singlib.observation import codes_from_visual_state, visual_state_from_codes
 from singlib.autoencoder import (
     AutoencoderConfig,
@@ -213,7 +214,7 @@ def test_save_load_round_trip(trained, scenes, tmp_path):
     np.testing.assert_array_equal(loaded_scaler.mean, scaler.mean)
     np.testing.assert_array_equal(loaded_scaler.std, scaler.std)
     torch.load(path, weights_only=True)                  # plain tensors and values only
-    assert [p.name for p in tmp_path.iterdir()] == ["ae.pt"]   # no temp file left behind
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ae.pt", "ae.pt.sha256"]   # no temp file left behind
 
 
 def test_load_errors_name_the_file(trained, tmp_path):
@@ -231,14 +232,17 @@ def test_load_errors_name_the_file(trained, tmp_path):
     good = save_autoencoder(tmp_path / "good.pt", model, scaler, TINY)
     payload = torch.load(good, weights_only=True)
     torch.save({**payload, "format": "singlib.autoencoder/0"}, tmp_path / "old.pt")
+    write_digest(tmp_path / "old.pt")
     with pytest.raises(ValueError, match=r"old\.pt.*format"):
         load_autoencoder(tmp_path / "old.pt")
 
     torch.save({**payload, "config": {**payload["config"], "latent_dim": 32}}, tmp_path / "mismatch.pt")
+    write_digest(tmp_path / "mismatch.pt")
     with pytest.raises(ValueError, match=r"mismatch\.pt.*inconsistent"):
         load_autoencoder(tmp_path / "mismatch.pt")
 
     torch.save({"format": ae.AUTOENCODER_FORMAT, "x": object.__new__(LatentScaler)}, tmp_path / "pickled.pt")
+    write_digest(tmp_path / "pickled.pt")
     with pytest.raises(ValueError, match=r"pickled\.pt"):
         load_autoencoder(tmp_path / "pickled.pt")
 
@@ -259,7 +263,7 @@ def test_failed_save_keeps_the_old_file(trained, tmp_path, monkeypatch):
     monkeypatch.undo()
     assert path.read_bytes() == before
     assert load_autoencoder(path).extra == {"version": "old"}
-    assert [p.name for p in tmp_path.iterdir()] == ["ae.pt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ae.pt", "ae.pt.sha256"]   # no temp file left
 
 
 def test_save_rejects_non_plain_metadata(trained, tmp_path):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from singlib import SingulationConfig
-from singlib.dataset import TERMINAL_CODES, collect, load_dataset
+from singlib.dataset import DATASET_FORMAT, TERMINAL_CODES, collect, load_dataset
+from singlib.files import write_digest
 from singlib.observation import visual_state_from_codes
 from singlib.rewards import reward_function
 
@@ -86,13 +87,14 @@ def test_missing_corrupt_and_foreign_data_give_clear_errors(small, tmp_path):
     broken = tmp_path / "broken"
     shutil.copytree(small, broken)
     (broken / "chunk_00001.npz").write_bytes(b"not a zip file")
-    with pytest.raises(ValueError, match=r"chunk_00001\.npz is corrupt"):
+    with pytest.raises(ValueError, match=r"chunk_00001\.npz: dataset chunk is corrupt"):
         load_dataset(broken)
     (broken / "chunk_00001.npz").unlink()
     with pytest.raises(FileNotFoundError, match=r"chunk_00001\.npz is missing"):
         load_dataset(broken)
     manifest = broken / "manifest.json"
-    manifest.write_text(manifest.read_text().replace("singlib.dataset/1", "singlib.dataset/0"))
+    manifest.write_text(manifest.read_text().replace(DATASET_FORMAT, "singlib.dataset/0"))
+    write_digest(manifest)                                # as another singlib version would write it
     with pytest.raises(ValueError, match="format"):
         load_dataset(broken)
 

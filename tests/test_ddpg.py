@@ -10,6 +10,7 @@ from torch import nn
 
 from singlib import ddpg
 from singlib.figures import plot_learning_curves
+from singlib.files import write_digest
 from singlib.ddpg import (
     DDPGAgent,
     DDPGConfig,
@@ -150,7 +151,8 @@ def test_tiny_run_writes_its_files(tmp_path):
     scores = {1: 0.5, 2: 0.3}                                # epoch 1 is the best
     agent, history = train_ddpg(data, TINY, validate=lambda agent, epoch: scores[epoch],
                                 checkpoint_dir=tmp_path, progress=False)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["best.pt", "config.json", "last.pt", "log.csv"]
+    names = ["best.pt", "config.json", "last.pt", "log.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names + [n + ".sha256" for n in names])
     assert history["epoch"] == [1, 2] and history["validation"] == [0.5, 0.3]
     assert all(np.isfinite(history[k]).all() for k in ("critic_loss", "actor_loss", "mean_q"))
 
@@ -231,9 +233,11 @@ def test_actor_file_round_trip_and_errors(tmp_path, monkeypatch):
         load_actor(tmp_path / "corrupt.pt")
     payload = torch.load(path, weights_only=True)
     torch.save({**payload, "format": "singlib.actor/99"}, tmp_path / "future.pt")
+    write_digest(tmp_path / "future.pt")                 # as another singlib version would write it
     with pytest.raises(ValueError, match=r"future\.pt.*format"):
         load_actor(tmp_path / "future.pt")
     torch.save({**payload, "config": {**payload["config"], "hidden": [64, 64]}}, tmp_path / "mismatch.pt")
+    write_digest(tmp_path / "mismatch.pt")
     with pytest.raises(ValueError, match=r"mismatch\.pt.*inconsistent"):
         load_actor(tmp_path / "mismatch.pt")
 
@@ -307,9 +311,10 @@ def test_critic_on_the_actor_observation_never_looks_at_the_full_state():
 def test_a_checkpoint_from_before_the_new_fields_still_resumes(tmp_path):
     data = random_transitions()
     train_ddpg(data, DDPGConfig(**{**TINY.to_dict(), "epochs": 1}), checkpoint_dir=tmp_path, progress=False)
-    checkpoint = torch.load(tmp_path / "last.pt", weights_only=False)
+    checkpoint = torch.load(tmp_path / "last.pt", weights_only=True)
     for field in ("shuffle", "critic_input"):
         del checkpoint["config"][field]                 # as written by an older singlib
     torch.save(checkpoint, tmp_path / "last.pt")
+    write_digest(tmp_path / "last.pt")
     _, history = train_ddpg(data, TINY, checkpoint_dir=tmp_path, progress=False)
     assert history["epoch"] == [1, 2]

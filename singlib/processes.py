@@ -1,0 +1,105 @@
+"""Worker processes that never outlive the command that started them.
+
+``worker_pool(workers)`` is the one way singlib starts worker processes (collecting, evaluating, training
+many agents): a ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn`` start method (a fresh
+interpreter per worker: no state copied by ``fork``, the same results as one process) whose workers
+
+* **die with their parent.** A parent killed with SIGKILL or SIGTERM cannot clean up, and a plain pool's
+  workers then live on, blocked on a queue nobody writes to, holding ~120 MB each. Every worker therefore
+  asks the Linux kernel to SIGKILL it when its parent dies (``prctl(PR_SET_PDEATHSIG)``, through ctypes),
+  and runs a watchdog thread that ends it when its parent process id changes -- the portable fallback
+  where there is no ``prctl`` (macOS, Windows), and a second line on Linux;
+* **ignore Ctrl-C.** The terminal sends SIGINT to the whole process group; the parent alone handles it:
+  on any exception (Ctrl-C included) leaving the ``with`` block it cancels the queued jobs and stops the
+  workers at once instead of waiting for their current job, then re-raises. Work already handed back
+  (and saved by the parent) is kept; a job cut off mid-way is simply done again on the next run.
+
+Limits: ``PR_SET_PDEATHSIG`` fires when the *thread* that started the worker ends, so create the pool in a
+thread that outlives it (the main thread, as every singlib command does). A worker killed mid-write leaves
+at most a hidden ``.<name>.*.tmp`` file: every singlib write is atomic (``singlib.files``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+
+PR_SET_PDEATHSIG = 1
+"""From <linux/prctl.h>: the signal the kernel sends a process when its parent dies."""
+WATCHDOG_PERIOD_S = 0.5
+"""How often a worker's watchdog thread checks that its parent is still alive (seconds)."""
+
+
+def _ask_kernel_to_kill_me_with_parent() -> bool:
+    """Linux only: SIGKILL this process when its parent dies. True if the kernel agreed."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid: int):
+    """End this process as soon as its parent is gone (its parent id changes: it was re-parented)."""
+    while True:
+        if os.getppid() != parent_pid:
+            os._exit(1)                  # no clean-up to do: the parent that wanted the results is gone
+        time.sleep(WATCHDOG_PERIOD_S)
+
+
+def _init_worker(parent_pid: int, initializer: Callable | None, initargs: tuple):
+    """Runs first in every worker: die with the parent, leave Ctrl-C to it, then the caller's initializer."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _ask_kernel_to_kill_me_with_parent()
+    if os.getppid() != parent_pid:       # the parent died before the line above took effect
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), name="singlib-parent-watchdog", daemon=True).start()
+    if initializer is not None:
+        initializer(*initargs)
+
+
+def _stop_workers(pool: ProcessPoolExecutor):
+    """Cancel the queued jobs and end the running workers now (not after their current job)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    # ProcessPoolExecutor has no public way to stop running jobs before Python 3.14 (terminate_workers):
+    # its worker processes are in the private _processes dict.
+    workers = list((getattr(pool, "_processes", None) or {}).values())
+    for process in workers:
+        with contextlib.suppress(Exception):
+            process.terminate()
+    for process in workers:
+        with contextlib.suppress(Exception):
+            process.join(timeout=5)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int, initializer: Callable | None = None, initargs: tuple = ()) -> Iterator[
+        ProcessPoolExecutor]:
+    """``with worker_pool(n) as pool:`` -- a spawn-context process pool whose workers die with this process.
+
+    workers: the number of processes (>= 1). initializer(*initargs) runs in every worker after the
+    die-with-parent set-up (e.g. to set torch's thread count). On a normal exit the pool is shut down
+    after its jobs; on an exception (Ctrl-C included) the queued jobs are cancelled and the workers
+    stopped at once, and the exception goes on.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker,
+                               initargs=(os.getpid(), initializer, initargs))
+    try:
+        yield pool
+    except BaseException:
+        _stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
