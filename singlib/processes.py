@@ -14,8 +14,11 @@ interpreter per worker: no state copied by ``fork``, the same results as one pro
   workers at once instead of waiting for their current job, then re-raises. Work already handed back
   (and saved by the parent) is kept; a job cut off mid-way is simply done again on the next run.
 
-Limits: ``PR_SET_PDEATHSIG`` fires when the *thread* that started the worker ends, so create the pool in a
-thread that outlives it (the main thread, as every singlib command does). A worker killed mid-write leaves
+Limits: a worker can only arrange its death once it runs Python code of its own, after the imports of a
+spawned interpreter (``singlib`` and the parent's main module: a few seconds); a parent killed before that
+leaves workers that end as soon as those imports are done. ``PR_SET_PDEATHSIG`` fires when the *thread* that
+started the worker ends, so create the pool in a thread that outlives it (the main thread, as every singlib
+command does). A worker killed mid-write leaves
 at most a hidden ``.<name>.*.tmp`` file: every singlib write is atomic (``singlib.files``).
 """
 
@@ -71,10 +74,10 @@ def _init_worker(parent_pid: int, initializer: Callable | None, initargs: tuple)
 
 def _stop_workers(pool: ProcessPoolExecutor):
     """Cancel the queued jobs and end the running workers now (not after their current job)."""
-    pool.shutdown(wait=False, cancel_futures=True)
     # ProcessPoolExecutor has no public way to stop running jobs before Python 3.14 (terminate_workers):
-    # its worker processes are in the private _processes dict.
+    # its worker processes are in the private _processes dict, which shutdown() empties: take them first.
     workers = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
     for process in workers:
         with contextlib.suppress(Exception):
             process.terminate()

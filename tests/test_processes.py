@@ -1,0 +1,160 @@
+"""Worker processes die with the command that started them; Ctrl-C ends everything and keeps the work done."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from singlib.dataset import load_dataset
+from singlib.processes import worker_pool
+
+PACKAGE = Path(__file__).resolve().parents[1] / "singlib"
+START_TIMEOUT_S = 90          # spawning two workers that import singlib takes seconds on a loaded machine
+GONE_WITHIN_S = 5
+
+
+def singlib_command(*args) -> subprocess.Popen:
+    """Start ``singlib ARGS`` in its own session (so a signal to its group reaches only it and its workers)."""
+    return subprocess.Popen([sys.executable, "-m", "singlib.cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def workers_of(pid: int, n: int) -> list[psutil.Process]:
+    """Wait until process ``pid`` has ``n`` multiprocessing workers; returns them."""
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while time.monotonic() < deadline:
+        try:
+            children = psutil.Process(pid).children(recursive=True)
+            workers = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
+        except psutil.Error:
+            workers = []
+        if len(workers) >= n:
+            return workers
+        time.sleep(0.2)
+    raise AssertionError(f"process {pid} did not start {n} workers within {START_TIMEOUT_S} s")
+
+
+def wait_until_working(parent: subprocess.Popen, folder: Path | None):
+    """Wait until the workers have handed back work: a chunk on disk (collect) or the bar moving (evaluate).
+
+    A worker can only arrange its death after its interpreter's imports (see singlib.processes); the
+    issue is about commands killed during long work, so the test kills them once they are at work.
+    """
+    deadline = time.monotonic() + START_TIMEOUT_S
+    if folder is not None:
+        while not list(folder.glob("chunk_*.npz")):
+            assert time.monotonic() < deadline, "no chunk was saved"
+            time.sleep(0.2)
+        return
+    seen = threading.Event()
+
+    def read_bar():
+        text = ""
+        while not seen.is_set() and (block := parent.stderr.read(64)):
+            text += block
+            if re.search(r"\b[1-9]\d*/\d+ \[", text):
+                seen.set()
+
+    threading.Thread(target=read_bar, daemon=True).start()
+    assert seen.wait(START_TIMEOUT_S), "the evaluation made no progress"
+
+
+def alive(process: psutil.Process) -> bool:
+    try:
+        return process.is_running() and process.status() != psutil.STATUS_ZOMBIE
+    except psutil.Error:
+        return False
+
+
+def seconds_until_gone(processes: list[psutil.Process], limit: float) -> float:
+    """Seconds until none of ``processes`` is alive (a zombie counts as gone), or inf past ``limit``."""
+    start = time.monotonic()
+    while time.monotonic() - start < limit:
+        if not any(alive(p) for p in processes):
+            return time.monotonic() - start
+        time.sleep(0.05)
+    return float("inf")
+
+
+def end_survivors(processes: list[psutil.Process]):
+    """Clean-up after a failing test: end the workers it started, by their ids."""
+    for p in processes:
+        if alive(p):
+            p.kill()
+
+
+@pytest.mark.parametrize("command, sig", [
+    ("collect", signal.SIGKILL), ("collect", signal.SIGTERM), ("evaluate", signal.SIGKILL)])
+def test_killing_a_command_ends_its_workers(tmp_path, command, sig):
+    folder = tmp_path / "data" if command == "collect" else None
+    if command == "collect":
+        args = ("collect", "--transitions", 100_000, "--out", folder, "--workers", 2, "--episodes-per-chunk", 2,
+                "--quiet")
+    else:
+        args = ("evaluate", "--policy", "es", "--episodes", 200, "--workers", 2)
+    parent = singlib_command(*args)
+    workers = []
+    try:
+        workers = workers_of(parent.pid, 2)
+        wait_until_working(parent, folder)
+        os.kill(parent.pid, sig)
+        parent.wait(timeout=10)
+        took = seconds_until_gone(workers, GONE_WITHIN_S)
+        print(f"{command}, signal {sig.name}: workers gone {took:.2f} s after the parent died")
+        assert took <= GONE_WITHIN_S, f"workers of a {sig.name}-killed `singlib {command}` still alive"
+    finally:
+        end_survivors(workers)
+        if parent.poll() is None:
+            parent.kill()
+
+
+def test_ctrl_c_ends_collect_cleanly_and_keeps_its_chunks(tmp_path):
+    folder = tmp_path / "data"
+    parent = singlib_command("collect", "--transitions", 100_000, "--out", folder, "--workers", 2,
+                             "--episodes-per-chunk", 2, "--quiet")
+    workers = []
+    try:
+        workers = workers_of(parent.pid, 2)
+        wait_until_working(parent, folder)
+        os.killpg(parent.pid, signal.SIGINT)                  # what Ctrl-C in a terminal does: the whole group
+        start = time.monotonic()
+        _, stderr = parent.communicate(timeout=30)
+        ended = time.monotonic() - start
+        print(f"Ctrl-C: collect ended {ended:.2f} s later")
+        assert parent.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr, stderr[-2000:]
+        assert seconds_until_gone(workers, GONE_WITHIN_S) <= GONE_WITHIN_S
+    finally:
+        end_survivors(workers)
+        if parent.poll() is None:
+            parent.kill()
+    kept = sorted(folder.glob("chunk_*.npz"))
+    assert kept and not list(folder.glob(".*.tmp")), "complete chunks kept, no half-written file"
+    done = subprocess.run([sys.executable, "-m", "singlib.cli", "collect", "--transitions", "10", "--out", str(folder),
+                           "--workers", "1", "--episodes-per-chunk", "2", "--quiet"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr                   # the same command resumes
+    assert len(load_dataset(folder)) == 10
+
+
+def test_an_exception_in_the_pool_stops_running_jobs_at_once():
+    start = time.monotonic()
+    with pytest.raises(RuntimeError, match="stop"), worker_pool(1) as pool:
+        job = pool.submit(time.sleep, 120)
+        while not job.running():
+            time.sleep(0.05)
+        workers = list(pool._processes.values())
+        raise RuntimeError("stop")
+    assert time.monotonic() - start < START_TIMEOUT_S / 2 + 10
+    assert all(not w.is_alive() for w in workers)
+
+
+def test_every_worker_pool_is_the_one_that_dies_with_its_parent():
+    """Everyone starts workers through singlib.processes.worker_pool, never a plain ProcessPoolExecutor."""
+    users = [p.name for p in PACKAGE.glob("*.py") if "ProcessPoolExecutor(" in p.read_text()]
+    assert users == ["processes.py"]
