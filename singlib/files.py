@@ -282,6 +282,8 @@ def check_writable(path, kind: str, folder: bool = False) -> Path:
         reason = error.strerror or type(error).__name__
         if isinstance(error, (FileExistsError, NotADirectoryError)):
             reason = "a part of the path is a file, not a folder"
+        elif isinstance(error, FileNotFoundError) and where.is_dir():    # e.g. /proc: a folder, but no new files
+            reason = f"the folder {where} takes no new files"
         raise OutputLocationError(f"cannot write the {kind} {'into' if folder else 'to'} {path}: {reason}") \
             from None
     return path
