@@ -9,11 +9,17 @@ task="${1:-main}"
 venv="${SINGLIB_VENV:-.venv}"
 
 if [ ! -x "$venv/bin/python" ]; then
+  # First run only. pip prints what it downloads and installs (with a bar on a terminal); nothing is hidden.
+  echo "[run.sh] 1/4 creating the virtual environment $venv"
   python3 -m venv "$venv"
-  "$venv/bin/pip" install -q --upgrade pip
+  echo "[run.sh] 2/4 upgrading pip"
+  "$venv/bin/pip" install --progress-bar on --upgrade pip
   # torch first, pinned to the CPU wheel: a plain `pip install torch` pulls a multi-GB CUDA build.
-  "$venv/bin/pip" install -q torch==2.13.0
-  "$venv/bin/pip" install -q -e ".[dev]"
+  echo "[run.sh] 3/4 installing PyTorch 2.13.0, the CPU build (a download of about 200 MB: a few minutes)"
+  "$venv/bin/pip" install --progress-bar on torch==2.13.0
+  echo "[run.sh] 4/4 installing singlib and its development tools (Jupyter, pytest, ...)"
+  "$venv/bin/pip" install --progress-bar on -e ".[dev]"
+  echo "[run.sh] set up in $venv"
 fi
 export OMP_NUM_THREADS=1          # two torch threads on two cores stall 10-40x
 export PYTHONHASHSEED=0

@@ -249,3 +249,11 @@ def test_the_license_is_an_spdx_string():
     pyproject = tomllib.loads((REPOSITORY / "pyproject.toml").read_text())
     assert pyproject["project"]["license"] == "MIT"
     assert "setuptools>=77" in pyproject["build-system"]["requires"]
+
+
+def test_run_sh_says_what_it_installs():
+    """A fresh clone's first `bash run.sh` installs for minutes: every step is announced and pip is not muted."""
+    script = (REPOSITORY / "run.sh").read_text()
+    installs = [line for line in script.splitlines() if "pip\" install" in line]
+    assert len(installs) == 3 and not any(" -q" in line for line in installs), installs
+    assert script.count('echo "[run.sh]') >= 4

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,7 +102,18 @@ def test_visual_state_figure_shows_the_reconstruction(pipeline):
     plt.close(fig)
 
 
-def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch):
+def test_reproduce_numbers_the_stages_of_each_run_from_one():
+    from singlib.files import results_root
+    from singlib.reproduce import ReproductionRun
+
+    quick, full = ReproductionRun(out=Path("q"), quick=True), ReproductionRun(out=Path("f"))
+    assert [quick.stage_key(s) for s in quick.stages] == ["1 evaluate", "2 similarity", "3 figures", "4 results.md"]
+    assert [full.stage_key(s) for s in full.stages][:4] == ["1 collect", "2 autoencoder", "3 agents", "4 evaluate"]
+    recorded = json.loads((results_root() / "full" / "timings.json").read_text())
+    assert set(recorded) <= {full.stage_key(s) for s in full.stages}, "the full run's keys are unchanged"
+
+
+def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys):
     """Ship tiny models into a temporary model folder and run the quick reproduction on them."""
     from singlib import agents as agents_module
     from singlib.agents import ship_models
@@ -125,8 +137,13 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch):
     np.testing.assert_allclose(shipped.act(v, info), original.act(v, info), atol=0.02)
 
     out = tmp_path / "quick"
+    capsys.readouterr()
     results_md = reproduce(ReproductionRun(out=out, quick=True, config=ReproductionConfig(quick_episodes=3, workers=1)),
                            command="test")
+    printed = capsys.readouterr()
+    for number, stage in enumerate(("evaluate", "similarity", "figures", "results.md"), 1):
+        assert f"[reproduce] stage {number}/4: {stage}" in printed.out, printed.out
+    assert "evaluate es" in printed.err and "figures" in printed.err, "progress bars of the long stages"
     text = results_md.read_text()
     for policy in ("ES", "LES", "RL", "RL-ES", "RL-LES"):
         assert f"| {policy} |" in text
