@@ -1,5 +1,6 @@
 """Output locations are checked before the work starts, and every OSError is one line naming the path."""
 
+import functools
 import os
 import shutil
 import subprocess
@@ -42,7 +43,8 @@ def no_work(monkeypatch):
     calls = []
     for name in ("evaluate", "collect", "train_autoencoder_on_dataset", "train_agent", "train_many", "reproduce",
                  "run_demo"):
-        monkeypatch.setattr(cli, name, lambda *a, _name=name, **k: calls.append(_name))
+        recorder = functools.wraps(getattr(cli, name))(lambda *a, _name=name, **k: calls.append(_name))
+        monkeypatch.setattr(cli, name, recorder)         # wraps: the parser reads the library's defaults
     return calls
 
 
