@@ -32,6 +32,7 @@ checks first: a corrupt chunk is named, never half-read.
 from __future__ import annotations
 
 import hashlib
+import json
 import time
 import zipfile
 import zlib
@@ -44,7 +45,15 @@ from tqdm.auto import tqdm
 
 from .config import DatasetConfig, SingulationConfig
 from .env import SingulationEnv
-from .files import atomic_save_npz, atomic_write_json, check_writable, digest_of_json, read_json, verify_digest
+from .files import (
+    atomic_save_npz,
+    atomic_write_json,
+    check_writable,
+    digest_of_json,
+    read_json,
+    recorded_digest,
+    verify_digest,
+)
 from .heuristics import decide_both
 from .observation import codes_from_visual_state
 from .processes import worker_pool
@@ -141,6 +150,8 @@ def _chunk_path(folder: Path, chunk: int) -> Path:
 def _read_chunk(path: Path, names=None) -> dict:
     """A chunk's arrays (all, or only ``names``), checked against its digest first; returns them with the
     chunk's SHA-256 under "sha256". ValueError naming the file if it is corrupt or of another format."""
+    if recorded_digest(path) is None:
+        _refuse_older_format(path, _unverified_format(path))
     digest = verify_digest(path, "dataset chunk", REGENERATE_CHUNK)
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -158,6 +169,24 @@ def _read_chunk(path: Path, names=None) -> dict:
                          f"{REGENERATE_CHUNK}") from None
     arrays["sha256"] = digest
     return arrays
+
+
+def _unverified_format(path: Path) -> str | None:
+    """The format string of a file without a digest (a dataset file of an older singlib?), None if unreadable."""
+    try:
+        if path.suffix == ".json":
+            return json.loads(path.read_text()).get("format")
+        with np.load(path, allow_pickle=False) as data:
+            return str(data["format"])
+    except Exception:    # anything unreadable: the digest check that follows reports it
+        return None
+
+
+def _refuse_older_format(path: Path, found: str | None):
+    """A dataset file of another (older) format: say so, rather than that its digest is missing."""
+    if found is not None and found != DATASET_FORMAT:
+        raise ValueError(f"{path} has format {found!r}; this singlib reads {DATASET_FORMAT!r}: collect the "
+                         "dataset again into a new folder")
 
 
 def _check_provenance(path: Path, arrays: dict, settings: dict):
@@ -181,6 +210,8 @@ def _read_manifest(folder: Path) -> dict:
     path = folder / "manifest.json"
     if not path.exists():
         raise FileNotFoundError(f"no dataset at {folder}: {path} is missing (run `singlib collect`)")
+    if recorded_digest(path) is None:
+        _refuse_older_format(path, _unverified_format(path))
     manifest = read_json(path, "dataset manifest", REGENERATE_MANIFEST)
     if manifest.get("format") != DATASET_FORMAT:
         raise ValueError(f"{path} has format {manifest.get('format')!r}; this singlib reads {DATASET_FORMAT!r}: "

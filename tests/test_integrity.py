@@ -257,3 +257,17 @@ def test_run_sh_says_what_it_installs():
     installs = [line for line in script.splitlines() if "pip\" install" in line]
     assert len(installs) == 3 and not any(" -q" in line for line in installs), installs
     assert script.count('echo "[run.sh]') >= 4
+
+
+def test_a_dataset_of_format_1_without_digests_asks_to_collect_again(small_dataset, tmp_path):
+    """A dataset collected by an older singlib has no sidecars: the message is about its format, not digests."""
+    folder = tmp_path / "v1"
+    shutil.copytree(small_dataset, folder)
+    for sidecar in folder.glob("*.sha256"):
+        sidecar.unlink()
+    manifest = folder / "manifest.json"
+    manifest.write_text(manifest.read_text().replace("singlib.dataset/2", "singlib.dataset/1"))
+    with pytest.raises(ValueError, match=r"manifest\.json has format 'singlib.dataset/1'.*collect the dataset again"):
+        load_dataset(folder)
+    with pytest.raises(ValueError, match=r"manifest\.json has format 'singlib.dataset/1'.*collect the dataset again"):
+        collect(40, folder, seed=3, workers=1, episodes_per_chunk=4, progress=False)
