@@ -338,8 +338,7 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
                                                       workers=settings.workers, progress=settings.progress,
                                                       ddpg_overrides=settings.ddpg_changes(),
                                                       validation_scenes=settings.config.validation_scenes),
-               f"train {len(LEARNED) * len(settings.seeds)} agents ({settings.ddpg.epochs} epochs each; the bar "
-               "counts finished agents)")
+               f"train {len(LEARNED) * len(settings.seeds)} agents ({settings.ddpg.epochs} epochs each)")
         models = {p: [agents / run_name(p, s) / "actor.pt" for s in settings.seeds] for p in LEARNED}
 
     evaluations = out / "evaluations"

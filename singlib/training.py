@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from concurrent.futures import as_completed
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 import numpy as np
@@ -140,6 +140,18 @@ def _train_job(job: dict) -> dict:
     return train_agent(progress=False, **job)
 
 
+def epochs_logged(run_dir) -> int:
+    """Epochs an agent's run folder has finished so far (rows of its log.csv; 0 before the first)."""
+    try:
+        return max(0, len((Path(run_dir) / "log.csv").read_text().splitlines()) - 1)
+    except OSError:
+        return 0
+
+
+PROGRESS_POLL_S = 2.0
+"""How often ``train_many`` looks at its agents' logs to move its bar (seconds)."""
+
+
 def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, seeds=REPRODUCTION.seeds,
                workers: int = REPRODUCTION.workers, ddpg_overrides: dict | None = None,
                validation_scenes: int = REPRODUCTION.validation_scenes,
@@ -147,7 +159,9 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
     """Train an agent for every (reward, seed), ``workers`` at a time; each resumes from its own checkpoint.
 
     Agents go to out_dir/<policy>_seed<seed>/. The encoded states are computed
-    once here, before the workers start, so they all read the cache.
+    once here, before the workers start, so they all read the cache. The bar
+    counts the epochs finished by all agents (read from their logs every
+    ``PROGRESS_POLL_S``), so it moves every epoch, not only when an agent ends.
     Returns the reports in (reward, seed) order.
     """
     check_writable(out_dir, "agents", folder=True)
@@ -156,9 +170,17 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
              "out_dir": str(Path(out_dir) / run_name(POLICY_OF_SCHEME[r], s)), "seed": s,
              "ddpg_overrides": ddpg_overrides, "validation_scenes": validation_scenes}
             for r in rewards for s in seeds]
+    epochs = DDPGConfig(**{"actor_dim": 1, **(ddpg_overrides or {})}).epochs
     reports = {}
+    bar = tqdm(total=len(jobs) * epochs, desc=f"{len(jobs)} agents", unit="epoch", disable=not progress)
     with worker_pool(workers) as pool:
         futures = {pool.submit(_train_job, job): i for i, job in enumerate(jobs)}
-        for future in tqdm(as_completed(futures), total=len(jobs), desc="agents", disable=not progress):
-            reports[futures[future]] = future.result()
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=PROGRESS_POLL_S, return_when=FIRST_COMPLETED)
+            for future in done:
+                reports[futures[future]] = future.result()
+            bar.n = sum(min(epochs, epochs_logged(job["out_dir"])) for job in jobs)
+            bar.set_postfix(done=f"{len(reports)}/{len(jobs)} agents")
+    bar.close()
     return [reports[i] for i in range(len(jobs))]

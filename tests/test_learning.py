@@ -163,3 +163,14 @@ def test_train_ablation_options_are_recorded(pipeline, tmp_path):
     config = json.loads((folder / "config.json").read_text())["config"]
     assert config["critic_input"] == "actor" and config["shuffle"] is False
     assert config["polyak_convention"] == "authors"
+
+
+def test_train_many_shows_progress_by_epoch(pipeline, tmp_path, capsys):
+    from singlib.training import train_many
+
+    _, data, ae, _ = pipeline
+    reports = train_many(data, ae, tmp_path / "agents", rewards=("sparse",), seeds=(0,), workers=1,
+                         ddpg_overrides={"epochs": 2, "batch_size": 64}, validation_scenes=1)
+    assert [r["policy"] for r in reports] == ["rl"]
+    bar = capsys.readouterr().err
+    assert "2/2" in bar and "epoch" in bar and "1/1 agents" in bar, bar[-500:]
