@@ -235,6 +235,7 @@ def collect(n_transitions: int, out: str | Path, seed: int = DATASET.seed, worke
     if workers < 1 or episodes_per_chunk < 1:
         raise ValueError("workers and episodes_per_chunk must be >= 1")
     folder = check_writable(out, "dataset", folder=True)
+    folder.mkdir(parents=True, exist_ok=True)
     settings = {"format": DATASET_FORMAT, "seed": seed, "episodes_per_chunk": episodes_per_chunk,
                 "config": config.to_dict()}
     manifest_path = folder / "manifest.json"

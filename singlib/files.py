@@ -262,30 +262,31 @@ def check_writable(path, kind: str, folder: bool = False) -> Path:
     """Fail now, with one line, if ``kind`` (e.g. "evaluation results") cannot be written at ``path``.
 
     folder=False: ``path`` is a file to be (over)written; True: a folder to create or add files to.
-    Creates the missing parent folders (the write would create them anyway) and a probe file it deletes
-    again, so a read-only disk, a path under a regular file, a name taken by a folder (or by a file, for a
-    folder), and a missing permission are all found before hours of work are done. Raises
-    OutputLocationError (an OSError) whose message names the path.
+    Creates nothing that stays: it writes (and deletes) a probe file in the nearest folder of the path that
+    exists, the one the write would create the rest in. So a read-only disk, a path under a regular file,
+    a name taken by a folder (or by a file, for a folder), and a missing permission are all found before
+    hours of work are done. Raises OutputLocationError (an OSError) whose message names the path.
     """
     path = Path(path)
-    where = path if folder else path.parent
+    preposition = "into" if folder else "to"
     if folder and path.exists() and not path.is_dir():
         raise OutputLocationError(f"cannot write the {kind} into {path}: it is a file, not a folder")
     if not folder and path.is_dir():
         raise OutputLocationError(f"cannot write the {kind} to {path}: it is a folder (name a file)")
+    existing = (path if folder else path.parent).absolute()
+    while not existing.exists():             # the folders the write will create: the nearest one there is
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputLocationError(f"cannot write the {kind} {preposition} {path}: {existing} is a file, not a folder")
     try:
-        where.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=where, prefix=".singlib-write-check.", suffix=".tmp")
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".singlib-write-check.", suffix=".tmp")
         os.close(fd)
         os.unlink(probe)
     except OSError as error:
         reason = error.strerror or type(error).__name__
-        if isinstance(error, (FileExistsError, NotADirectoryError)):
-            reason = "a part of the path is a file, not a folder"
-        elif isinstance(error, FileNotFoundError) and where.is_dir():    # e.g. /proc: a folder, but no new files
-            reason = f"the folder {where} takes no new files"
-        raise OutputLocationError(f"cannot write the {kind} {'into' if folder else 'to'} {path}: {reason}") \
-            from None
+        if isinstance(error, FileNotFoundError):      # e.g. /proc: a folder, but it takes no new files
+            reason = f"the folder {existing} takes no new files"
+        raise OutputLocationError(f"cannot write the {kind} {preposition} {path}: {reason}") from None
     return path
 
 

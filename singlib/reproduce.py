@@ -309,6 +309,7 @@ def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, 
 def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> Path:
     """Run every stage into settings.out; returns the path of results.md."""
     out = check_writable(settings.out, "reproduction", folder=True)
+    out.mkdir(parents=True, exist_ok=True)
     _load_timings(settings)
     if settings.quick:
         models = {p: [shipped_model(p)] for p in LEARNED}

@@ -137,3 +137,13 @@ def test_ship_from_a_missing_run_names_what_is_missing(tmp_path):
     run = run_cli("ship", "--run", tmp_path / "nope")
     one_clear_line(run, tmp_path / "nope" / "autoencoder.pt")
     assert "no autoencoder to ship" in run.stderr
+
+
+def test_the_check_creates_nothing(tmp_path):
+    check_writable(tmp_path / "a" / "b" / "r.json", "evaluation results")
+    check_writable(tmp_path / "c" / "d", "dataset", folder=True)
+    assert list(tmp_path.iterdir()) == [], "a refused or abandoned command leaves no empty folders"
+    blocker = tmp_path / "f"
+    blocker.write_text("x")
+    with pytest.raises(OutputLocationError, match=rf"{blocker} is a file, not a folder"):
+        check_writable(blocker / "deeper" / "still" / "r.json", "evaluation results")
