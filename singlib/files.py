@@ -15,8 +15,10 @@
   for the ones a later step reads (figures and ``results.md`` are for people and get none). A missing sidecar
   is an error too (otherwise deleting it would switch the check off): a file you trust that has none (written
   by an older singlib, or copied without it) gets one with ``python -m singlib.files trust FILE...``.
-  A crash in the instant between the two renames leaves a good file beside its old sidecar; it is then
-  reported like a corrupt one, with how to regenerate it.
+  The sidecar is prepared before the file is renamed into place, and the two renames happen with Ctrl-C and
+  SIGTERM held back (``deferred_signals``), so an interrupted run never leaves a file beside a stale
+  sidecar; only a SIGKILL or a power cut in the microseconds between the two renames can, and the file is
+  then reported like a corrupt one, with how to regenerate it.
 * ``digest_of_json``: a short digest of a JSON-able value (a config), to key caches and record provenance.
 * ``check_writable``: fail *before* hours of work if the output location cannot be written;
   ``describe_os_error``: any ``OSError`` as one line naming the path.
@@ -38,8 +40,10 @@ import hashlib
 import io
 import json
 import os
+import signal
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -160,30 +164,76 @@ def digest_of_json(value) -> str:
 # Atomic writes
 # ------------------------------------------------------------------------------------------------
 
+INTERRUPTING_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM") if hasattr(signal, name))
+"""Ctrl-C and a polite kill: the signals ``deferred_signals`` holds back by default."""
+
+
+@contextlib.contextmanager
+def deferred_signals(signals=INTERRUPTING_SIGNALS):
+    """Hold ``signals`` back until the block ends: for steps that must not be cut in two.
+
+    A signal that arrives meanwhile is recorded and acted on when the block ends, as it would have been
+    (Ctrl-C raises KeyboardInterrupt, SIGTERM ends the process). Python runs signal handlers in the main
+    thread only, so elsewhere (a worker's thread) nothing is held back.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = {number: signal.signal(number, lambda got, frame: received.append(got)) for number in signals}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, signal.SIG_DFL if handler is None else handler)
+        if received:
+            handler = previous[received[0]]
+            if callable(handler):
+                handler(received[0], None)                 # e.g. KeyboardInterrupt for Ctrl-C
+            elif handler in (signal.SIG_DFL, None):
+                os.kill(os.getpid(), received[0])          # the default action: end the process
+
+
+def _temp_beside(path: Path) -> tuple[int, str]:
+    return tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+
+
 @contextlib.contextmanager
 def atomic_open(path, mode: str = "wb", digest: bool = False):
     """Open a temp file beside ``path``; on success fsync it and ``os.replace`` it onto ``path``.
 
     If anything fails before the replace, the temp file is deleted and ``path`` is untouched.
-    digest: also write ``<path>.sha256``, the SHA-256 of exactly the bytes renamed into place.
+    digest: also write ``<path>.sha256``, the SHA-256 of exactly the bytes renamed into place; the sidecar
+    is written to its own temp file first, and both renames happen with Ctrl-C held back, so an
+    interruption leaves the old pair or the new pair, never a file beside a stale digest.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = _temp_beside(path)
+    sidecar_tmp = None
     try:
         with os.fdopen(fd, mode) as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)         # mkstemp makes the file 0600
-        hex_digest = sha256_file(tmp) if digest else None
-        os.replace(tmp, path)        # atomic on POSIX and Windows when both are on the same filesystem
+        if digest:
+            sidecar_fd, sidecar_tmp = _temp_beside(digest_path(path))
+            with os.fdopen(sidecar_fd, "w") as f:
+                f.write(f"{sha256_file(tmp)}  {path.name}\n")
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(sidecar_tmp, 0o644)
+        with deferred_signals():
+            os.replace(tmp, path)    # atomic on POSIX and Windows when both are on the same filesystem
+            if sidecar_tmp:
+                os.replace(sidecar_tmp, digest_path(path))
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        for leftover in (tmp, sidecar_tmp):
+            if leftover:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(leftover)
         raise
-    if hex_digest:
-        write_digest(path, hex_digest)
 
 
 def atomic_write_bytes(path, data: bytes, digest: bool = False) -> Path:

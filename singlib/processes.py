@@ -9,7 +9,8 @@ interpreter per worker: no state copied by ``fork``, the same results as one pro
   asks the Linux kernel to SIGKILL it when its parent dies (``prctl(PR_SET_PDEATHSIG)``, through ctypes),
   and runs a watchdog thread that ends it when its parent process id changes -- the portable fallback
   where there is no ``prctl`` (macOS, Windows), and a second line on Linux;
-* **ignore Ctrl-C.** The terminal sends SIGINT to the whole process group; the parent alone handles it:
+* **ignore Ctrl-C.** The terminal sends SIGINT to the whole process group; the parent alone handles it
+  (a worker is started with SIGINT blocked, so even one still importing never prints a KeyboardInterrupt):
   on any exception (Ctrl-C included) leaving the ``with`` block it cancels the queued jobs and stops the
   workers at once instead of waiting for their current job, then re-raises. Work already handed back
   (and saved by the parent) is kept; a job cut off mid-way is simply done again on the next run.
@@ -64,6 +65,8 @@ def _watch_parent(parent_pid: int):
 def _init_worker(parent_pid: int, initializer: Callable | None, initargs: tuple):
     """Runs first in every worker: die with the parent, leave Ctrl-C to it, then the caller's initializer."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):                 # blocked since its start (see _Pool): now ignored
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _ask_kernel_to_kill_me_with_parent()
     if os.getppid() != parent_pid:       # the parent died before the line above took effect
         os._exit(1)
@@ -86,6 +89,24 @@ def _stop_workers(pool: ProcessPoolExecutor):
             process.join(timeout=5)
 
 
+class _Pool(ProcessPoolExecutor):
+    """A pool that starts its workers with SIGINT blocked: a new process inherits its parent's signal mask,
+    so a Ctrl-C while a worker is still importing is held back until ``_init_worker`` ignores it."""
+
+    def _spawn_process(self):
+        # _spawn_process is ProcessPoolExecutor's one place that starts a worker (private, Python 3.9-3.14).
+        # Only this thread's mask changes, and only while the process starts: the child inherits it; a Ctrl-C
+        # meanwhile reaches the parent through its other threads or right after, never lost.
+        if not hasattr(signal, "pthread_sigmask"):
+            super()._spawn_process()
+            return
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            super()._spawn_process()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 @contextlib.contextmanager
 def worker_pool(workers: int, initializer: Callable | None = None, initargs: tuple = ()) -> Iterator[
         ProcessPoolExecutor]:
@@ -98,8 +119,8 @@ def worker_pool(workers: int, initializer: Callable | None = None, initargs: tup
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker,
-                               initargs=(os.getpid(), initializer, initargs))
+    pool = _Pool(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker,
+                 initargs=(os.getpid(), initializer, initargs))
     try:
         yield pool
     except BaseException:

@@ -271,3 +271,29 @@ def test_a_dataset_of_format_1_without_digests_asks_to_collect_again(small_datas
         load_dataset(folder)
     with pytest.raises(ValueError, match=r"manifest\.json has format 'singlib.dataset/1'.*collect the dataset again"):
         collect(40, folder, seed=3, workers=1, episodes_per_chunk=4, progress=False)
+
+
+def test_ctrl_c_between_the_two_renames_leaves_a_matching_pair(tmp_path, monkeypatch):
+    """The file and its sidecar are renamed with Ctrl-C held back: an interrupt lands before or after both."""
+    import os
+    import signal
+
+    from singlib import files
+
+    path = files.atomic_write_json(tmp_path / "m.json", {"chunks": 1}, digest=True)
+    real_replace = os.replace
+    calls = []
+
+    def replace_then_ctrl_c(source, target):
+        real_replace(source, target)
+        calls.append(target)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGINT)              # Ctrl-C right after the file, before its sidecar
+
+    monkeypatch.setattr(files.os, "replace", replace_then_ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        files.atomic_write_json(path, {"chunks": 2}, digest=True)
+    monkeypatch.undo()
+    assert len(calls) == 2, "the interrupt came only after both renames"
+    assert files.read_json(path, "manifest") == {"chunks": 2}
+    assert not list(tmp_path.glob(".*.tmp"))

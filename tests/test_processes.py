@@ -1,5 +1,6 @@
 """Worker processes die with the command that started them; Ctrl-C ends everything and keeps the work done."""
 
+import contextlib
 import os
 import re
 import signal
@@ -142,6 +143,29 @@ def test_ctrl_c_ends_collect_cleanly_and_keeps_its_chunks(tmp_path):
     assert len(load_dataset(folder)) == 10
 
 
+def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path):
+    """Workers still importing (they cannot ignore SIGINT yet themselves) print no KeyboardInterrupt."""
+    parent = singlib_command("collect", "--transitions", 100_000, "--out", tmp_path / "data", "--workers", 2,
+                             "--quiet")
+    workers = []
+    try:
+        workers = workers_of(parent.pid, 2)
+        for _ in range(6):                                    # Ctrl-C reaching them while they import (seconds)
+            time.sleep(0.3)
+            for worker in workers:
+                with contextlib.suppress(psutil.Error):
+                    worker.send_signal(signal.SIGINT)
+        os.killpg(parent.pid, signal.SIGINT)
+        _, stderr = parent.communicate(timeout=60)
+        assert parent.returncode == 130 and "Traceback" not in stderr, stderr[-3000:]
+        assert stderr.strip().splitlines() == [stderr.strip()] and "interrupted" in stderr
+        assert seconds_until_gone(workers, GONE_WITHIN_S) <= GONE_WITHIN_S
+    finally:
+        end_survivors(workers)
+        if parent.poll() is None:
+            parent.kill()
+
+
 def test_an_exception_in_the_pool_stops_running_jobs_at_once():
     start = time.monotonic()
     with pytest.raises(RuntimeError, match="stop"), worker_pool(1) as pool:
@@ -156,5 +180,8 @@ def test_an_exception_in_the_pool_stops_running_jobs_at_once():
 
 def test_every_worker_pool_is_the_one_that_dies_with_its_parent():
     """Everyone starts workers through singlib.processes.worker_pool, never a plain ProcessPoolExecutor."""
-    users = [p.name for p in PACKAGE.glob("*.py") if "ProcessPoolExecutor(" in p.read_text()]
-    assert users == ["processes.py"]
+    plain_pools = [p.name for p in PACKAGE.glob("*.py") if p.name != "processes.py"
+                   and ("ProcessPoolExecutor" in p.read_text() or "multiprocessing" in p.read_text())]
+    assert plain_pools == []
+    assert all("worker_pool(" in (PACKAGE / name).read_text() for name in ("dataset.py", "evaluation.py",
+                                                                            "training.py"))
