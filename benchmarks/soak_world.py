@@ -27,12 +27,12 @@ import json
 import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from singlib.config import SingulationConfig
 from singlib.env import SingulationEnv
+from singlib.processes import worker_pool
 
 LEGACY_SETTLE_OVERLAP = 1.0
 """settle_overlap (m) that no overlap reaches: the settle of before the overlap rule."""
@@ -171,7 +171,7 @@ def main() -> int:
     if args.workers == 1:
         rows = [r for job in jobs for r in soak_range(*job)]
     else:
-        with ProcessPoolExecutor(args.workers) as pool:
+        with worker_pool(args.workers) as pool:      # workers that die with this script
             rows = [r for part in pool.map(soak_range, *zip(*jobs, strict=True)) for r in part]
     summary = summarize(rows, args.compare, time.perf_counter() - start)
     for key, value in summary.items():
