@@ -24,7 +24,7 @@ def _run(seed, record):
     steps = []
     for action in ACTIONS:
         obs, reward, terminated, truncated, info = env.step(action)
-        steps.append((obs["visual_state"].tobytes(), obs["full_state"].tobytes(), reward, info["sim_steps"],
+        steps.append((obs["visual_state"].tobytes(), info["full_state"].tobytes(), reward, info["sim_steps"],
                       info["terminal"], _body_state(env.sim), env.sim.time))
         if terminated or truncated:
             break
