@@ -14,8 +14,9 @@ below it, never from above, so each layer can be read, tested and reused without
 4. **task** -- what the paper defines on top of the world and the heuristics: ``rewards`` (the shaped ones need
    the heuristics' direction), ``env`` (the Gymnasium environment), ``policies`` (the interface, random, ES/LES)
    and ``rollout`` (the scene sets and one recorded episode);
-5. **learning** -- ``dataset``, ``autoencoder``, ``ddpg``, ``actor_input``, ``agents`` (learned policies,
-   ``make_policy``, the shipped models), ``training``, ``wrappers`` (the actor's input as a Gymnasium observation);
+5. **learning** -- ``device`` (CPU or GPU), ``dataset``, ``autoencoder``, ``ddpg``, ``ensemble`` (K agents
+   as one batched model), ``actor_input``, ``agents`` (learned policies, ``make_policy``, the shipped models),
+   ``training``, ``wrappers`` (the actor's input as a Gymnasium observation);
 6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``;
 7. **front** -- ``cli``, ``demo``, ``widgets``, ``bench``, ``exercises`` (the graders of the course).
 """
@@ -33,7 +34,8 @@ LAYERS = (
     ("world", ("geometry", "sim", "scene", "observation", "actions", "push", "terminal", "render", "plotting")),
     ("heuristics", ("heuristics",)),
     ("task", ("rewards", "env", "policies", "rollout")),
-    ("learning", ("dataset", "autoencoder", "ddpg", "actor_input", "agents", "training", "wrappers")),
+    ("learning", ("device", "dataset", "autoencoder", "ddpg", "ensemble", "actor_input", "agents", "training",
+                  "wrappers")),
     ("paper", ("evaluation", "similarity", "figures", "reproduce")),
     ("front", ("cli", "demo", "widgets", "bench", "exercises")),
 )

@@ -48,6 +48,7 @@ from torch import nn
 from tqdm import tqdm
 
 from .config import DDPGConfig
+from .device import resolve_device, to_cpu
 from .files import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain
 
 CHECKPOINT_FORMAT = "singlib.ddpg-checkpoint/1"
@@ -100,7 +101,7 @@ class Actor(nn.Module):
         if obs.shape[-1:] != (width,) or obs.ndim not in (1, 2):
             raise ValueError(f"actor_obs must have shape ({width},) or (B, {width}), got {obs.shape}")
         with torch.no_grad():
-            return self(torch.from_numpy(obs)).numpy()
+            return self(torch.from_numpy(obs).to(self.net[0].weight.device)).cpu().numpy()
 
 
 class Critic(nn.Module):
@@ -151,16 +152,24 @@ class DDPGAgent:
         if s.shape[-1:] != (width,) or a.shape[-1:] != (c.action_dim,) or s.shape[:-1] != a.shape[:-1]:
             raise ValueError(f"critic state (..., {width}) and action (..., {c.action_dim}) must share "
                              f"leading dims, got {s.shape} and {a.shape}")
+        device = self.critic.net[0].weight.device
         with torch.no_grad():
-            return self.critic(torch.from_numpy(s), torch.from_numpy(a)).numpy()
+            return self.critic(torch.from_numpy(s).to(device), torch.from_numpy(a).to(device)).cpu().numpy()
 
     def networks(self) -> dict:
         return {"actor": self.actor, "critic": self.critic,
                 "actor_target": self.actor_target, "critic_target": self.critic_target}
 
     def state_dict(self) -> dict:
-        return {name: {k: v.detach().clone() for k, v in net.state_dict().items()}
+        """A copy of the four networks' weights, on the CPU (what the agent and checkpoint files hold)."""
+        return {name: {k: v.detach().to("cpu", copy=True) for k, v in net.state_dict().items()}
                 for name, net in self.networks().items()}
+
+    def to(self, device) -> DDPGAgent:
+        """Move the four networks to a torch device (in place); returns the agent."""
+        for net in self.networks().values():
+            net.to(device)
+        return self
 
     def load_state_dict(self, state: dict) -> None:
         for name, net in self.networks().items():
@@ -328,8 +337,8 @@ def data_fingerprint(data: dict) -> str:
     return h.hexdigest()
 
 
-def _to_tensors(data: dict) -> Batch:
-    return Batch(*(torch.as_tensor(np.asarray(data[k], np.float32)) for k in DATA_KEYS))
+def _to_tensors(data: dict, device="cpu") -> Batch:
+    return Batch(*(torch.as_tensor(np.asarray(data[k], np.float32)).to(device) for k in DATA_KEYS))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -385,9 +394,35 @@ def _resume(last: Path, config: DDPGConfig, fingerprint: str, agent: DDPGAgent, 
         raise ValueError(f"{last}: {message}") from None
 
 
+def write_run_config(folder: Path, config: DDPGConfig, rows: int, fingerprint: str) -> None:
+    """folder/config.json: the config (seed included), the number of rows and the data fingerprint."""
+    atomic_write_json(folder / "config.json", {
+        "format": CHECKPOINT_FORMAT, "config": config.to_dict(), "seed": config.seed,
+        "data_rows": rows, "data_fingerprint": fingerprint, "torch_version": str(torch.__version__)})
+
+
+def write_epoch_files(folder: Path, agent: DDPGAgent, actor_optimizer: dict, critic_optimizer: dict, history: dict,
+                      epoch: int, best_score: float, best_epoch: int, fingerprint: str, improved: bool) -> None:
+    """After an epoch: best.pt (if ``improved``), last.pt and log.csv, each written atomically.
+
+    actor_optimizer, critic_optimizer: the optimisers' state dicts (``torch.optim.Adam.state_dict()`` of the
+    agent's own parameters). best.pt goes before last.pt: if we crash between the two, the resumed run redoes
+    this epoch (deterministically) and rewrites both.
+    """
+    if improved:
+        save_agent(folder / "best.pt", agent, {"epoch": epoch, "validation": history["validation"][-1]})
+    atomic_torch_save({
+        "format": CHECKPOINT_FORMAT, "config": agent.config.to_dict(), "epoch": epoch,
+        "networks": agent.state_dict(), "actor_optimizer": to_cpu(actor_optimizer),
+        "critic_optimizer": to_cpu(critic_optimizer), "history": history,
+        "best_score": best_score, "best_epoch": best_epoch, "data_fingerprint": fingerprint,
+    }, folder / "last.pt")
+    atomic_write_csv(folder / "log.csv", LOG_COLUMNS, zip(*(history[k] for k in LOG_COLUMNS), strict=True))
+
+
 def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
                validate: Callable[[DDPGAgent, int], float] | None = None, checkpoint_dir=None,
-               progress: bool = True):
+               progress: bool = True, device="cpu"):
     """Train an agent offline for config.epochs passes over train_data.
 
     train_data: dict of numpy arrays with N rows (see check_data / DATA_KEYS); done True only for
@@ -405,12 +440,16 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
     shuffle is drawn from numpy.random.default_rng([seed, e]) and the optimiser states are saved,
     a resumed run gives the same weights as an uninterrupted one.
 
+    device: 'cpu' (default), 'cuda' or 'auto' (``singlib.device.resolve_device``). The weights are drawn on
+    the CPU either way (the same initial agent on every device); the files always hold CPU tensors.
+
     Returns (agent, history): the agent after the last epoch (best.pt holds the chosen one) and a
     dict of per-epoch lists with keys LOG_COLUMNS (validation NaN without a callback).
     """
     n = check_data(train_data, config)
-    data = _to_tensors(critic_view(train_data, config))
-    agent = DDPGAgent(config)
+    device = resolve_device(device)
+    data = _to_tensors(critic_view(train_data, config), device)
+    agent = DDPGAgent(config).to(device)
     actor_opt, critic_opt = make_optimizers(agent)
     history, done_epochs, best_score, best_epoch = _empty_history(), 0, -math.inf, 0
 
@@ -422,9 +461,7 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
         if last.exists():
             history, done_epochs, best_score, best_epoch = _resume(last, config, fingerprint, agent,
                                                                    actor_opt, critic_opt)
-        atomic_write_json(folder / "config.json", {
-            "format": CHECKPOINT_FORMAT, "config": config.to_dict(), "seed": config.seed,
-            "data_rows": n, "data_fingerprint": fingerprint, "torch_version": str(torch.__version__)})
+        write_run_config(folder, config, n, fingerprint)
 
     steps_per_epoch = math.ceil(n / config.batch_size)
     bar = tqdm(total=steps_per_epoch * (config.epochs - done_epochs), desc="ddpg", unit="step",
@@ -433,7 +470,7 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
         start = time.perf_counter()
         # A fresh order every epoch, from a generator seeded by (seed, epoch): reproducible, and a
         # resumed run draws exactly the orders an uninterrupted one would have drawn.
-        order = torch.from_numpy(epoch_order(config, n, epoch))
+        order = torch.from_numpy(epoch_order(config, n, epoch)).to(device)
         sums = dict.fromkeys(("critic_loss", "actor_loss", "mean_q", "penalty", "preactivation"), 0.0)
         for step, first in enumerate(range(0, n, config.batch_size)):
             idx = order[first:first + config.batch_size]
@@ -454,17 +491,8 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
         if improved:
             best_score, best_epoch = (score if validate is not None else -math.inf), epoch
         if folder is not None:
-            # best.pt before last.pt: if we crash between the two, the resumed run redoes this epoch
-            # (deterministically) and rewrites both.
-            if improved:
-                save_agent(folder / "best.pt", agent, {"epoch": epoch, "validation": score})
-            atomic_torch_save({
-                "format": CHECKPOINT_FORMAT, "config": config.to_dict(), "epoch": epoch,
-                "networks": agent.state_dict(), "actor_optimizer": actor_opt.state_dict(),
-                "critic_optimizer": critic_opt.state_dict(), "history": history,
-                "best_score": best_score, "best_epoch": best_epoch, "data_fingerprint": fingerprint,
-            }, folder / "last.pt")
-            atomic_write_csv(folder / "log.csv", LOG_COLUMNS, zip(*(history[k] for k in LOG_COLUMNS), strict=True))
+            write_epoch_files(folder, agent, actor_opt.state_dict(), critic_opt.state_dict(), history, epoch,
+                              best_score, best_epoch, fingerprint, improved)
     bar.close()
     return agent, history
 
@@ -497,8 +525,8 @@ def save_actor(path, agent: DDPGAgent, extra: dict | None = None) -> Path:
 
     extra: JSON-like metadata, e.g. {"reward": "rl_les", "epoch": 37, "autoencoder": "ae.pt"}.
     """
-    return atomic_torch_save({"format": ACTOR_FORMAT, "config": agent.config.to_dict(),
-                              "actor": {k: v.detach().clone() for k, v in agent.actor.state_dict().items()},
+    weights = {k: v.detach().to("cpu", copy=True) for k, v in agent.actor.state_dict().items()}
+    return atomic_torch_save({"format": ACTOR_FORMAT, "config": agent.config.to_dict(), "actor": weights,
                               "extra": plain(extra or {}), "torch_version": str(torch.__version__)}, path)
 
 

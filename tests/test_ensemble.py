@@ -1,0 +1,160 @@
+"""The batched trainer: K stacked agents are the K agents of the single-agent trainer, to float rounding."""
+
+import csv
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from singlib.ddpg import (
+    Batch,
+    DDPGAgent,
+    _to_tensors,
+    epoch_order,
+    load_agent,
+    make_optimizers,
+    train_ddpg,
+    update,
+)
+from singlib.ensemble import EnsembleNetworks, StackedData, train_ensemble
+
+from test_ddpg import TINY, random_transitions
+
+torch.set_num_threads(1)
+
+N = 160
+CONFIGS = [replace(TINY, seed=s) for s in (5, 6, 7)]
+TOLERANCE = 1e-6
+"""Max abs weight difference allowed between a stacked member and its single agent (tiny nets, a few steps)."""
+
+
+def member_rewards(data: dict) -> list:
+    other = np.random.default_rng(9).normal(size=len(data["reward"])).astype(np.float32)
+    return [data["reward"], other, data["reward"]]                     # two rewards, members 0 and 2 share one
+
+
+def max_difference(a: DDPGAgent, b: DDPGAgent) -> float:
+    worst = 0.0
+    for net_a, net_b in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
+        for x, y in zip(net_a.values(), net_b.values(), strict=True):
+            worst = max(worst, (x - y).abs().max().item())
+    return worst
+
+
+def test_members_start_as_the_single_trainer_agents_and_step_like_them():
+    data = random_transitions(N)
+    rewards = member_rewards(data)
+    nets = EnsembleNetworks(CONFIGS)
+    stacked = StackedData(data, rewards, CONFIGS[0], "cpu")
+    singles = []
+    for config, reward in zip(CONFIGS, rewards, strict=True):
+        agent = DDPGAgent(config)
+        singles.append((agent, *make_optimizers(agent), _to_tensors({**data, "reward": reward})))
+    for k, (agent, *_) in enumerate(singles):
+        assert max_difference(nets.sync_member(k), agent) == 0.0     # the same initial weights, bit for bit
+    orders = torch.from_numpy(np.stack([epoch_order(c, N, 1) for c in CONFIGS]))
+    for step in range(5):
+        idx = orders[:, 32 * step:32 * (step + 1)]
+        stats = nets.update(stacked.batch(idx))
+        for k, (agent, actor_opt, critic_opt, tensors) in enumerate(singles):
+            single = update(agent, actor_opt, critic_opt, Batch(*(t.index_select(0, idx[k]) for t in tensors)))
+            np.testing.assert_allclose(stats[k].numpy(), [single[n] for n in ("critic_loss", "actor_loss", "mean_q",
+                                                                              "penalty", "preactivation")],
+                                       rtol=1e-5, atol=1e-6)
+        differences = [max_difference(nets.sync_member(k), singles[k][0]) for k in range(len(CONFIGS))]
+        assert max(differences) < TOLERANCE, f"after step {step + 1}: {differences}"
+    # the members really differ from one another (seeds and rewards are not ignored)
+    assert max_difference(nets.sync_member(0), nets.sync_member(1)) > 0.01
+
+
+def test_fused_adam_equals_the_for_loop_adam_on_the_stacked_parameters():
+    data = random_transitions(N)
+    stacked = StackedData(data, member_rewards(data), CONFIGS[0], "cpu")
+    fused, loop = EnsembleNetworks(CONFIGS, fused=True), EnsembleNetworks(CONFIGS, fused=False)
+    assert loop.actor_opt.defaults["fused"] is False and fused.actor_opt.defaults["fused"] is True
+    orders = torch.from_numpy(np.stack([epoch_order(c, N, 1) for c in CONFIGS]))
+    for step in range(5):
+        batch = stacked.batch(orders[:, 32 * step:32 * (step + 1)])
+        fused.update(batch)
+        loop.update(batch)
+    for a, b in zip([*fused.actor.parameters(), *fused.critic.parameters()],
+                    [*loop.actor.parameters(), *loop.critic.parameters()], strict=True):
+        assert a.grad is not None and a.grad.stride() == a.stride()    # autograd's gradients keep the strides
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-6)
+
+
+def test_a_run_equals_separate_runs_and_writes_the_same_files(tmp_path):
+    data = random_transitions(N)
+    rewards = member_rewards(data)
+
+    def validate(agent, epoch):                   # depends on the weights: the same only if the agents agree
+        return round(float(agent.act(data["actor_obs"][:20]).mean()), 2) + epoch % 2
+
+    dirs = [tmp_path / "ensemble" / f"m{k}" for k in range(3)]
+    results = train_ensemble(data, CONFIGS, rewards=rewards, validates=[validate] * 3, checkpoint_dirs=dirs,
+                             progress=False)
+    for k, (config, reward) in enumerate(zip(CONFIGS, rewards, strict=True)):
+        single_dir = tmp_path / "single" / f"m{k}"
+        agent, history = train_ddpg({**data, "reward": reward}, config, validate=validate, checkpoint_dir=single_dir,
+                                    progress=False)
+        assert max_difference(results[k][0], agent) < 1e-5
+        np.testing.assert_allclose(results[k][1]["critic_loss"], history["critic_loss"], rtol=1e-5)
+        assert results[k][1]["validation"] == history["validation"]
+        assert sorted(p.name for p in dirs[k].iterdir()) == sorted(p.name for p in single_dir.iterdir())
+        with open(dirs[k] / "log.csv") as f:
+            assert next(csv.reader(f)) == list(history)
+        best, best_single = load_agent(dirs[k] / "best.pt"), load_agent(single_dir / "best.pt")
+        assert best.extra["epoch"] == best_single.extra["epoch"]
+        ours = torch.load(dirs[k] / "last.pt", weights_only=True)
+        theirs = torch.load(single_dir / "last.pt", weights_only=True)
+        assert set(ours) == set(theirs)
+        for key in ("actor_optimizer", "critic_optimizer"):
+            assert ours[key]["param_groups"] == theirs[key]["param_groups"]
+            for i, state in theirs[key]["state"].items():
+                for name, value in state.items():
+                    assert ours[key]["state"][i][name].shape == value.shape
+                    assert ours[key]["state"][i][name].dtype == value.dtype
+                    torch.testing.assert_close(ours[key]["state"][i][name], value, rtol=0, atol=1e-5)
+
+
+def test_resume_equals_an_uninterrupted_run_and_either_trainer_continues(tmp_path):
+    data = random_transitions(N)
+    rewards = member_rewards(data)
+    whole = train_ensemble(data, CONFIGS, rewards=rewards, checkpoint_dirs=[tmp_path / "a" / str(k) for k in range(3)],
+                           progress=False)
+    one = [replace(c, epochs=1) for c in CONFIGS]
+    dirs = [tmp_path / "b" / str(k) for k in range(3)]
+    train_ensemble(data, one, rewards=rewards, checkpoint_dirs=dirs, progress=False)
+    shutil.copytree(dirs[1], tmp_path / "c")                         # member 1 after one epoch, for the single trainer
+    resumed = train_ensemble(data, CONFIGS, rewards=rewards, checkpoint_dirs=dirs, progress=False)
+    for (a, history_a), (b, history_b) in zip(whole, resumed, strict=True):
+        assert max_difference(a, b) == 0.0                          # bit for bit
+        assert history_a["critic_loss"] == history_b["critic_loss"]
+    single, _ = train_ddpg({**data, "reward": rewards[1]}, CONFIGS[1], checkpoint_dir=tmp_path / "c", progress=False)
+    assert max_difference(single, whole[1][0]) < 1e-5
+
+
+def test_members_at_different_epochs_catch_up(tmp_path):
+    data = random_transitions(N)
+    rewards = member_rewards(data)
+    dirs = [tmp_path / str(k) for k in range(3)]
+    train_ensemble(data, [replace(c, epochs=1) for c in CONFIGS], rewards=rewards, checkpoint_dirs=dirs,
+                   progress=False)
+    shutil.rmtree(dirs[2])                                           # as if the run stopped before member 2's files
+    results = train_ensemble(data, CONFIGS, rewards=rewards, checkpoint_dirs=dirs, progress=False)
+    reference = train_ensemble(data, CONFIGS, rewards=rewards, progress=False)
+    for (agent, history), (ref, _) in zip(results, reference, strict=True):
+        assert history["epoch"] == [1, 2]
+        assert max_difference(agent, ref) < 1e-5
+
+
+def test_members_must_share_the_config_and_the_counts_must_match():
+    data = random_transitions(N)
+    with pytest.raises(ValueError, match="batch_size"):
+        train_ensemble(data, [CONFIGS[0], replace(CONFIGS[1], batch_size=16)], progress=False)
+    with pytest.raises(ValueError, match="rewards has 1 entries for 2 members"):
+        train_ensemble(data, CONFIGS[:2], rewards=[data["reward"]], progress=False)
+    with pytest.raises(ValueError, match="at least one"):
+        train_ensemble(data, [], progress=False)
