@@ -26,7 +26,9 @@ Files are written and read through ``singlib.files`` (atomic writes, one-line er
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -38,6 +40,7 @@ from torch import nn
 from tqdm import tqdm
 
 from .config import AutoencoderConfig, parse_class_weights
+from .device import resolve_device
 from .files import atomic_torch_save, atomic_write_csv, load_torch_file, plain, short_error
 from .observation import check_codes
 
@@ -154,9 +157,28 @@ class ConvAutoencoder(nn.Module):
         return self.decode(self.encode(v))
 
 
-def _network_input(codes_batch: np.ndarray) -> torch.Tensor:
-    """uint8 codes (B, s, s) -> float V (B, 1, s, s): code / 2 gives 0, 0.5, 1 (the authors' input)."""
-    return torch.from_numpy(np.ascontiguousarray(codes_batch)).unsqueeze(1).float().mul_(0.5)
+def _network_input(codes_batch: np.ndarray, device=None) -> torch.Tensor:
+    """uint8 codes (B, s, s) -> float V (B, 1, s, s): code / 2 gives 0, 0.5, 1 (the authors' input), on device."""
+    codes = torch.from_numpy(np.ascontiguousarray(codes_batch))
+    if device is not None:
+        codes = codes.to(device)        # the uint8 codes travel, 4x smaller than V
+    return codes.unsqueeze(1).float().mul_(0.5)
+
+
+def _device_of(model: nn.Module) -> torch.device:
+    return next(model.parameters()).device
+
+
+@contextlib.contextmanager
+def torch_threads(threads: int | None):
+    """Run the block with this many torch intra-op threads (None: leave the count alone); restored after."""
+    previous = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 def _batches(n: int, batch_size: int):
@@ -175,12 +197,14 @@ def _evaluate(model: ConvAutoencoder, codes: np.ndarray, weights: torch.Tensor, 
     the set (sum of w[c] * CE / sum of w[c]), not the mean of batch means.
     """
     model.eval()
+    device = _device_of(model)
+    weights = weights.to(device)
     total, weight_sum = 0.0, 0.0
     inter, union = np.zeros(3, np.int64), np.zeros(3, np.int64)
     with torch.no_grad():
         for sl in _batches(len(codes), batch_size):
-            truth = torch.from_numpy(codes[sl]).long()
-            logits = model(_network_input(codes[sl]))
+            truth = torch.from_numpy(codes[sl]).to(device).long()
+            logits = model(_network_input(codes[sl], device))
             total += F.cross_entropy(logits, truth, weight=weights, reduction="sum").item()
             weight_sum += weights[truth].sum().item()
             pred = logits.argmax(1)
@@ -198,7 +222,7 @@ def _iou(inter: np.ndarray, union: np.ndarray) -> dict:
 
 def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
                       config: AutoencoderConfig = AutoencoderConfig(), progress: bool = True,
-                      log_path=None):
+                      log_path=None, *, threads: int | str | None = None, fused: bool = True, device="cpu"):
     """Train an autoencoder with per-pixel class-weighted cross-entropy; keep the best-validation weights.
 
     codes_train: uint8 (N_train, s, s) class codes. codes_val: uint8 (N_val, s, s), held out.
@@ -213,7 +237,22 @@ def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
     Deterministic given config.seed: torch.manual_seed fixes the initial weights and the epoch-e
     shuffle comes from numpy.random.default_rng([seed, e]), so a rerun in a new process gives the
     same numbers (on the same machine and torch thread count; float reductions depend on both).
+
+    threads: torch threads for this call, restored after: None leaves the count as it is, 'all' takes every
+    core (``os.cpu_count()``; the stage trains alone, and 2 threads on 2 cores are ~1.7x faster than one). The
+    thread count changes the float results slightly (a convolution sums in another order), never their
+    determinism for a given count. fused: the fused Adam kernel (~1.1x faster, the same update to float
+    rounding; autograd makes the gradients with the parameters' strides, which the fused CPU kernel needs).
+    device: 'cpu' (default), 'cuda' or 'auto'; the initial weights are drawn on the CPU and the returned
+    model is on the CPU whatever the device.
     """
+    if threads == "all":
+        threads = os.cpu_count() or 1
+    with torch_threads(threads):
+        return _train_autoencoder(codes_train, codes_val, config, progress, log_path, fused, resolve_device(device))
+
+
+def _train_autoencoder(codes_train, codes_val, config, progress, log_path, fused, device):
     codes_train, codes_val = np.asarray(codes_train), np.asarray(codes_val)
     check_codes(codes_train, "codes_train", config.image_size)
     check_codes(codes_val, "codes_val", config.image_size)
@@ -223,8 +262,9 @@ def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
     with torch.random.fork_rng(devices=[]):          # seed the init without disturbing the caller's RNG
         torch.manual_seed(config.seed)
         model = ConvAutoencoder(config)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    weights = torch.from_numpy(class_weights(codes_train, config))
+    model.to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, fused=fused)
+    weights = torch.from_numpy(class_weights(codes_train, config)).to(device)
 
     keys = ("epoch", "train_loss", "val_loss", "val_iou_table", "val_iou_target", "val_iou_obstacle", "seconds")
     history = {k: [] for k in keys}
@@ -239,8 +279,8 @@ def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
         for sl in _batches(len(codes_train), config.batch_size):
             idx = np.sort(order[sl])                    # sorted: faster gather, same set of images
             batch = codes_train[idx]
-            logits = model(_network_input(batch))
-            loss = F.cross_entropy(logits, torch.from_numpy(batch).long(), weight=weights)
+            logits = model(_network_input(batch, device))
+            loss = F.cross_entropy(logits, torch.from_numpy(batch).to(device).long(), weight=weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -261,7 +301,7 @@ def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
     bar.close()
     if best_state is not None:
         model.load_state_dict(best_state)
-    model.eval()
+    model.cpu().eval()
     history["best_epoch"] = best_epoch
     history["class_weights"] = weights.tolist()
     return model, history
@@ -288,9 +328,10 @@ def encode(model: ConvAutoencoder, codes, batch_size: int = 256) -> np.ndarray:
     codes, single = _as_batch(codes, model)
     model.eval()
     out = np.empty((len(codes), model.config.latent_dim), np.float32)
+    device = _device_of(model)
     with torch.no_grad():
         for sl in _batches(len(codes), batch_size):
-            out[sl] = model.encode(_network_input(codes[sl])).numpy()
+            out[sl] = model.encode(_network_input(codes[sl], device)).cpu().numpy()
     return out[0] if single else out
 
 
@@ -299,9 +340,10 @@ def reconstruct(model: ConvAutoencoder, codes, batch_size: int = 128) -> np.ndar
     codes, single = _as_batch(codes, model)
     model.eval()
     out = np.empty(codes.shape, np.uint8)
+    device = _device_of(model)
     with torch.no_grad():
         for sl in _batches(len(codes), batch_size):
-            out[sl] = model(_network_input(codes[sl])).argmax(1).numpy().astype(np.uint8)
+            out[sl] = model(_network_input(codes[sl], device)).argmax(1).cpu().numpy().astype(np.uint8)
     return out[0] if single else out
 
 

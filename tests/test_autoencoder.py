@@ -267,3 +267,27 @@ def test_save_rejects_non_plain_metadata(trained, tmp_path):
         save_autoencoder(tmp_path / "ae.pt", trained[0], LatentScaler(np.zeros(16), np.ones(16)), TINY,
                          {"bad": object()})
     assert not (tmp_path / "ae.pt").exists()
+
+
+def test_fused_adam_equals_the_for_loop_adam(scenes):
+    """The fused kernel needs gradients with the parameters' strides (channels_last convolutions here)."""
+    train, val = scenes
+    config = AutoencoderConfig(**{**TINY.to_dict(), "epochs": 1})
+    fused, _ = train_autoencoder(train, val, config, progress=False, fused=True)
+    loop, _ = train_autoencoder(train, val, config, progress=False, fused=False)
+    for (name, a), b in zip(fused.state_dict().items(), loop.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-5, msg=name)
+
+
+def test_threads_are_set_for_the_call_and_restored(scenes, monkeypatch):
+    train, val = scenes[0][:16], scenes[1][:4]
+    config = AutoencoderConfig(**{**TINY.to_dict(), "epochs": 1})
+    seen = []
+    real = ae._train_autoencoder
+    monkeypatch.setattr(ae, "_train_autoencoder", lambda *a: (seen.append(torch.get_num_threads()), real(*a))[1])
+    first, _ = train_autoencoder(train, val, config, progress=False, threads=2)
+    again, _ = train_autoencoder(train, val, config, progress=False, threads=2)
+    train_autoencoder(train, val, config, progress=False, threads="all")
+    assert seen == [2, 2, os.cpu_count()]
+    assert torch.get_num_threads() == 1                  # restored
+    assert weights_hash(first) == weights_hash(again)    # deterministic for a given thread count
