@@ -12,15 +12,17 @@ from pathlib import Path
 import numpy as np
 
 from .autoencoder import encode, load_autoencoder
+from .device import resolve_device
 from .files import atomic_save_npy, file_digest
 
 
 class ActorInput:
     """Turns visual states into the actor's input: standardised latent (L) + 4 edge distances -> (L + 4,)."""
 
-    def __init__(self, autoencoder_path):
+    def __init__(self, autoencoder_path, device="cpu"):
         self.path = Path(autoencoder_path)
         self.model, self.scaler, self.config, self.extra = load_autoencoder(self.path)
+        self.model.to(resolve_device(device))          # encode() feeds the model on its device
 
     def __call__(self, codes: np.ndarray, edge_distances: np.ndarray) -> np.ndarray:
         """codes (N, 128, 128) uint8 and edges (N, 4) -> float32 (N, L + 4)."""

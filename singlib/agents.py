@@ -19,6 +19,7 @@ import torch
 from .actor_input import ActorInput
 from .config import SingulationConfig
 from .ddpg import load_actor
+from .device import resolve_device
 from .files import atomic_torch_save, file_digest, load_torch_file
 from .observation import codes_from_visual_state
 from .policies import HEURISTIC_POLICIES, HeuristicPolicy, Policy, RandomPolicy
@@ -67,13 +68,15 @@ class LearnedPolicy(Policy):
         self.name = name
 
     @classmethod
-    def load(cls, actor_path, autoencoder_path=None, name: str = "rl") -> LearnedPolicy:
-        """From files; the autoencoder defaults to the one the actor file names, else the shipped one."""
+    def load(cls, actor_path, autoencoder_path=None, name: str = "rl", device="cpu") -> LearnedPolicy:
+        """From files; the autoencoder defaults to the one the actor file names, else the shipped one.
+        device: where the autoencoder and the actor run ('cpu', 'cuda', 'auto')."""
         actor, _, extra = load_actor(actor_path)
+        actor.to(resolve_device(device))
         if autoencoder_path is None:
             recorded = extra.get("autoencoder_path")
             autoencoder_path = recorded if recorded and Path(recorded).exists() else shipped_model("autoencoder")
-        actor_input = ActorInput(autoencoder_path)
+        actor_input = ActorInput(autoencoder_path, device)
         expected = extra.get("autoencoder_digest")
         if expected and expected != file_digest(autoencoder_path):
             raise ValueError(f"actor {actor_path} was trained with another autoencoder than {autoencoder_path} "
@@ -87,8 +90,9 @@ class LearnedPolicy(Policy):
 
 
 def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed: int = 0,
-                model: str | None = None) -> Policy:
-    """A policy by name: 'random', 'es', 'les', or a learned 'rl', 'rl-es', 'rl-les' (from ``model``)."""
+                model: str | None = None, device="cpu") -> Policy:
+    """A policy by name: 'random', 'es', 'les', or a learned 'rl', 'rl-es', 'rl-les' (from ``model``, run on
+    ``device``)."""
     if name == "random":
         return RandomPolicy(seed)
     if name in ("es", "les"):
@@ -98,7 +102,7 @@ def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed
         if not path.exists():
             raise ModelNotFoundError(f"no trained model for policy {name!r} at {path}: train one with "
                                      "`singlib train` and pass --model, or regenerate the shipped ones")
-        return LearnedPolicy.load(path, name=name)
+        return LearnedPolicy.load(path, name=name, device=device)
     raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 from .agents import LEARNED_POLICIES, POLICY_NAMES, POLICY_OF_SCHEME, ModelNotFoundError, run_name, ship_models
 from .bench import format_benchmark, run_benchmark
 from .config import (PRESETS, STAGE_CONFIGS, AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig)
+from .device import DEVICE_CHOICES
 from .dataset import collect
 from .demo import run_demo
 from .evaluation import evaluate, format_summary, save_results
@@ -35,7 +36,7 @@ from .policies import HEURISTIC_POLICIES
 from .reproduce import ReproductionRun, reproduce
 from .rewards import REWARD_SCHEMES
 from .rollout import SCENE_SET_OFFSETS
-from .training import train_agent, train_autoencoder_on_dataset, train_many
+from .training import BACKENDS, train_agent, train_autoencoder_on_dataset, train_many
 
 DATA_DEPENDENT_DDPG_FIELDS = ("actor_dim", "full_state_dim", "action_dim", "seed")
 """DDPGConfig fields that are not options: the input sizes come from the data, the seed from --seed(s)."""
@@ -112,7 +113,7 @@ def _bench(args):
 def _evaluate(args):
     try:
         results = evaluate(args.policy, episodes=args.episodes, seed=args.seed, scene_set=args.scenes,
-                           workers=args.workers, model=args.model, progress=not args.quiet)
+                           workers=args.workers, model=args.model, progress=not args.quiet, device=args.device)
     except ModelNotFoundError as error:
         print(f"singlib evaluate: {error}", file=sys.stderr)
         return 2
@@ -136,7 +137,8 @@ def _collect(args):
 
 def _train_ae(args):
     config = config_from_args(AutoencoderConfig, args)
-    report = train_autoencoder_on_dataset(args.dataset, args.out, ae_config=config, progress=not args.quiet)
+    report = train_autoencoder_on_dataset(args.dataset, args.out, ae_config=config, progress=not args.quiet,
+                                          device=args.device)
     iou = ", ".join(f"{k} {v:.3f}" for k, v in report["iou_val"].items())
     print(f"autoencoder {args.out}: {report['images_train']} training / {report['images_val']} held-out images, "
           f"{report['seconds'] / 60:.1f} min\n  held-out IoU: {iou}\n"
@@ -148,7 +150,7 @@ def _train(args):
     out = args.out or f"runs/{run_name(POLICY_OF_SCHEME[args.reward], args.seed)}"
     report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed,
                          ddpg_overrides=config_changes(DDPGConfig, args), validation_scenes=args.validation_scenes,
-                         progress=not args.quiet)
+                         progress=not args.quiet, device=args.device)
     print(f"agent {out}/actor.pt ({report['policy']}, seed {args.seed}): best validation success "
           f"{report['best_validation']:.3f} at epoch {report['best_epoch']}, {report['seconds'] / 60:.1f} min")
     return 0
@@ -157,7 +159,8 @@ def _train(args):
 def _train_all(args):
     reports = train_many(args.dataset, args.autoencoder, args.out, rewards=tuple(args.rewards), seeds=tuple(args.seeds),
                          workers=args.workers, ddpg_overrides=config_changes(DDPGConfig, args),
-                         validation_scenes=args.validation_scenes, progress=not args.quiet)
+                         validation_scenes=args.validation_scenes, progress=not args.quiet, backend=args.backend,
+                         address=args.address, device=args.device, threads=args.threads)
     for r in reports:
         print(f"{r['policy']:7s} seed {r['seed']}: best validation {r['best_validation']:.3f} at epoch "
               f"{r['best_epoch']}, {r['seconds'] / 60:.1f} min")
@@ -169,7 +172,7 @@ def _reproduce(args):
                           config=config_from_args(ReproductionConfig, args),
                           dataset=config_from_args(DatasetConfig, args),
                           autoencoder=config_from_args(AutoencoderConfig, args, prefix="ae-"),
-                          ddpg_overrides=config_changes(DDPGConfig, args))
+                          ddpg_overrides=config_changes(DDPGConfig, args), device=args.device)
     command = "singlib reproduce " + " ".join(sys.argv[2:])
     path = reproduce(run, command=command)
     print(path.read_text())
@@ -202,6 +205,12 @@ def _config(args):
 
 def _add_quiet(parser, what: str = "progress bars"):
     parser.add_argument("--quiet", action="store_true", help=f"no {what}")
+
+
+def _add_device(parser, what: str):
+    parser.add_argument("--device", default="auto", choices=DEVICE_CHOICES,
+                        help=f"where {what} runs: auto = a CUDA GPU if torch sees one, else the CPU "
+                             "(default: %(default)s)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -249,6 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a trained actor.pt for rl, rl-es, rl-les (default: the shipped model)")
     ev.add_argument("--out", default=None, help="JSON file for the results and every episode's record "
                     "(default: print only)")
+    _add_device(ev, "a learned policy's autoencoder and actor")
     _add_quiet(ev, "progress bar")
 
     co = command("collect", "collect the offline dataset of random pushes (resumable)", _collect)
@@ -260,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     ae.add_argument("--dataset", required=True, help="a folder written by `singlib collect`")
     ae.add_argument("--out", required=True, help="model file, e.g. runs/autoencoder.pt")
     add_config_options(ae, AutoencoderConfig, skip=("image_size",))
+    _add_device(ae, "the autoencoder trains (on the CPU: every core)")
     _add_quiet(ae)
 
     def agent_options(p):
@@ -268,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--validation-scenes", type=int, default=REPRODUCTION.validation_scenes,
                        help="validation scenes that pick the best epoch; 0: keep the last (default: %(default)s)")
         add_config_options(p, DDPGConfig, skip=DATA_DEPENDENT_DDPG_FIELDS)
+        _add_device(p, "the agents train")
         _add_quiet(p)
 
     tr = command("train", "train one asymmetric DDPG agent offline (resumes from its last checkpoint)", _train)
@@ -285,7 +297,16 @@ def build_parser() -> argparse.ArgumentParser:
     ta.add_argument("--seeds", nargs="+", type=int, default=list(REPRODUCTION.seeds),
                     help="training seeds (default: %(default)s)")
     ta.add_argument("--workers", type=int, default=REPRODUCTION.workers,
-                    help="processes (default: %(default)s)")
+                    help="slices: the agents are cut into this many batched ensembles, each in its own process or "
+                         "Ray task (default: %(default)s)")
+    ta.add_argument("--threads", type=int, default=_default(train_many, "threads"),
+                    help="torch threads of each slice (default: %(default)s)")
+    ta.add_argument("--backend", default=_default(train_many, "backend"), choices=BACKENDS,
+                    help="local processes, or Ray tasks (pip install 'singlib[cluster]'); the same weights either "
+                         "way (default: %(default)s)")
+    ta.add_argument("--address", default=None,
+                    help="the Ray cluster's address, e.g. ray://head:10001 or auto (default: a local Ray instance); "
+                         "--dataset, --autoencoder and --out must then be paths every node can read and write")
     agent_options(ta)
 
     rp = command("reproduce", "the paper end to end: every figure and results.md (resumable)", _reproduce)
@@ -297,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_options(rp, DatasetConfig, only=("transitions",))
     add_config_options(rp, AutoencoderConfig, only=("images", "epochs"), prefix="ae-")
     add_config_options(rp, DDPGConfig, only=("epochs", "batch_size"), defaults=PRESETS[REPRODUCTION.preset])
+    _add_device(rp, "the autoencoder and the agents train")
 
     sh = command("ship", "copy a full run's autoencoder and seed-k actors into the package (float16)", _ship)
     sh.add_argument("--run", required=True, help="the folder of `singlib reproduce --out`")

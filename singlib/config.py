@@ -405,9 +405,10 @@ class ReproductionConfig(DictConfig):
     episodes: int = _const(200, "scenes", "paper", "evaluation scenes of every policy (the same scenes for all)")
     quick_episodes: int = _const(50, "scenes", "ours", "evaluation scenes of --quick (the shipped models)")
     evaluation_seed: int = _const(1, "-", "code", "the seed the evaluation scenes are drawn from (the code's default)")
-    validation_scenes: int = _const(50, "scenes", "ours",
+    validation_scenes: int = _const(200, "scenes", "ours",
                                     "validation scenes (disjoint from the evaluation ones) that pick each agent's "
-                                    "best epoch")
+                                    "best epoch; 50 saturated (8 of 9 agents hit 50/50 at some epoch), and 200 "
+                                    "cost ~4 s an agent-epoch on one core")
     workers: int = _const(2, "processes", "ours", "processes for collection, training and evaluation")
     preset: str = _const("paper", "-", "ours", "the DDPG schedule, a name in PRESETS", choices=tuple(PRESETS))
 

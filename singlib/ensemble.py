@@ -44,7 +44,6 @@ from .ddpg import (
     LOG_COLUMNS,
     Batch,
     DDPGAgent,
-    DDPGConfig,
     _empty_history,
     _resume,
     _to_tensors,
@@ -56,6 +55,7 @@ from .ddpg import (
     write_epoch_files,
     write_run_config,
 )
+from .config import DDPGConfig
 from .device import resolve_device
 from .files import load_torch_file
 

@@ -4,8 +4,9 @@ Stages (``--quick`` skips 1-3 and uses the shipped models on fewer scenes):
 
 1. collect the dataset of random pushes;
 2. train the autoencoder;
-3. train RL, RL-ES, RL-LES for every seed;
-4. evaluate ES, LES and every agent on the evaluation scenes;
+3. train RL, RL-ES, RL-LES for every seed, as batched ensembles on the cores (``training.train_many``);
+4. evaluate ES, LES and every agent on the evaluation scenes, each agent twice: its best checkpoint (the epoch
+   of best success on the validation scenes) and its last epoch;
 5. the decision-similarity analysis;
 6. every figure of the paper;
 7. ``results.md``: paper vs ours, with intervals, the deviations and the time of every stage.
@@ -56,6 +57,8 @@ class ReproductionRun:
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
     autoencoder: AutoencoderConfig = field(default_factory=AutoencoderConfig)
     ddpg_overrides: dict = field(default_factory=dict)
+    device: str = "cpu"
+    """Where the autoencoder and the agents train: 'cpu', 'cuda' or 'auto' (``singlib.device``)."""
     timings: dict = field(default_factory=dict)
 
     @property
@@ -222,8 +225,21 @@ def detectable_difference(sd: float, n_per_side: int, alpha: float = 0.05, power
     return float((norm.ppf(1 - alpha / 2) + norm.ppf(power)) * sd * math.sqrt(2 / n_per_side))
 
 
-def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: dict, command: str) -> Path:
-    """results.md: the paper's table beside ours, the similarity result, the deviations and the timings."""
+def _shaping_lines(aggregates: dict, checkpoint: str) -> list[str]:
+    """RL-ES - RL and RL-LES - RL in success points, with the pooled and the per-seed test."""
+    lines = []
+    for shaped in ("rl-es", "rl-les"):
+        if shaped in aggregates and "rl" in aggregates:
+            c = compare_success(aggregates[shaped], aggregates["rl"])
+            lines.append(f"* {checkpoint}: {shaped.upper()} − RL = {100 * c['difference']:+.1f} points (pooled "
+                         f"two-proportion test p = {c['p_pooled']:.2f}; per-seed Welch t-test p = {c['p_seeds']:.2f})")
+    return lines
+
+
+def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: dict, command: str,
+                     last_aggregates: dict | None = None) -> Path:
+    """results.md: the paper's table beside ours (best checkpoints, then last epochs), the shaping effect, the
+    similarity result, the deviations and the timings."""
     lines = [f"# singlib reproduction of Kiatos et al. — {'quick run' if settings.quick else 'full run'}", "",
              f"Command: `{command}` · singlib {__version__} · {time.strftime('%Y-%m-%d %H:%M %Z')}", "",
              f"{settings.episodes} evaluation scenes (seed {settings.config.evaluation_seed}), T_max = 15. "
@@ -232,7 +248,15 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
                 else f"seeds {list(settings.seeds)}, mean over seeds."),
              "", paper_table(aggregates)]
     lines += ["", "The CI is a Wilson interval over all episodes of the policy (pooled over seeds); the per-seed "
-              "rates follow in brackets. Pushes: mean and standard deviation over successful episodes.", ""]
+              "rates follow in brackets. Pushes: mean and standard deviation over successful episodes. Learned "
+              f"policies: the best checkpoint on {settings.config.validation_scenes} validation scenes (disjoint "
+              "from the evaluation scenes).", ""]
+    if last_aggregates:
+        lines += ["### The last epoch's weights (no checkpoint selection)", "", paper_table(last_aggregates), ""]
+    shaping = _shaping_lines(aggregates, "best") + _shaping_lines(last_aggregates or {}, "last")
+    if shaping:
+        lines += ["## Does shaping help?", "", *shaping, "", "Paper: RL-ES − RL = +5.7, RL-LES − RL = +3.2 points.",
+                  ""]
     tests = similarity.get("tests", {})
     if "rl_les_minus_rl_es" in tests:
         d = tests["rl_les_minus_rl_es"]
@@ -290,6 +314,7 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     _load_timings(settings)
     if settings.quick:
         models = {p: [shipped_model(p)] for p in LEARNED}
+        last_models = {}                                  # the shipped actors are best checkpoints only
         ae_path = shipped_model("autoencoder")
     else:
         data, ae_path, agents = out / "dataset", out / "autoencoder.pt", out / "agents"
@@ -303,7 +328,7 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
                                                       progress=False))
         if not ae_path.exists():
             _stage(settings, "2 autoencoder", lambda: train_autoencoder_on_dataset(
-                data, ae_path, ae_config=settings.autoencoder, progress=False))
+                data, ae_path, ae_config=settings.autoencoder, progress=False, device=settings.device))
         elif "2 autoencoder" not in settings.timings:
             # Trained before this run (e.g. by `singlib train-ae`): count the time its file records.
             settings.timings["2 autoencoder"] = float(load_autoencoder(ae_path).extra.get("seconds", 0.0))
@@ -311,8 +336,10 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
         _stage(settings, "3 agents", lambda: train_many(data, ae_path, agents, seeds=settings.seeds,
                                                         workers=settings.workers, progress=False,
                                                         ddpg_overrides=settings.ddpg_changes(),
-                                                        validation_scenes=settings.config.validation_scenes))
+                                                        validation_scenes=settings.config.validation_scenes,
+                                                        device=settings.device))
         models = {p: [agents / run_name(p, s) / "actor.pt" for s in settings.seeds] for p in LEARNED}
+        last_models = {p: [agents / run_name(p, s) / "actor_last.pt" for s in settings.seeds] for p in LEARNED}
 
     evaluations = out / "evaluations"
     evaluations.mkdir(exist_ok=True)
@@ -322,15 +349,20 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
         for policy, paths in models.items():
             results[policy] = [_evaluate_cached(evaluations / f"{policy}_{k}.json", policy, settings, model=path)
                                for k, path in enumerate(paths)]
-        return results
+        last = {policy: [_evaluate_cached(evaluations / f"{policy}_{k}_last.json", policy, settings, model=path)
+                         for k, path in enumerate(paths)] for policy, paths in last_models.items()}
+        return results, last
 
-    results = _stage(settings, "4 evaluate", evaluate_all)
+    results, last_results = _stage(settings, "4 evaluate", evaluate_all)
     aggregates = {p: aggregate(runs) for p, runs in results.items()}
+    last_aggregates = {p: aggregate(runs) for p, runs in last_results.items()}
     similarity, errors = _stage(settings, "5 similarity", lambda: similarity_analysis(results))
     atomic_write_text(out / "similarity.json", json.dumps(similarity, indent=1))
     atomic_write_text(out / "aggregates.json", json.dumps(aggregates, indent=1))
+    if last_aggregates:
+        atomic_write_text(out / "aggregates_last.json", json.dumps(last_aggregates, indent=1))
     transitions = {"es": make_policy("es"), "les": make_policy("les")}
     for policy in LEARNED:
         transitions[policy] = make_policy(policy, model=str(models[policy][0]))
     _stage(settings, "6 figures", lambda: make_figures(out / "figures", results, errors, ae_path, transitions))
-    return write_results_md(settings, aggregates, similarity, command)
+    return write_results_md(settings, aggregates, similarity, command, last_aggregates)

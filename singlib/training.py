@@ -5,13 +5,17 @@
   held-out scenes, a latent scaler fitted on the training images only.
 * ``train_agent``: one agent, choosing its checkpoint by the success rate on
   *validation* scenes (never the evaluation scenes; ``validation_callback``).
-* ``train_many``: every (reward, seed) agent, ``workers`` processes at a time.
+* ``train_many``: every (reward, seed) agent as batched ensembles (``singlib.ensemble``): the agents are cut
+  into ``workers`` slices (``plan_slices``), each slice trains as one stacked model in its own one-thread
+  process (``backend="local"``) or as a Ray task on a cluster (``backend="ray"``). A slice's agents are those
+  ``train_agent`` would train, to float rounding, in the same folders and files.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
@@ -35,9 +39,10 @@ from .autoencoder import (
 )
 from .config import ReproductionConfig, SingulationConfig
 from .dataset import load_dataset
-from .ddpg import DDPGConfig, load_agent, save_actor, train_ddpg
+from .ddpg import CHECKPOINT_FORMAT, DDPGAgent, DDPGConfig, load_agent, save_actor, train_ddpg
+from .ensemble import train_ensemble
 from .env import SingulationEnv
-from .files import atomic_write_text, file_digest
+from .files import atomic_write_text, file_digest, load_torch_file
 from .rewards import REWARD_SCHEMES
 from .rollout import run_episode, scene_seeds
 from .terminal import Ending
@@ -54,12 +59,13 @@ def _state_episodes(dataset) -> np.ndarray:
 
 
 def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int | None = None, ae_config=None,
-                                 progress: bool = True) -> dict:
+                                 progress: bool = True, threads: int | str | None = "all", device="cpu") -> dict:
     """Train the autoencoder on up to ``max_images`` states of a dataset; save model + scaler to out_path.
 
     Images are taken by whole episodes (a seeded draw), then split by episode
     into training and held-out scenes. Returns a report: images, IoU per class
-    on the held-out scenes, dead latent units, the history, seconds.
+    on the held-out scenes, dead latent units, the history, seconds. threads, device: as ``train_autoencoder``
+    (default: every core, the CPU).
     """
     config = ae_config or AutoencoderConfig()
     max_images = config.images if max_images is None else max_images
@@ -77,13 +83,17 @@ def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int | None =
     keep = np.isin(episodes, chosen)
     codes, groups = dataset.v[keep], episodes[keep]
     codes_train, codes_val = split_train_val(codes, config, groups=groups)
-    model, history = train_autoencoder(codes_train, codes_val, config, progress=progress)
+    # The stage trains alone: every core (restored after). The thread count changes the floats slightly.
+    model, history = train_autoencoder(codes_train, codes_val, config, progress=progress, threads=threads,
+                                       device=device)
     latents = encode(model, codes_train)
     scaler = LatentScaler.fit(latents)
     iou = iou_per_class(model, codes_val)
     dead = int(dead_units(latents).sum())
     report = {"dataset": str(dataset_dir), "images_train": len(codes_train), "images_val": len(codes_val),
               "iou_val": iou, "dead_units": dead, "latent_dim": config.latent_dim, "history": history,
+              "threads": torch.get_num_threads() if threads is None else (
+                  os.cpu_count() if threads == "all" else int(threads)),
               "seconds": time.perf_counter() - start}
     save_autoencoder(out_path, model, scaler, config, extra=report)
     return report
@@ -104,9 +114,35 @@ def validation_callback(actor_input: ActorInput, scenes: int = REPRODUCTION.vali
     return validate
 
 
+def finish_agent(out_dir, scheme: str, seed: int, config: DDPGConfig, history: dict, *, transitions: int,
+                 dataset_dir, autoencoder_path, validation_scenes: int, call_seconds: float) -> dict:
+    """After training: out_dir/actor.pt (the best checkpoint's actor), actor_last.pt (the last epoch's) and
+    report.json; returns the report. Used by the single and the batched trainer alike."""
+    out_dir = Path(out_dir)
+    best = load_agent(out_dir / "best.pt")
+    scores = history["validation"]
+    best_epoch = int(best.extra.get("epoch", len(scores)))
+    report = {"reward": scheme, "policy": POLICY_OF_SCHEME[scheme], "seed": seed, "best_epoch": best_epoch,
+              "best_validation": best.extra.get("validation", math.nan), "validation_scenes": validation_scenes,
+              "last_validation": float(scores[-1]) if scores else math.nan,
+              "epochs": config.epochs, "transitions": transitions, "dataset": str(dataset_dir),
+              "autoencoder_path": str(autoencoder_path), "autoencoder_digest": file_digest(autoencoder_path),
+              # Training time over every (resumed) invocation, from the per-epoch log; this call's own time apart.
+              "seconds": float(np.nansum(history["seconds"])), "call_seconds": call_seconds}
+    save_actor(out_dir / "actor.pt", best, extra=report)
+    checkpoint = load_torch_file(out_dir / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint")
+    last = DDPGAgent(DDPGConfig.from_dict(checkpoint["config"]))
+    last.load_state_dict(checkpoint["networks"])
+    save_actor(out_dir / "actor_last.pt", last, extra={**report, "checkpoint": "last", "epoch": checkpoint["epoch"]})
+    atomic_write_text(out_dir / "report.json", json.dumps(report, indent=1))
+    return report
+
+
 def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int = 0, ddpg_overrides: dict | None = None,
-                validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True) -> dict:
-    """Train one agent (reward ``scheme``) and write out_dir/{last,best}.pt, log.csv, config.json, actor.pt.
+                validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True,
+                device="cpu") -> dict:
+    """Train one agent (reward ``scheme``) and write out_dir/{last,best}.pt, log.csv, config.json, actor.pt,
+    actor_last.pt, report.json.
 
     Resumes from out_dir/last.pt. Returns a report with the best epoch and its validation success.
     """
@@ -117,46 +153,135 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
     dataset = load_dataset(dataset_dir)
     data = training_arrays(dataset, actor_input, scheme, cache_dir=dataset_dir)
     config = DDPGConfig(**{"actor_dim": data["actor_obs"].shape[1], "seed": seed, **(ddpg_overrides or {})})
-    out_dir = Path(out_dir)
     validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
-    _, history = train_ddpg(data, config, validate=validate, checkpoint_dir=out_dir, progress=progress)
-    best = load_agent(out_dir / "best.pt")
-    scores = history["validation"]
-    best_epoch = int(best.extra.get("epoch", len(scores)))
-    report = {"reward": scheme, "policy": POLICY_OF_SCHEME[scheme], "seed": seed, "best_epoch": best_epoch,
-              "best_validation": best.extra.get("validation", math.nan), "validation_scenes": validation_scenes,
-              "epochs": config.epochs, "transitions": len(dataset), "dataset": str(dataset_dir),
-              "autoencoder_path": str(autoencoder_path), "autoencoder_digest": file_digest(autoencoder_path),
-              # Training time over every (resumed) invocation, from the per-epoch log; this call's own time apart.
-              "seconds": float(np.nansum(history["seconds"])), "call_seconds": time.perf_counter() - start}
-    save_actor(out_dir / "actor.pt", best, extra=report)
-    atomic_write_text(out_dir / "report.json", json.dumps(report, indent=1))
-    return report
+    _, history = train_ddpg(data, config, validate=validate, checkpoint_dir=Path(out_dir), progress=progress,
+                            device=device)
+    return finish_agent(out_dir, scheme, seed, config, history, transitions=len(dataset), dataset_dir=dataset_dir,
+                        autoencoder_path=autoencoder_path, validation_scenes=validation_scenes,
+                        call_seconds=time.perf_counter() - start)
 
 
-def _train_job(job: dict) -> dict:
-    torch.set_num_threads(1)  # one thread a process: two torch threads on two cores stall 10-40x
-    return train_agent(progress=False, **job)
+def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg_overrides: dict | None = None,
+                validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True, device="cpu",
+                threads: int | None = 1) -> list[dict]:
+    """Train a slice of agents as one batched ensemble; members: [(reward scheme, seed)].
+
+    Each agent goes to out_dir/<policy>_seed<seed>/ with the files of ``train_agent`` and resumes from them.
+    threads: torch threads for this call (restored after; None leaves them). Returns the reports in member order.
+    """
+    members = [(str(scheme), int(seed)) for scheme, seed in members]
+    for scheme, _ in members:
+        if scheme not in POLICY_OF_SCHEME:
+            raise ValueError(f"reward must be one of {sorted(POLICY_OF_SCHEME)}, got {scheme!r}")
+    start = time.perf_counter()
+    previous = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(threads)
+    try:
+        actor_input = ActorInput(autoencoder_path)
+        dataset = load_dataset(dataset_dir)
+        data = training_arrays(dataset, actor_input, members[0][0], cache_dir=dataset_dir)   # shared but the reward
+        rewards = {scheme: dataset.rewards(scheme) for scheme in dict.fromkeys(s for s, _ in members)}
+        configs = [DDPGConfig(**{"actor_dim": data["actor_obs"].shape[1], "seed": seed, **(ddpg_overrides or {})})
+                   for _, seed in members]
+        folders = [Path(out_dir) / run_name(POLICY_OF_SCHEME[scheme], seed) for scheme, seed in members]
+        validates = [validation_callback(actor_input, validation_scenes) if validation_scenes else None
+                     for _ in members]
+        results = train_ensemble(data, configs, rewards=[rewards[scheme] for scheme, _ in members],
+                                 validates=validates, checkpoint_dirs=folders, progress=progress, device=device)
+    finally:
+        torch.set_num_threads(previous)
+    seconds = time.perf_counter() - start
+    return [finish_agent(folder, scheme, seed, config, history, transitions=len(dataset), dataset_dir=dataset_dir,
+                         autoencoder_path=autoencoder_path, validation_scenes=validation_scenes,
+                         call_seconds=seconds)
+            for (scheme, seed), config, folder, (_, history) in zip(members, configs, folders, results, strict=True)]
+
+
+def plan_slices(members, slices: int) -> list[list]:
+    """Cut the members into ``slices`` consecutive slices of near-equal size (9 into 2: 5 and 4), in order."""
+    members = list(members)
+    slices = max(1, min(int(slices), len(members)))
+    size, extra = divmod(len(members), slices)
+    out, first = [], 0
+    for i in range(slices):
+        count = size + (i < extra)
+        out.append(members[first:first + count])
+        first += count
+    return out
+
+
+def _slice_job(job: dict) -> list[dict]:
+    # one thread a process (set inside train_slice): two torch threads on two cores stall 10-40x
+    return train_slice(progress=False, **job)
+
+
+def _run_local(jobs: list[dict], progress: bool) -> list[list[dict]]:
+    """Every slice in its own spawned process, all at once."""
+    reports = {}
+    with ProcessPoolExecutor(max_workers=len(jobs), mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(_slice_job, job): i for i, job in enumerate(jobs)}
+        for future in tqdm(as_completed(futures), total=len(jobs), desc="slices", disable=not progress):
+            reports[futures[future]] = future.result()
+    return [reports[i] for i in range(len(jobs))]
+
+
+def _run_ray(jobs: list[dict], address: str | None, progress: bool) -> list[list[dict]]:
+    """Every slice as a Ray task of ``threads`` CPUs (the same slices and thread count give the same weights as
+    the local backend). The paths in the jobs must be readable and writable by every node: a shared folder."""
+    # Ray is an optional extra (pip install "singlib[cluster]"), large and slow to import: imported only here.
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(_slice_job)
+        refs = [task.options(num_cpus=job["threads"] or 1).remote(job) for job in jobs]
+        reports = {}
+        pending = {ref: i for i, ref in enumerate(refs)}
+        with tqdm(total=len(refs), desc="slices (ray)", disable=not progress) as bar:
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                reports[pending.pop(done[0])] = ray.get(done[0])
+                bar.update(1)
+        return [reports[i] for i in range(len(jobs))]
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+BACKENDS = ("local", "ray")
+"""Where ``train_many`` runs its slices: local processes, or Ray tasks on a cluster."""
 
 
 def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, seeds=REPRODUCTION.seeds,
                workers: int = REPRODUCTION.workers, ddpg_overrides: dict | None = None,
                validation_scenes: int = REPRODUCTION.validation_scenes,
-               progress: bool = True) -> list[dict]:
-    """Train an agent for every (reward, seed), ``workers`` at a time; each resumes from its own checkpoint.
+               progress: bool = True, backend: str = "local", address: str | None = None, device="cpu",
+               threads: int = 1) -> list[dict]:
+    """Train an agent for every (reward, seed) as ``workers`` batched slices; each agent resumes from its folder.
 
-    Agents go to out_dir/<policy>_seed<seed>/. The encoded states are computed
-    once here, before the workers start, so they all read the cache.
+    Agents go to out_dir/<policy>_seed<seed>/ (the files of ``train_agent``). The (reward, seed) list, in
+    reward-major order, is cut by ``plan_slices`` into ``workers`` slices (9 agents on 2 workers: K = 5 and 4);
+    each slice trains as one ``singlib.ensemble`` model with ``threads`` torch threads, in a local process
+    (``backend='local'``) or as a Ray task (``backend='ray'``, on the cluster at ``address``, or a local Ray
+    instance if None). The same slices and threads give the same weights, bit for bit, on either backend.
+    The encoded states are computed once here, before the slices start, so they all read the cache.
     Returns the reports in (reward, seed) order.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     actor_inputs_per_state(load_dataset(dataset_dir), ActorInput(autoencoder_path), cache_dir=dataset_dir)
-    jobs = [{"dataset_dir": str(dataset_dir), "autoencoder_path": str(autoencoder_path), "scheme": r,
-             "out_dir": str(Path(out_dir) / run_name(POLICY_OF_SCHEME[r], s)), "seed": s,
-             "ddpg_overrides": ddpg_overrides, "validation_scenes": validation_scenes}
-            for r in rewards for s in seeds]
-    reports = {}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(_train_job, job): i for i, job in enumerate(jobs)}
-        for future in tqdm(as_completed(futures), total=len(jobs), desc="agents", disable=not progress):
-            reports[futures[future]] = future.result()
-    return [reports[i] for i in range(len(jobs))]
+    members = [(r, s) for r in rewards for s in seeds]
+    jobs = [{"dataset_dir": str(dataset_dir), "autoencoder_path": str(autoencoder_path), "out_dir": str(out_dir),
+             "members": part, "ddpg_overrides": ddpg_overrides, "validation_scenes": validation_scenes,
+             "device": str(device), "threads": threads}
+            for part in plan_slices(members, workers)]
+    if backend == "local" and len(jobs) == 1:
+        slices = [_slice_job(jobs[0])]                    # one slice: no process to spawn
+    elif backend == "local":
+        slices = _run_local(jobs, progress)
+    else:
+        slices = _run_ray(jobs, address, progress)
+    return [report for part in slices for report in part]

@@ -6,10 +6,12 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 from singlib.dataset import load_dataset
 from singlib.actor_input import ActorInput, training_arrays
-from singlib.agents import POLICY_OF_SCHEME, LearnedPolicy
+from singlib.agents import POLICY_OF_SCHEME, LearnedPolicy, run_name
+from singlib.training import train_many
 
 
 def cli(*args):
@@ -146,3 +148,49 @@ def test_train_ablation_options_are_recorded(pipeline, tmp_path):
     config = json.loads((folder / "config.json").read_text())["config"]
     assert config["critic_input"] == "actor" and config["shuffle"] is False
     assert config["polyak_convention"] == "authors"
+
+
+def _networks(folder):
+    return torch.load(folder / "last.pt", map_location="cpu", weights_only=True)["networks"]
+
+
+def _max_difference(a: dict, b: dict) -> float:
+    return max((x - y).abs().max().item()
+               for name in a for x, y in zip(a[name].values(), b[name].values(), strict=True))
+
+
+TRAIN_ALL = {"rewards": ("sparse", "es"), "seeds": (0,), "ddpg_overrides": {"epochs": 2, "batch_size": 64},
+             "validation_scenes": 2, "progress": False}
+"""The agents of the pipeline fixture, as train-all trains them."""
+
+
+def test_train_all_trains_the_agents_of_train_as_one_batched_slice(pipeline, tmp_path):
+    _, data, ae, agents = pipeline
+    reports = train_many(data, ae, tmp_path, workers=1, **TRAIN_ALL)
+    assert [(r["reward"], r["seed"]) for r in reports] == [("sparse", 0), ("es", 0)]
+    for reward, folder in agents.items():
+        ours = tmp_path / run_name(POLICY_OF_SCHEME[reward], 0)
+        for name in ("last.pt", "best.pt", "log.csv", "config.json", "actor.pt", "actor_last.pt", "report.json"):
+            assert (ours / name).exists(), name
+        assert _max_difference(_networks(ours), _networks(folder)) < 1e-4    # the same agent, to float rounding
+        log, single = (ours / "log.csv").read_text().splitlines(), (folder / "log.csv").read_text().splitlines()
+        assert log[0] == single[0] and len(log) == len(single)
+
+
+@pytest.mark.ray
+def test_the_ray_backend_gives_the_local_backend_weights_bit_for_bit(pipeline, tmp_path):
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'singlib[cluster]')")
+    _, data, ae, _ = pipeline
+    # One slice of both agents: in this process on the local backend, one Ray task (a Ray worker process) on Ray.
+    train_many(data, ae, tmp_path / "local", workers=1, **TRAIN_ALL)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        train_many(data, ae, tmp_path / "ray", workers=1, backend="ray", **TRAIN_ALL)
+    finally:
+        ray.shutdown()
+    for reward in TRAIN_ALL["rewards"]:
+        name = run_name(POLICY_OF_SCHEME[reward], 0)
+        local, remote = _networks(tmp_path / "local" / name), _networks(tmp_path / "ray" / name)
+        for net in local:
+            for key, value in local[net].items():
+                assert torch.equal(value, remote[net][key]), (name, net, key)
