@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,14 +85,36 @@ class ReproductionRun:
         return {**self.config.ddpg_overrides(), **self.ddpg_overrides}
 
 
+TIMING_INTERVAL = 30.0
+"""Seconds between two saves of a running stage's time so far (a run stopped mid-stage keeps what it spent)."""
+
+
 def _stage(settings: ReproductionRun, name: str, work):
-    """Run one stage and add its wall time to out/timings.json (kept across resumed runs)."""
+    """Run one stage and add its wall time to out/timings.json (kept across resumed runs).
+
+    While the stage runs, its time so far is saved every TIMING_INTERVAL seconds, so that a run stopped in the
+    middle of a long stage (the agents) and resumed later still counts the time spent before the stop.
+    """
     start = time.perf_counter()
+    before = settings.timings.get(name, 0.0)
+    stop = threading.Event()
+
+    def save_progress():
+        while not stop.wait(TIMING_INTERVAL):
+            settings.timings[name] = before + time.perf_counter() - start
+            _save_timings(settings)
+
     print(f"[reproduce] {name} ...", flush=True)
-    result = work()
-    seconds = time.perf_counter() - start
-    settings.timings[name] = settings.timings.get(name, 0.0) + seconds
-    _save_timings(settings)
+    saver = threading.Thread(target=save_progress, daemon=True)
+    saver.start()
+    try:
+        result = work()
+    finally:
+        stop.set()
+        saver.join()
+        seconds = time.perf_counter() - start
+        settings.timings[name] = before + seconds
+        _save_timings(settings)
     print(f"[reproduce] {name} done in {seconds / 60:.1f} min", flush=True)
     return result
 
