@@ -331,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    for name in ("episodes", "resets", "pushes", "workers", "transitions", "episodes_per_chunk"):
+    for name in ("episodes", "resets", "pushes", "workers", "threads", "transitions", "episodes_per_chunk"):
         if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
             print(f"singlib {args.command}: --{name.replace('_', '-')} must be at least 1", file=sys.stderr)
             return 2

@@ -11,7 +11,7 @@ import torch
 from singlib.dataset import load_dataset
 from singlib.actor_input import ActorInput, training_arrays
 from singlib.agents import POLICY_OF_SCHEME, LearnedPolicy, run_name
-from singlib.training import train_many
+from singlib.training import plan_slices, train_many
 
 
 def cli(*args):
@@ -194,3 +194,13 @@ def test_the_ray_backend_gives_the_local_backend_weights_bit_for_bit(pipeline, t
         for net in local:
             for key, value in local[net].items():
                 assert torch.equal(value, remote[net][key]), (name, net, key)
+
+
+def test_plan_slices_cuts_in_order_into_near_equal_parts():
+    members = [(r, s) for r in ("sparse", "es", "les") for s in (0, 1, 2)]
+    slices = plan_slices(members, 2)
+    assert [len(s) for s in slices] == [5, 4] and [m for s in slices for m in s] == members
+    assert [len(s) for s in plan_slices(members, 4)] == [3, 2, 2, 2]
+    assert plan_slices(members[:2], 5) == [[members[0]], [members[1]]]      # never an empty slice
+    with pytest.raises(ValueError, match="backend must be one of"):
+        train_many("nowhere", "nothing.pt", "out", backend="slurm")
