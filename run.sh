@@ -30,7 +30,11 @@ case "$task" in
     "$venv/bin/singlib" demo --policy es --out out
     ;;
   test)
-    if [ -n "${CI:-}" ]; then export SINGLIB_FAST=1; fi
+    if [ -n "${CI:-}" ]; then
+      export SINGLIB_FAST=1
+      # CI also runs the Ray backend's test (marked `ray`; skipped where Ray is missing): ~30 s to install, ~25 s to run.
+      "$venv/bin/python" -c "import ray" 2>/dev/null || "$venv/bin/pip" install -q -e ".[cluster]"
+    fi
     "$venv/bin/python" -m pytest -q tests notebooks --nbval-lax --nbval-current-env -p no:cacheprovider
     ;;
   *)
