@@ -41,6 +41,10 @@ from .training import BACKENDS, train_agent, train_autoencoder_on_dataset, train
 DATA_DEPENDENT_DDPG_FIELDS = ("actor_dim", "full_state_dim", "action_dim", "seed")
 """DDPGConfig fields that are not options: the input sizes come from the data, the seed from --seed(s)."""
 REPRODUCTION = ReproductionConfig()
+AE_THREADS_HELP = ("torch threads of the autoencoder's training, 0 = every core (default: %(default)s). The stage "
+                   "runs alone, and on an idle 2-core machine 2 threads are faster than 1; on a machine whose cores "
+                   "other jobs keep busy they are several times slower (use 1 there). The thread count changes the "
+                   "trained weights slightly (float sums in another order)")
 
 
 # --- options derived from the config dataclasses ---------------------------------------------------------------
@@ -138,7 +142,7 @@ def _collect(args):
 def _train_ae(args):
     config = config_from_args(AutoencoderConfig, args)
     report = train_autoencoder_on_dataset(args.dataset, args.out, ae_config=config, progress=not args.quiet,
-                                          device=args.device)
+                                          device=args.device, threads=args.ae_threads or "all")
     iou = ", ".join(f"{k} {v:.3f}" for k, v in report["iou_val"].items())
     print(f"autoencoder {args.out}: {report['images_train']} training / {report['images_val']} held-out images, "
           f"{report['seconds'] / 60:.1f} min\n  held-out IoU: {iou}\n"
@@ -172,7 +176,8 @@ def _reproduce(args):
                           config=config_from_args(ReproductionConfig, args),
                           dataset=config_from_args(DatasetConfig, args),
                           autoencoder=config_from_args(AutoencoderConfig, args, prefix="ae-"),
-                          ddpg_overrides=config_changes(DDPGConfig, args), device=args.device)
+                          ddpg_overrides=config_changes(DDPGConfig, args), device=args.device,
+                          ae_threads=args.ae_threads or "all")
     command = "singlib reproduce " + " ".join(sys.argv[2:])
     path = reproduce(run, command=command)
     print(path.read_text())
@@ -270,6 +275,7 @@ def build_parser() -> argparse.ArgumentParser:
     ae.add_argument("--dataset", required=True, help="a folder written by `singlib collect`")
     ae.add_argument("--out", required=True, help="model file, e.g. runs/autoencoder.pt")
     add_config_options(ae, AutoencoderConfig, skip=("image_size",))
+    ae.add_argument("--threads", dest="ae_threads", type=int, default=0, help=AE_THREADS_HELP)
     _add_device(ae, "the autoencoder trains (on the CPU: every core)")
     _add_quiet(ae)
 
@@ -319,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_options(rp, AutoencoderConfig, only=("images", "epochs"), prefix="ae-")
     add_config_options(rp, DDPGConfig, only=("epochs", "batch_size"), defaults=PRESETS[REPRODUCTION.preset])
     _add_device(rp, "the autoencoder and the agents train")
+    rp.add_argument("--ae-threads", type=int, default=0, help=AE_THREADS_HELP)
 
     sh = command("ship", "copy a full run's autoencoder and seed-k actors into the package (float16)", _ship)
     sh.add_argument("--run", required=True, help="the folder of `singlib reproduce --out`")
@@ -335,6 +342,9 @@ def main(argv=None) -> int:
         if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
             print(f"singlib {args.command}: --{name.replace('_', '-')} must be at least 1", file=sys.stderr)
             return 2
+    if getattr(args, "ae_threads", 0) < 0:
+        print(f"singlib {args.command}: the autoencoder's threads must be 0 (every core) or more", file=sys.stderr)
+        return 2
     try:
         return args.func(args) or 0
     except (FileNotFoundError, ValueError) as error:   # bad input: one clear line, no traceback

@@ -60,6 +60,8 @@ class ReproductionRun:
     ddpg_overrides: dict = field(default_factory=dict)
     device: str = "cpu"
     """Where the autoencoder and the agents train: 'cpu', 'cuda' or 'auto' (``singlib.device``)."""
+    ae_threads: int | str = "all"
+    """Torch threads of the autoencoder stage: 'all' (every core: the stage runs alone) or a number."""
     timings: dict = field(default_factory=dict)
 
     @property
@@ -351,7 +353,8 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
                                                       progress=False))
         if not ae_path.exists():
             _stage(settings, "2 autoencoder", lambda: train_autoencoder_on_dataset(
-                data, ae_path, ae_config=settings.autoencoder, progress=False, device=settings.device))
+                data, ae_path, ae_config=settings.autoencoder, progress=False, device=settings.device,
+                threads=settings.ae_threads))
         elif "2 autoencoder" not in settings.timings:
             # Trained before this run (e.g. by `singlib train-ae`): count the time its file records.
             settings.timings["2 autoencoder"] = float(load_autoencoder(ae_path).extra.get("seconds", 0.0))
