@@ -408,7 +408,7 @@ class ReproductionConfig(DictConfig):
     validation_scenes: int = _const(200, "scenes", "ours",
                                     "validation scenes (disjoint from the evaluation ones) that pick each agent's "
                                     "best epoch; 50 saturated (8 of 9 agents hit 50/50 at some epoch), and 200 "
-                                    "cost ~4 s an agent-epoch on one core")
+                                    "took 8 s an agent-epoch on one busy core")
     workers: int = _const(2, "processes", "ours", "processes for collection, training and evaluation")
     preset: str = _const("paper", "-", "ours", "the DDPG schedule, a name in PRESETS", choices=tuple(PRESETS))
 
