@@ -25,6 +25,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 import torch
+from scipy.stats import ttest_ind
 
 from singlib.agents import POLICY_OF_SCHEME, run_name, shipped_model
 from singlib.dataset import collect
@@ -90,7 +91,8 @@ def main():
     summary = {"args": {k: str(v) for k, v in vars(args).items()}, "rows": rows,
                "ensemble_mean": float(ens.mean()), "ensemble_std": float(ens.std(ddof=1)),
                "single_mean": float(sin.mean()), "single_std": float(sin.std(ddof=1)),
-               "mean_difference": float(ens.mean() - sin.mean())}
+               "mean_difference": float(ens.mean() - sin.mean()),
+               "welch_p": float(ttest_ind(ens, sin, equal_var=False).pvalue)}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(f"{policy}, {len(args.seeds)} seeds, {args.epochs} epochs at batch {args.batch_size} on {dataset}; "
           f"success on {args.episodes} evaluation scenes:")
@@ -101,7 +103,8 @@ def main():
               f"{r['single_best_epoch']} | {r['final_weight_difference']:.3g} |")
     print(f"ensemble {100 * summary['ensemble_mean']:.1f} ± {100 * summary['ensemble_std']:.1f} %, single "
           f"{100 * summary['single_mean']:.1f} ± {100 * summary['single_std']:.1f} % (mean ± std over seeds); "
-          f"difference of the means {100 * summary['mean_difference']:+.1f} points")
+          f"difference of the means {100 * summary['mean_difference']:+.1f} points (Welch t-test over seeds "
+          f"p = {summary['welch_p']:.2f})")
 
 
 if __name__ == "__main__":
