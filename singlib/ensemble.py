@@ -336,6 +336,8 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
     fingerprints = [data_fingerprint(data) if folder is not None else None
                     for data, folder in zip(member_data, folders, strict=True)]
     stacked_data = None
+    if any(folder is None for folder in folders) and any(_done_epochs(folder) for folder in folders):
+        raise ValueError("members without a checkpoint folder cannot train beside members that resume theirs")
 
     results: list = [None] * k_members
     while True:
@@ -352,11 +354,9 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
         trained = _train_group(stacked_data, [configs[k] for k in group], [rewards[k] for k in group],
                                [validates[k] for k in group], [folders[k] for k in group],
                                [fingerprints[k] for k in group], n, until, progress, device, fused)
-        if not ahead:
+        if not ahead:                                     # else: the group caught up; the next round reads the folders
             for k, result in zip(group, trained, strict=True):
                 results[k] = result
-        elif any(folders[k] is None for k in group):
-            raise AssertionError("members without a folder are never ahead of one another")
     for k in range(k_members):
         if results[k] is None:                            # finished before this call: read it back like train_ddpg
             agent = DDPGAgent(configs[k])
