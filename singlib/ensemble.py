@@ -18,7 +18,9 @@ The contract with the single-agent trainer (``singlib.ddpg``), member by member,
   trainer resumes the other's run, and ``singlib.agents`` / evaluation read the agents unchanged.
 
 The weights agree with K separate ``train_ddpg`` runs to float rounding, not bit for bit: a batched matrix
-multiply adds its products in another order than ``addmm`` (tests/test_ensemble.py measures the difference).
+multiply adds its products in another order than ``addmm`` (tests/test_ensemble.py measures the difference), and
+``train_ensemble`` flushes denormal floats to zero (``flushed_denormals``: 2.6x faster steps once Adam's moments
+hold them; the single trainer keeps torch's default, so that its files stay byte-identical).
 The same members in the same composition, on the same device and thread count, give the same bits every time.
 
 All members must share one config except ``seed`` (one learning rate, one batch size, one schedule: the stacked
@@ -27,6 +29,7 @@ tensors take one optimiser step together), and one dataset except ``reward``.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
@@ -382,9 +385,31 @@ class _StackedDataCache:
         return group
 
 
+@contextlib.contextmanager
+def flushed_denormals():
+    """Run the block with the CPU's denormal floats flushed to zero, then back to torch's default (off).
+
+    After an epoch of real data, Adam's second moments hold hundreds of thousands of denormal floats (below
+    1.2e-38, e.g. the squares of tiny gradients), and the CPU takes a slow path for every operation on one: a
+    batch-32 step of the paper's networks then costs 17.4 ms of CPU instead of 6.7 (measured on an epoch-1
+    checkpoint of the paper run). Flushing them to zero changes updates of size ~1e-30 and nothing else.
+    """
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
 def _train_group(cache: _StackedDataCache, configs, rewards, validates, folders, fingerprints, n: int, until: int,
                  progress: bool, device, fused):
     """Train these members (all at the same epoch) together up to epoch ``until``; returns [(agent, history)]."""
+    with flushed_denormals():
+        return _train_group_epochs(cache, configs, rewards, validates, folders, fingerprints, n, until, progress,
+                                   device, fused)
+
+
+def _train_group_epochs(cache, configs, rewards, validates, folders, fingerprints, n, until, progress, device, fused):
     nets = EnsembleNetworks(configs, device, fused)
     data = cache.for_members(rewards)
     k_members, device = len(configs), nets.device

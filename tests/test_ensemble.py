@@ -158,3 +158,13 @@ def test_members_must_share_the_config_and_the_counts_must_match():
         train_ensemble(data, CONFIGS[:2], rewards=[data["reward"]], progress=False)
     with pytest.raises(ValueError, match="at least one"):
         train_ensemble(data, [], progress=False)
+
+
+def test_training_flushes_denormals_and_restores_the_default():
+    data = random_transitions(64)
+    tiny = torch.tensor(1e-39)                                       # a denormal float32
+    seen = []
+    train_ensemble(data, [replace(CONFIGS[0], epochs=1)], validates=[lambda agent, epoch: seen.append(
+        (tiny * 1.0).item()) or 0.0], progress=False)
+    assert seen == [0.0]                                             # flushed while training
+    assert (tiny * 1.0).item() != 0.0                                # torch's default again after
