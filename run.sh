@@ -39,7 +39,10 @@ case "$task" in
     if [ -n "${CI:-}" ]; then
       export SINGLIB_FAST=1
       # CI also runs the Ray backend's test (marked `ray`; skipped where Ray is missing): ~30 s to install, ~25 s to run.
-      "$venv/bin/python" -c "import ray" 2>/dev/null || "$venv/bin/pip" install -q -e ".[cluster]"
+      if ! "$venv/bin/python" -c "import ray" 2>/dev/null; then
+        echo "[run.sh] installing the cluster extra (Ray) for its test"
+        "$venv/bin/pip" install --progress-bar on -e ".[cluster]"
+      fi
     fi
     "$venv/bin/python" -m pytest -q tests notebooks --nbval-lax --nbval-current-env -p no:cacheprovider
     ;;

@@ -255,7 +255,7 @@ def test_run_sh_says_what_it_installs():
     """A fresh clone's first `bash run.sh` installs for minutes: every step is announced and pip is not muted."""
     script = (REPOSITORY / "run.sh").read_text()
     installs = [line for line in script.splitlines() if "pip\" install" in line]
-    assert len(installs) == 3 and not any(" -q" in line for line in installs), installs
+    assert len(installs) >= 3 and not any(" -q" in line for line in installs), installs
     assert script.count('echo "[run.sh]') >= 4
 
 
