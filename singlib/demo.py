@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from tqdm.auto import tqdm
+
 from .agents import make_policy
 from .config import SingulationConfig
 from .env import SingulationEnv
@@ -45,7 +47,9 @@ def run_demo(episodes: int = 3, seed: int = 0, policy: str = "random", out: str 
     config = config or SingulationConfig()
     env = SingulationEnv(config, render_mode="rgb_array", render_size=256)
     agent = make_policy(policy, config, seed)
-    rows = [run_episode_frames(env, agent, seed + i) for i in range(episodes)]
+    rows = [run_episode_frames(env, agent, seed + i)
+            for i in tqdm(range(episodes), desc=f"demo {policy}: episodes", unit="episode")]
+    print(f"drawing {episodes} episodes ...", flush=True)
     columns = max(len(frames) for frames, _ in rows)
     fig, axes = plt.subplots(episodes, columns, figsize=(2.2 * columns, 2.4 * episodes), squeeze=False)
     for r, (frames, captions) in enumerate(rows):
@@ -67,7 +71,7 @@ def run_demo(episodes: int = 3, seed: int = 0, policy: str = "random", out: str 
     print(f"wrote {path} ({episodes} episodes: {', '.join(endings)})")
     if gif:
         recording = SingulationEnv(config, record_frames=True)
-        for i in range(episodes):
+        for i in tqdm(range(episodes), desc=f"demo {policy}: GIFs", unit="episode"):
             frames, captions = episode_frames(recording, agent, seed + i)
             gif_path = write_gif(frames, out / f"demo_{policy}_seed{seed + i}.gif", captions)
             print(f"wrote {gif_path} ({len(frames)} frames, {frames[-1].time - frames[0].time:.1f} s simulated)")

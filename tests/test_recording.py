@@ -127,4 +127,6 @@ def test_demo_writes_one_gif_per_episode(tmp_path, capsys):
     for name in gifs:
         with Image.open(tmp_path / name) as gif:
             assert gif.n_frames >= 3
-    assert "demo_es_seed4.gif" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "demo_es_seed4.gif" in captured.out
+    assert "demo es: episodes" in captured.err and "demo es: GIFs" in captured.err, "progress while it works"
