@@ -31,6 +31,7 @@ from tqdm.auto import tqdm
 
 from . import figures
 from .agents import LEARNED_POLICIES, make_policy, run_name, shipped_model
+from .ddpg import load_actor
 from .autoencoder import load_autoencoder
 from .config import AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig, __version__
 from .dataset import collect
@@ -277,8 +278,22 @@ def _shaping_lines(aggregates: dict, checkpoint: str) -> list[str]:
         if shaped in aggregates and "rl" in aggregates:
             c = compare_success(aggregates[shaped], aggregates["rl"])
             lines.append(f"* {checkpoint}: {shaped.upper()} − RL = {100 * c['difference']:+.1f} points (pooled "
-                         f"two-proportion test p = {c['p_pooled']:.2f}; per-seed Welch t-test p = {c['p_seeds']:.2f})")
+                         f"two-proportion test p = {c['p_pooled']:.2f}; per-seed Welch t-test "
+                         + (f"p = {c['p_seeds']:.2f})" if math.isfinite(c["p_seeds"]) else "n/a: one seed a side)"))
     return lines
+
+
+def _training_text(settings: ReproductionRun) -> tuple[str, str]:
+    """(the learned policies' DDPG schedule, how their checkpoint was chosen), as the run really had them: the
+    shipped agents' own files in the quick run, the run's configs otherwise."""
+    if settings.quick:
+        _, config, extra = load_actor(shipped_model("rl"))
+        scenes = extra.get("validation_scenes")
+        return (f"DDPG batch {config.batch_size} and {config.epochs} epochs (the shipped agents)",
+                f"the best checkpoint on {scenes} validation scenes" if scenes else "their shipped checkpoint")
+    return (f"DDPG batch {settings.ddpg.batch_size} and {settings.ddpg.epochs} epochs (preset "
+            f"{settings.config.preset!r})", f"the best checkpoint on {settings.config.validation_scenes} validation "
+            "scenes")
 
 
 def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: dict, command: str,
@@ -292,10 +307,10 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
              + ("the shipped agents (seed 0)." if settings.quick
                 else f"seeds {list(settings.seeds)}, mean over seeds."),
              "", paper_table(aggregates)]
+    schedule, selection = _training_text(settings)
     lines += ["", "The CI is a Wilson interval over all episodes of the policy (pooled over seeds); the per-seed "
               "rates follow in brackets. Pushes: mean and standard deviation over successful episodes. Learned "
-              f"policies: the best checkpoint on {settings.config.validation_scenes} validation scenes (disjoint "
-              "from the evaluation scenes).", ""]
+              f"policies: {selection} (disjoint from the evaluation scenes), trained with {schedule}.", ""]
     if last_aggregates:
         lines += ["### The last epoch's weights (no checkpoint selection)", "", paper_table(last_aggregates), ""]
     shaping = _shaping_lines(aggregates, "best") + _shaping_lines(last_aggregates or {}, "last")
@@ -323,8 +338,7 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
               "See `environment.md` (the world, the heuristics, the evaluation) and the README's learning section; "
               "the most important: a 2D pymunk world instead of PyBullet; p2 = target centre + d u (the code); one "
               "push-distance range 0.02-0.10 m; the conventional polyak direction; success over all episodes; model "
-              f"selection on validation scenes; DDPG batch {settings.ddpg.batch_size} and {settings.ddpg.epochs} "
-              f"epochs (preset {settings.config.preset!r}; the paper's: 32 and 50)."]
+              f"selection on validation scenes; {schedule} (the paper's: 32 and 50)."]
     path = settings.out / "results.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path

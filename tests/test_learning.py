@@ -150,6 +150,8 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys
     for policy in ("ES", "LES", "RL", "RL-ES", "RL-LES"):
         assert f"| {policy} |" in text
     assert "Decision similarity" in text and "| total |" in text
+    assert "(the shipped agents)" in text, "the quick run states the shipped agents' own schedule, not the preset's"
+    assert "p = nan" not in text
     for name in ("environment", "visual_state", "empty_space_map", "global_vs_local", "success",
                  "error_distribution", "transitions"):
         assert (out / "figures" / f"{name}.png").exists() and (out / "figures" / f"{name}.pdf").exists(), name
