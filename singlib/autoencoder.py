@@ -170,6 +170,13 @@ def _device_of(model: nn.Module) -> torch.device:
     return next(model.parameters()).device
 
 
+def resolve_threads(threads: int | str | None) -> int | None:
+    """A thread-count option as a number: 'all' is every core (``os.cpu_count()``); None stays None."""
+    if threads == "all":
+        return os.cpu_count() or 1
+    return None if threads is None else int(threads)
+
+
 @contextlib.contextmanager
 def torch_threads(threads: int | None):
     """Run the block with this many torch intra-op threads (None: leave the count alone); restored after."""
@@ -247,9 +254,7 @@ def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
     device: 'cpu' (default), 'cuda' or 'auto'; the initial weights are drawn on the CPU and the returned
     model is on the CPU whatever the device.
     """
-    if threads == "all":
-        threads = os.cpu_count() or 1
-    with torch_threads(threads):
+    with torch_threads(resolve_threads(threads)):
         return _train_autoencoder(codes_train, codes_val, config, progress, log_path, fused, resolve_device(device))
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
-import os
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
@@ -33,8 +32,10 @@ from .autoencoder import (
     dead_units,
     encode,
     iou_per_class,
+    resolve_threads,
     save_autoencoder,
     split_train_val,
+    torch_threads,
     train_autoencoder,
 )
 from .config import ReproductionConfig, SingulationConfig
@@ -94,8 +95,7 @@ def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int | None =
     dead = int(dead_units(latents).sum())
     report = {"dataset": str(dataset_dir), "images_train": len(codes_train), "images_val": len(codes_val),
               "iou_val": iou, "dead_units": dead, "latent_dim": config.latent_dim, "history": history,
-              "threads": torch.get_num_threads() if threads is None else (
-                  os.cpu_count() if threads == "all" else int(threads)),
+              "threads": torch.get_num_threads() if threads is None else resolve_threads(threads),
               "seconds": time.perf_counter() - start}
     save_autoencoder(out_path, model, scaler, config, extra=report)
     return report
@@ -114,6 +114,11 @@ def validation_callback(actor_input: ActorInput, scenes: int = REPRODUCTION.vali
         return wins / len(seeds)
 
     return validate
+
+
+def _check_scheme(scheme: str) -> None:
+    if scheme not in POLICY_OF_SCHEME:
+        raise ValueError(f"reward must be one of {sorted(POLICY_OF_SCHEME)}, got {scheme!r}")
 
 
 def finish_agent(out_dir, scheme: str, seed: int, config: DDPGConfig, history: dict, *, transitions: int,
@@ -148,8 +153,7 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
 
     Resumes from out_dir/last.pt. Returns a report with the best epoch and its validation success.
     """
-    if scheme not in POLICY_OF_SCHEME:
-        raise ValueError(f"reward must be one of {sorted(POLICY_OF_SCHEME)}, got {scheme!r}")
+    _check_scheme(scheme)
     out_dir = check_writable(out_dir, "agent's checkpoints", folder=True)    # before the training, not after it
     start = time.perf_counter()
     actor_input = ActorInput(autoencoder_path)
@@ -174,13 +178,9 @@ def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg_overrides:
     """
     members = [(str(scheme), int(seed)) for scheme, seed in members]
     for scheme, _ in members:
-        if scheme not in POLICY_OF_SCHEME:
-            raise ValueError(f"reward must be one of {sorted(POLICY_OF_SCHEME)}, got {scheme!r}")
+        _check_scheme(scheme)
     start = time.perf_counter()
-    previous = torch.get_num_threads()
-    if threads is not None:
-        torch.set_num_threads(threads)
-    try:
+    with torch_threads(threads):
         actor_input = ActorInput(autoencoder_path)
         dataset = load_dataset(dataset_dir)
         data = training_arrays(dataset, actor_input, members[0][0], cache_dir=dataset_dir)   # shared but the reward
@@ -192,8 +192,6 @@ def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg_overrides:
                      for _ in members]
         results = train_ensemble(data, configs, rewards=[rewards[scheme] for scheme, _ in members],
                                  validates=validates, checkpoint_dirs=folders, progress=progress, device=device)
-    finally:
-        torch.set_num_threads(previous)
     seconds = time.perf_counter() - start
     return [finish_agent(folder, scheme, seed, config, history, transitions=len(dataset), dataset_dir=dataset_dir,
                          autoencoder_path=autoencoder_path, validation_scenes=validation_scenes,
