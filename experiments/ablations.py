@@ -34,7 +34,7 @@ from singlib.dataset import load_dataset, outcomes_by_agreement
 from singlib.ddpg import CHECKPOINT_FORMAT, REGENERATE_CHECKPOINT, DDPGAgent, DDPGConfig, read_log, save_actor
 from singlib.evaluation import evaluate, load_results, save_results
 from singlib.figures import ablation_figure, save_figure
-from singlib.files import atomic_copy, load_torch_file
+from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, load_torch_file, write_digest
 from singlib.reproduce import LEARNED, PAPER, aggregate, compare_success
 
 CHECKPOINTS = ("best", "last")
@@ -211,11 +211,12 @@ def main(argv=None):
     if args.dataset:
         dataset = load_dataset(args.dataset)
         agreement = {scheme: outcomes_by_agreement(dataset, scheme) for scheme in ("es", "les")}
-    (out / "ablations.json").write_text(json.dumps({"episodes": args.episodes, "groups": groups,
-                                                    "agreement": agreement}, indent=1))
+    atomic_write_json(out / "ablations.json", {"episodes": args.episodes, "groups": groups, "agreement": agreement},
+                      indent=1, sort_keys=False, digest=True)
     text = markdown(groups, DESCRIPTIONS) + agreement_markdown(agreement)
-    (out / "ablations.md").write_text(text)
-    save_figure(ablation_figure(groups, paper=PAPER), "ablations", out, formats=("png",))
+    atomic_write_text(out / "ablations.md", text, digest=True)
+    for figure in save_figure(ablation_figure(groups, paper=PAPER), "ablations", out, formats=("png",)):
+        write_digest(figure)
     print(text)
 
 

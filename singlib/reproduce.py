@@ -159,7 +159,8 @@ def _evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=N
             if results["episodes"] == settings.episodes and results.get("model") == (str(model) if model else None):
                 return results
     results = evaluate(policy, episodes=settings.episodes, seed=settings.config.evaluation_seed,
-                       workers=settings.workers, model=str(model) if model else None, progress=settings.progress)
+                       workers=settings.workers, model=str(model) if model else None, progress=settings.progress,
+                       device=settings.device)
     save_results(results, path)
     return results
 

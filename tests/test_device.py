@@ -52,3 +52,19 @@ def test_cuda_training_matches_the_cpu_and_saves_cpu_tensors(tmp_path):
                 torch.testing.assert_close(a, b, rtol=0, atol=1e-4)
     saved = torch.load(tmp_path / "single" / "last.pt", weights_only=True)
     assert all(v.device.type == "cpu" for net in saved["networks"].values() for v in net.values())
+
+
+def test_the_reproduction_evaluates_its_learned_policies_on_its_own_device(tmp_path, monkeypatch):
+    from singlib import reproduce as reproduce_module
+
+    seen = {}
+
+    def fake_evaluate(policy, **kwargs):
+        seen.update(kwargs, policy=policy)
+        raise RuntimeError("stop before saving")
+
+    monkeypatch.setattr(reproduce_module, "evaluate", fake_evaluate)
+    run = reproduce_module.ReproductionRun(out=tmp_path, device="auto")
+    with pytest.raises(RuntimeError, match="stop before saving"):
+        reproduce_module._evaluate_cached(tmp_path / "rl_0.json", "rl", run, model=tmp_path / "actor.pt")
+    assert seen["policy"] == "rl" and seen["device"] == "auto"

@@ -1,6 +1,7 @@
 """The learning pipeline end to end on a tiny budget: collect -> train-ae -> train -> evaluate, by the CLI."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +14,8 @@ from singlib.dataset import load_dataset
 from singlib.actor_input import ActorInput, training_arrays
 from singlib.agents import POLICY_OF_SCHEME, LearnedPolicy, run_name
 from singlib.training import plan_slices, train_many
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def cli(*args):
@@ -234,3 +237,27 @@ def test_plan_slices_cuts_in_order_into_near_equal_parts():
     assert plan_slices(members[:2], 5) == [[members[0]], [members[1]]]      # never an empty slice
     with pytest.raises(ValueError, match="backend must be one of"):
         train_many("nowhere", "nothing.pt", "out", backend="slurm")
+
+
+def test_the_ablations_script_writes_its_tables_with_digests(pipeline, tmp_path):
+    """experiments/ablations.py on a group of two tiny runs: every output has a sidecar that verifies."""
+    from singlib.files import read_json, verify_digest
+
+    _, _, _, agents = pipeline
+    group = tmp_path / "group"
+    shutil.copytree(agents["sparse"], group / "rl_seed0")
+    shutil.copytree(agents["es"], group / "rl-es_seed0")
+    out = tmp_path / "tables"
+    run = subprocess.run([sys.executable, str(ROOT / "experiments" / "ablations.py"), "--group", f"tiny={group}",
+                          "--episodes", "2", "--workers", "1", "--out", str(out)],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-2000:]
+    report = read_json(out / "ablations.json", "ablations record")
+    assert set(report["groups"]["tiny"]) == {"rl", "rl-es"}
+    assert report["groups"]["tiny"]["rl-es"]["best"]["versus_rl"]["difference"] is not None
+    for name in ("ablations.md", "ablations.png"):
+        verify_digest(out / name, name)
+    with open(out / "ablations.json", "a") as f:
+        f.write(" ")
+    with pytest.raises(ValueError, match=r"ablations\.json"):
+        read_json(out / "ablations.json", "ablations record")
