@@ -221,7 +221,12 @@ def _run_local(jobs: list[dict], folders: list[Path], epochs: int, progress: boo
     """Every slice in its own worker process (``singlib.processes.worker_pool``), all at once; the bar counts the
     epochs the agents in ``folders`` have logged."""
     reports = {}
-    bar = tqdm(total=len(folders) * epochs, desc=f"{len(folders)} agents", unit="epoch", disable=not progress)
+    def logged() -> int:
+        return sum(min(epochs, epochs_logged(folder)) for folder in folders)
+
+    # initial: epochs a resumed run already has, so the rate and the time left count only this call's epochs
+    bar = tqdm(total=len(folders) * epochs, initial=logged(), desc=f"{len(folders)} agents", unit="epoch",
+               disable=not progress)
     with worker_pool(len(jobs)) as pool:
         futures = {pool.submit(_slice_job, job): i for i, job in enumerate(jobs)}
         pending = set(futures)
@@ -229,7 +234,7 @@ def _run_local(jobs: list[dict], folders: list[Path], epochs: int, progress: boo
             done, pending = wait(pending, timeout=PROGRESS_POLL_S, return_when=FIRST_COMPLETED)
             for future in done:
                 reports[futures[future]] = future.result()
-            bar.n = sum(min(epochs, epochs_logged(folder)) for folder in folders)
+            bar.n = logged()
             bar.set_postfix(done=f"{sum(len(r) for r in reports.values())}/{len(folders)} agents")
             bar.refresh()
     bar.close()
