@@ -35,9 +35,7 @@ from singlib.ddpg import CHECKPOINT_FORMAT, REGENERATE_CHECKPOINT, DDPGAgent, DD
 from singlib.evaluation import evaluate, load_results, save_results
 from singlib.figures import ablation_figure, save_figure
 from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, load_torch_file, write_digest
-from singlib.reproduce import LEARNED, PAPER, aggregate, compare_success
-
-CHECKPOINTS = ("best", "last")
+from singlib.reproduce import CHECKPOINTS, LEARNED, PAPER, aggregate, compare_success
 
 
 def policy_and_seed(run: Path) -> tuple[str, int]:

@@ -391,7 +391,7 @@ PRESETS = {
 }
 """Named DDPG schedules of the reproduction, as overrides of ``DDPGConfig``'s defaults. ``paper``: batch 32,
 50 epochs (the paper's). ``cpu-budget``: batch 128, 20 epochs, the schedule of the batch-128 run reported in the
-README (results/full), which fitted this project's 2-core CPU before agents were trained as one batched model."""
+README (results/cpu-budget), which fitted this project's 2-core CPU before agents were trained as one batched model."""
 
 
 @dataclass(frozen=True)

@@ -149,6 +149,44 @@ def _load_timings(settings: ReproductionRun):
         settings.timings.update(read_json(path, "stage timings", "delete it (the times are then counted anew)"))
 
 
+HEURISTICS = ("es", "les")
+"""The heuristics the paper evaluates and compares the learned policies with."""
+CHECKPOINTS = ("best", "last")
+"""best: the epoch of best validation success (actor.pt); last: the final epoch's weights (actor_last.pt)."""
+
+
+def evaluation_file(evaluations: Path, policy: str, seed_index: int | None = None, checkpoint: str = "best") -> Path:
+    """Where a run keeps one evaluation: es.json, rl-es_0.json (best checkpoint), rl-es_0_last.json (last epoch).
+
+    seed_index: the position of the seed in the run's seed list (None for a heuristic)."""
+    if checkpoint not in CHECKPOINTS:
+        raise ValueError(f"checkpoint must be one of {CHECKPOINTS}, got {checkpoint!r}")
+    if seed_index is None:
+        return Path(evaluations) / f"{policy}.json"
+    return Path(evaluations) / f"{policy}_{seed_index}{'_last' if checkpoint == 'last' else ''}.json"
+
+
+def load_evaluations(evaluations, checkpoint: str = "best", policies=(*HEURISTICS, *LEARNED)) -> dict:
+    """{policy: [results dict per seed, in seed order]} of a run's evaluations folder (``evaluation_file``'s names),
+    each checked against its digest. A heuristic has one entry; with checkpoint='last' heuristics are left out.
+    One-line FileNotFoundError when the folder holds nothing for a policy."""
+    evaluations = Path(evaluations)
+    out = {}
+    for policy in policies:
+        if policy in HEURISTICS:
+            if checkpoint == "best":
+                out[policy] = [load_results(evaluation_file(evaluations, policy))]
+            continue
+        files = []
+        while evaluation_file(evaluations, policy, len(files), checkpoint).is_file():
+            files.append(evaluation_file(evaluations, policy, len(files), checkpoint))
+        if not files:
+            raise FileNotFoundError(f"no {checkpoint} evaluations of {policy} in {evaluations} "
+                                    f"(expected {evaluation_file(evaluations, policy, 0, checkpoint).name})")
+        out[policy] = [load_results(f) for f in files]
+    return out
+
+
 def _evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=None) -> dict:
     if path.exists():
         try:
@@ -210,7 +248,7 @@ def similarity_analysis(results: dict) -> dict:
     for first_only, key in ((False, "per_push"), (True, "first_push")):
         for policy in LEARNED:
             records = [rec for run in results.get(policy, []) for rec in run["records"]]
-            for heuristic in ("es", "les"):
+            for heuristic in HEURISTICS:
                 e = angle_errors(records, heuristic, first_only=first_only)
                 out[key][f"{policy}_vs_{heuristic}"] = summary(e)
                 if not first_only:
@@ -341,7 +379,7 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
               "push-distance range 0.02-0.10 m; the conventional polyak direction; success over all episodes; model "
               f"selection on validation scenes; {schedule} (the paper's: 32 and 50)."]
     path = settings.out / "results.md"
-    atomic_write_text(path, "\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n", digest=True)
     return path
 
 
@@ -413,11 +451,12 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     evaluations.mkdir(exist_ok=True)
 
     def evaluate_all():
-        results = {h: [_evaluate_cached(evaluations / f"{h}.json", h, settings)] for h in ("es", "les")}
+        results = {h: [_evaluate_cached(evaluation_file(evaluations, h), h, settings)] for h in HEURISTICS}
         for policy, paths in models.items():
-            results[policy] = [_evaluate_cached(evaluations / f"{policy}_{k}.json", policy, settings, model=path)
+            results[policy] = [_evaluate_cached(evaluation_file(evaluations, policy, k), policy, settings, model=path)
                                for k, path in enumerate(paths)]
-        last = {policy: [_evaluate_cached(evaluations / f"{policy}_{k}_last.json", policy, settings, model=path)
+        last = {policy: [_evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, settings,
+                                          model=path)
                          for k, path in enumerate(paths)] for policy, paths in last_models.items()}
         return results, last
 

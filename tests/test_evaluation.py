@@ -100,3 +100,29 @@ def test_cli_evaluate_writes_the_documented_json(tmp_path):
 
 def test_wilson_interval_has_exact_ends():
     assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0
+
+
+def test_a_runs_evaluations_load_by_policy_seed_and_checkpoint(tmp_path):
+    import shutil
+
+    from singlib.files import results_root
+    from singlib.reproduce import evaluation_file, load_evaluations
+
+    assert evaluation_file(tmp_path, "es").name == "es.json"
+    assert evaluation_file(tmp_path, "rl-es", 2).name == "rl-es_2.json"
+    assert evaluation_file(tmp_path, "rl-es", 2, "last").name == "rl-es_2_last.json"
+    with pytest.raises(ValueError, match="checkpoint must be one of"):
+        evaluation_file(tmp_path, "rl", 0, "final")
+
+    committed = results_root() / "cpu-budget" / "evaluations"             # the batch-128 run: best checkpoints only
+    runs = load_evaluations(committed)
+    assert {p: len(r) for p, r in runs.items()} == {"es": 1, "les": 1, "rl": 3, "rl-es": 3, "rl-les": 3}
+    assert all(r["policy"] == p for p, rs in runs.items() for r in rs)
+    with pytest.raises(FileNotFoundError, match=r"no last evaluations of rl .*rl_0_last\.json"):
+        load_evaluations(committed, "last")
+
+    copy = tmp_path / "evaluations"
+    shutil.copytree(committed, copy)
+    (copy / "rl_1.json").write_text((copy / "rl_1.json").read_text().replace('"pushes": 1', '"pushes": 2', 1))
+    with pytest.raises(ValueError, match=r"rl_1\.json"):
+        load_evaluations(copy)

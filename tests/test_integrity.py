@@ -222,7 +222,7 @@ def test_an_edited_evaluation_record_is_refused(tmp_path):
 
 def test_the_committed_results_match_their_digests():
     checked = 0
-    for path in [*REPOSITORY.glob("results/full/evaluations/*.json"), *REPOSITORY.glob("results/**/log.csv")]:
+    for path in [*REPOSITORY.glob("results/cpu-budget/evaluations/*.json"), *REPOSITORY.glob("results/**/log.csv")]:
         verify_digest(path, "committed result")
         checked += 1
     assert checked >= 20
