@@ -380,3 +380,33 @@ def plot_learning_curves(source, title: str | None = None):
     if title:
         fig.suptitle(title)
     return fig
+
+
+def validation_curves_figure(logs: dict, validation_scenes: int | None = None):
+    """Validation success per epoch of every trained agent, one panel per policy -> matplotlib Figure.
+
+    logs: {policy ('rl', 'rl-es', 'rl-les'): [log.csv path or history dict, one per training seed]}.
+    Each seed is a line and its best epoch (the checkpoint that is evaluated as "best") a star.
+    validation_scenes: when given, the binomial standard error of one validation score at 95 % success is
+    drawn as a grey band, to show how much of the epoch-to-epoch movement is noise.
+    """
+    histories = {p: [read_log(s) if isinstance(s, (str, Path)) else s for s in sources]
+                 for p, sources in logs.items() if sources}
+    fig = Figure(figsize=(3.2 * max(len(histories), 1), 3), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, max(len(histories), 1), sharey=True))
+    for ax, (policy, runs) in zip(axes, histories.items()):
+        if validation_scenes:
+            band = 100 * math.sqrt(0.95 * 0.05 / validation_scenes)
+            ax.axhspan(95 - band, 95 + band, color="grey", alpha=0.2, lw=0)
+        for seed, history in enumerate(runs):
+            scores = 100 * np.asarray(history["validation"], float)
+            epochs = np.asarray(history["epoch"])
+            shade = 0.45 + 0.55 * seed / max(len(runs) - 1, 1)
+            ax.plot(epochs, scores, color=POLICY_COLOURS.get(policy, "grey"), alpha=shade, lw=1, label=f"seed {seed}")
+            if np.isfinite(scores).any():
+                best = int(np.nanargmax(scores))
+                ax.plot(epochs[best], scores[best], "*", color="black", markersize=8)
+        ax.set(title=policy.upper(), xlabel="epoch")
+        ax.legend(fontsize=6, loc="lower right")
+    axes[0].set_ylabel("validation success (%)" + (f", {validation_scenes} scenes" if validation_scenes else ""))
+    return fig

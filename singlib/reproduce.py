@@ -384,8 +384,12 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
 
 
 def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, policies_for_transitions=None,
-                 save: bool = True, progress: bool = False) -> list[str]:
-    """Every figure of the paper into out/ (PNG and PDF), with a bar if ``progress``. Returns the names made."""
+                 save: bool = True, progress: bool = False, training_logs: dict | None = None,
+                 validation_scenes: int | None = None) -> list[str]:
+    """Every figure of the paper into out/ (PNG and PDF), with a bar if ``progress``. Returns the names made.
+
+    training_logs: {policy: [log.csv per seed]} adds the agents' validation curves (validation_curves), drawn with
+    the standard error of ``validation_scenes`` scenes."""
     _, info = SingulationEnv().reset(seed=4)
     makers = {
         "environment": figures.environment_figure,
@@ -398,6 +402,8 @@ def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, 
     }
     if policies_for_transitions:
         makers["transitions"] = lambda: figures.transitions_figure(4, policies_for_transitions)
+    if training_logs:
+        makers["validation_curves"] = lambda: figures.validation_curves_figure(training_logs, validation_scenes)
     bar = tqdm(makers.items(), desc="figures", unit="figure", disable=not progress)
     for name, make in bar:
         bar.set_postfix_str(name)
@@ -473,7 +479,11 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     transitions = {"es": make_policy("es"), "les": make_policy("les")}
     for policy in LEARNED:
         transitions[policy] = make_policy(policy, model=str(models[policy][0]))
-    _stage(settings, "figures", lambda: make_figures(out / "figures", results, errors, ae_path, transitions,
-                                                     progress=settings.progress), "every figure of the paper")
+    training_logs = None if settings.quick else {p: [agents / run_name(p, s) / "log.csv" for s in settings.seeds]
+                                                 for p in LEARNED}
+    _stage(settings, "figures",
+           lambda: make_figures(out / "figures", results, errors, ae_path, transitions, progress=settings.progress,
+                                training_logs=training_logs, validation_scenes=settings.config.validation_scenes),
+           "every figure of the paper")
     return _stage(settings, "results.md",
                   lambda: write_results_md(settings, aggregates, similarity, command, last_aggregates), "results.md")

@@ -171,3 +171,19 @@ def test_paper_style_keeps_an_interactive_switch_made_inside_it():
         assert plt.rcParams["lines.linewidth"] == width, "every other rcParam is restored"
     finally:
         matplotlib.interactive(before)
+
+
+def test_validation_curves_draw_every_seed_and_star_its_best_epoch():
+    histories = {"rl": [{"epoch": [1, 2, 3], "validation": [0.80, 0.95, 0.90]},
+                        {"epoch": [1, 2, 3], "validation": [0.70, 0.75, 0.85]}],
+                 "rl-es": [{"epoch": [1, 2, 3], "validation": [0.90, 0.90, 0.60]}]}
+    fig = figures.validation_curves_figure(histories, validation_scenes=200)
+    assert [ax.get_title() for ax in fig.axes] == ["RL", "RL-ES"]
+    rl = fig.axes[0]
+    curves = [line for line in rl.get_lines() if line.get_linestyle() == "-"]
+    stars = [line for line in rl.get_lines() if line.get_marker() == "*"]
+    assert [list(c.get_ydata()) for c in curves] == [[80.0, 95.0, 90.0], [70.0, 75.0, 85.0]]
+    assert [(s.get_xdata()[0], s.get_ydata()[0]) for s in stars] == [(2, 95.0), (3, 85.0)]
+    es_star, = [line for line in fig.axes[1].get_lines() if line.get_marker() == "*"]
+    assert es_star.get_xdata()[0] == 1, "a tie goes to the first epoch, as the checkpoint rule does"
+    assert "200 scenes" in rl.get_ylabel()
