@@ -394,7 +394,7 @@ def validation_curves_figure(logs: dict, validation_scenes: int | None = None):
                  for p, sources in logs.items() if sources}
     fig = Figure(figsize=(3.2 * max(len(histories), 1), 3), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, max(len(histories), 1), sharey=True))
-    for ax, (policy, runs) in zip(axes, histories.items()):
+    for ax, (policy, runs) in zip(axes, histories.items(), strict=False):   # no logs: one empty panel
         if validation_scenes:
             band = 100 * math.sqrt(0.95 * 0.05 / validation_scenes)
             ax.axhspan(95 - band, 95 + band, color="grey", alpha=0.2, lw=0)
