@@ -167,14 +167,14 @@ def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path):
 
 
 def test_an_exception_in_the_pool_stops_running_jobs_at_once():
-    start = time.monotonic()
     with pytest.raises(RuntimeError, match="stop"), worker_pool(1) as pool:
         job = pool.submit(time.sleep, 120)
         while not job.running():
             time.sleep(0.05)
         workers = list(pool._processes.values())
+        raised_at = time.monotonic()          # timed from the exception, not from the (slow when busy) worker start
         raise RuntimeError("stop")
-    assert time.monotonic() - start < START_TIMEOUT_S / 2 + 10
+    assert time.monotonic() - raised_at < START_TIMEOUT_S / 2 + 10
     assert all(not w.is_alive() for w in workers)
 
 
