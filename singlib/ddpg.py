@@ -48,7 +48,7 @@ from torch import nn
 from tqdm import tqdm
 
 from .config import DDPGConfig
-from .device import resolve_device, to_cpu
+from .device import flushed_denormals, resolve_device, to_cpu
 from .files import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain, verify_digest
 
 REGENERATE_CHECKPOINT = "delete it to train this agent from scratch"
@@ -471,33 +471,34 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
     steps_per_epoch = math.ceil(n / config.batch_size)
     bar = tqdm(total=steps_per_epoch * (config.epochs - done_epochs), desc="ddpg", unit="step",
                disable=not progress)
-    for epoch in range(done_epochs + 1, config.epochs + 1):
-        start = time.perf_counter()
-        # A fresh order every epoch, from a generator seeded by (seed, epoch): reproducible, and a
-        # resumed run draws exactly the orders an uninterrupted one would have drawn.
-        order = torch.from_numpy(epoch_order(config, n, epoch)).to(device)
-        sums = dict.fromkeys(("critic_loss", "actor_loss", "mean_q", "penalty", "preactivation"), 0.0)
-        for step, first in enumerate(range(0, n, config.batch_size)):
-            idx = order[first:first + config.batch_size]
-            stats = update(agent, actor_opt, critic_opt, Batch(*(t.index_select(0, idx) for t in data)))
-            for k in sums:
-                sums[k] += stats[k]
-            bar.update(1)
-            if step % 200 == 0:
-                bar.set_postfix(epoch=epoch, critic=f"{stats['critic_loss']:.4f}", q=f"{stats['mean_q']:.3f}")
-        score = float(validate(agent, epoch)) if validate is not None else math.nan
-        row = {"epoch": epoch, **{k: v / steps_per_epoch for k, v in sums.items()},
-               "validation": score, "seconds": time.perf_counter() - start}
-        for k in LOG_COLUMNS:
-            history[k].append(row[k])
-        bar.set_postfix(epoch=epoch, critic=f"{row['critic_loss']:.4f}", validation=f"{score:.3f}")
+    with flushed_denormals():             # Adam's moments fill with denormals, slow on the CPU (singlib.device)
+        for epoch in range(done_epochs + 1, config.epochs + 1):
+            start = time.perf_counter()
+            # A fresh order every epoch, from a generator seeded by (seed, epoch): reproducible, and a
+            # resumed run draws exactly the orders an uninterrupted one would have drawn.
+            order = torch.from_numpy(epoch_order(config, n, epoch)).to(device)
+            sums = dict.fromkeys(("critic_loss", "actor_loss", "mean_q", "penalty", "preactivation"), 0.0)
+            for step, first in enumerate(range(0, n, config.batch_size)):
+                idx = order[first:first + config.batch_size]
+                stats = update(agent, actor_opt, critic_opt, Batch(*(t.index_select(0, idx) for t in data)))
+                for k in sums:
+                    sums[k] += stats[k]
+                bar.update(1)
+                if step % 200 == 0:
+                    bar.set_postfix(epoch=epoch, critic=f"{stats['critic_loss']:.4f}", q=f"{stats['mean_q']:.3f}")
+            score = float(validate(agent, epoch)) if validate is not None else math.nan
+            row = {"epoch": epoch, **{k: v / steps_per_epoch for k, v in sums.items()},
+                   "validation": score, "seconds": time.perf_counter() - start}
+            for k in LOG_COLUMNS:
+                history[k].append(row[k])
+            bar.set_postfix(epoch=epoch, critic=f"{row['critic_loss']:.4f}", validation=f"{score:.3f}")
 
-        improved = validate is None or score > best_score     # strict: the earliest epoch wins a tie
-        if improved:
-            best_score, best_epoch = (score if validate is not None else -math.inf), epoch
-        if folder is not None:
-            write_epoch_files(folder, agent, actor_opt.state_dict(), critic_opt.state_dict(), history, epoch,
-                              best_score, best_epoch, fingerprint, improved)
+            improved = validate is None or score > best_score     # strict: the earliest epoch wins a tie
+            if improved:
+                best_score, best_epoch = (score if validate is not None else -math.inf), epoch
+            if folder is not None:
+                write_epoch_files(folder, agent, actor_opt.state_dict(), critic_opt.state_dict(), history, epoch,
+                                  best_score, best_epoch, fingerprint, improved)
     bar.close()
     return agent, history
 

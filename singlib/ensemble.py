@@ -19,8 +19,8 @@ The contract with the single-agent trainer (``singlib.ddpg``), member by member,
 
 The weights agree with K separate ``train_ddpg`` runs to float rounding, not bit for bit: a batched matrix
 multiply adds its products in another order than ``addmm`` (tests/test_ensemble.py measures the difference), and
-``train_ensemble`` flushes denormal floats to zero (``flushed_denormals``: 2.6x faster steps once Adam's moments
-hold them; the single trainer keeps torch's default, so that its files stay byte-identical).
+both trainers flush denormal floats to zero (``singlib.device.flushed_denormals``: 2.6x faster steps once Adam's
+moments hold them).
 The same members in the same composition, on the same device and thread count, give the same bits every time.
 
 All members must share one config except ``seed`` (one learning rate, one batch size, one schedule: the stacked
@@ -29,7 +29,6 @@ tensors take one optimiser step together), and one dataset except ``reward``.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import math
 import time
@@ -59,7 +58,7 @@ from .ddpg import (
     write_run_config,
 )
 from .config import DDPGConfig
-from .device import resolve_device
+from .device import flushed_denormals, resolve_device
 from .files import load_torch_file
 
 STAT_NAMES = ("critic_loss", "actor_loss", "mean_q", "penalty", "preactivation")
@@ -383,22 +382,6 @@ class _StackedDataCache:
         rows = [next(i for i, r in enumerate(self.rewards) if r is reward) for reward in rewards]
         group.reward_rows = self.full.reward_rows[torch.as_tensor(rows, device=self.full.reward_rows.device)]
         return group
-
-
-@contextlib.contextmanager
-def flushed_denormals():
-    """Run the block with the CPU's denormal floats flushed to zero, then back to torch's default (off).
-
-    After an epoch of real data, Adam's second moments hold hundreds of thousands of denormal floats (below
-    1.2e-38, e.g. the squares of tiny gradients), and the CPU takes a slow path for every operation on one: a
-    batch-32 step of the paper's networks then costs 17.4 ms of CPU instead of 6.7 (measured on an epoch-1
-    checkpoint of the paper run). Flushing them to zero changes updates of size ~1e-30 and nothing else.
-    """
-    torch.set_flush_denormal(True)
-    try:
-        yield
-    finally:
-        torch.set_flush_denormal(False)
 
 
 def _train_group(cache: _StackedDataCache, configs, rewards, validates, folders, fingerprints, n: int, until: int,

@@ -68,3 +68,24 @@ def test_the_reproduction_evaluates_its_learned_policies_on_its_own_device(tmp_p
     with pytest.raises(RuntimeError, match="stop before saving"):
         reproduce_module._evaluate_cached(tmp_path / "rl_0.json", "rl", run, model=tmp_path / "actor.pt")
     assert seen["policy"] == "rl" and seen["device"] == "auto"
+
+
+def test_both_trainers_flush_denormals_while_they_train_and_only_then():
+    """Adam's moments fill with denormal floats, which the CPU computes slowly: both trainers flush them to zero."""
+    from singlib.device import flushed_denormals
+
+    tiny = torch.tensor([1e-40], dtype=torch.float32)            # a denormal float32
+    seen = []
+
+    def validate(agent, epoch):
+        seen.append(float((tiny * 1.0).item()))
+        return 0.5
+
+    data = random_transitions(64)
+    train_ddpg(data, TINY, validate=validate, progress=False)
+    train_ensemble(data, [TINY], validates=[validate], progress=False)
+    assert seen == [0.0] * (2 * TINY.epochs), "flushed to zero inside both trainers"
+    assert float((tiny * 1.0).item()) > 0, "torch's default (no flushing) is back afterwards"
+    with pytest.raises(RuntimeError, match="inside"), flushed_denormals():
+        raise RuntimeError("inside")
+    assert float((tiny * 1.0).item()) > 0, "restored after an exception too"
