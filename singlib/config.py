@@ -390,8 +390,9 @@ PRESETS = {
     "cpu-budget": {"epochs": 20, "batch_size": 128},
 }
 """Named DDPG schedules of the reproduction, as overrides of ``DDPGConfig``'s defaults. ``paper``: batch 32,
-50 epochs (the paper's). ``cpu-budget``: batch 128, 20 epochs, the schedule of the batch-128 run reported in the
-README (results/cpu-budget), which fitted this project's 2-core CPU before agents were trained as one batched model."""
+50 epochs (the paper's; the reported run, results/paper). ``cpu-budget``: batch 128, 20 epochs, the schedule of the
+README's second table and the ablations (results/cpu-budget), which fitted this project's 2-core CPU before agents were
+trained as one batched model."""
 
 
 @dataclass(frozen=True)

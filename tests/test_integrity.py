@@ -222,10 +222,12 @@ def test_an_edited_evaluation_record_is_refused(tmp_path):
 
 def test_the_committed_results_match_their_digests():
     checked = 0
-    for path in [*REPOSITORY.glob("results/cpu-budget/evaluations/*.json"), *REPOSITORY.glob("results/**/log.csv")]:
+    for path in sorted(REPOSITORY.glob("results/**/*")):       # every committed result file has a sidecar
+        if not path.is_file() or path.name.endswith(".sha256"):
+            continue
         verify_digest(path, "committed result")
         checked += 1
-    assert checked >= 20
+    assert checked >= 80
 
 
 def test_trust_and_check_by_hand(tmp_path):

@@ -114,8 +114,9 @@ def test_reproduce_numbers_the_stages_of_each_run_from_one():
     quick, full = ReproductionRun(out=Path("q"), quick=True), ReproductionRun(out=Path("f"))
     assert [quick.stage_key(s) for s in quick.stages] == ["1 evaluate", "2 similarity", "3 figures", "4 results.md"]
     assert [full.stage_key(s) for s in full.stages][:4] == ["1 collect", "2 autoencoder", "3 agents", "4 evaluate"]
-    recorded = json.loads((results_root() / "cpu-budget" / "timings.json").read_text())
-    assert set(recorded) <= {full.stage_key(s) for s in full.stages}, "the full run's keys are unchanged"
+    for run in ("paper", "cpu-budget"):
+        recorded = json.loads((results_root() / run / "timings.json").read_text())
+        assert set(recorded) <= {full.stage_key(s) for s in full.stages}, f"the {run} run's keys are unchanged"
 
 
 def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys):
