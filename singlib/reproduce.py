@@ -356,6 +356,11 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
     if shaping:
         lines += ["## Does shaping help?", "", *shaping, "", "Paper: RL-ES − RL = +5.7, RL-LES − RL = +3.2 points.",
                   ""]
+        if all(aggregates[p]["seeds"] == 1 for p in LEARNED if p in aggregates):
+            lines += ["One agent a side: the pooled test counts only the noise of the scenes, not how far another "
+                      "training seed would move each agent (a standard deviation of about 2 points in the full "
+                      "runs), so its p-value is optimistic. The answer needs several seeds a reward: the README's "
+                      "full runs.", ""]
     tests = similarity.get("tests", {})
     if "rl_les_minus_rl_es" in tests:
         d = tests["rl_les_minus_rl_es"]

@@ -155,6 +155,7 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys
         assert f"| {policy} |" in text
     assert "Decision similarity" in text and "| total |" in text
     assert "(the shipped agents)" in text, "the quick run states the shipped agents' own schedule, not the preset's"
+    assert "One agent a side" in text, "the quick run's shaping test says what it cannot see"
     assert "p = nan" not in text
     for name in ("environment", "visual_state", "empty_space_map", "global_vs_local", "success",
                  "error_distribution", "transitions"):
