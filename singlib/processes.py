@@ -41,6 +41,8 @@ PR_SET_PDEATHSIG = 1
 """From <linux/prctl.h>: the signal the kernel sends a process when its parent dies."""
 WATCHDOG_PERIOD_S = 0.5
 """How often a worker's watchdog thread checks that its parent is still alive (seconds)."""
+TERMINATE_GRACE_S = 2.0
+"""How long a stopped worker gets to end on SIGTERM before it is sent SIGKILL (seconds)."""
 
 
 def _ask_kernel_to_kill_me_with_parent() -> bool:
@@ -76,7 +78,8 @@ def _init_worker(parent_pid: int, initializer: Callable | None, initargs: tuple)
 
 
 def _stop_workers(pool: ProcessPoolExecutor):
-    """Cancel the queued jobs and end the running workers now (not after their current job)."""
+    """Cancel the queued jobs and end the running workers now (not after their current job): SIGTERM, then
+    SIGKILL for any worker still alive after ``TERMINATE_GRACE_S``."""
     # ProcessPoolExecutor has no public way to stop running jobs before Python 3.14 (terminate_workers):
     # its worker processes are in the private _processes dict, which shutdown() empties: take them first.
     workers = list((getattr(pool, "_processes", None) or {}).values())
@@ -86,7 +89,12 @@ def _stop_workers(pool: ProcessPoolExecutor):
             process.terminate()
     for process in workers:
         with contextlib.suppress(Exception):
-            process.join(timeout=5)
+            process.join(timeout=TERMINATE_GRACE_S)
+    for process in workers:              # SIGTERM can be blocked or ignored (by a job, a library): SIGKILL cannot
+        with contextlib.suppress(Exception):
+            if process.is_alive():
+                process.kill()
+                process.join(timeout=5)
 
 
 class _Pool(ProcessPoolExecutor):

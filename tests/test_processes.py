@@ -14,7 +14,7 @@ import psutil
 import pytest
 
 from singlib.dataset import load_dataset
-from singlib.processes import worker_pool
+from singlib.processes import TERMINATE_GRACE_S, worker_pool
 
 PACKAGE = Path(__file__).resolve().parents[1] / "singlib"
 START_TIMEOUT_S = 90          # spawning two workers that import singlib takes seconds on a loaded machine
@@ -166,16 +166,30 @@ def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path):
             parent.kill()
 
 
-def test_an_exception_in_the_pool_stops_running_jobs_at_once():
-    with pytest.raises(RuntimeError, match="stop"), worker_pool(1) as pool:
+def _stop_a_running_job(pool_args=()) -> tuple[float, list]:
+    """Start a pool, run a 120-s job, raise inside the block: (seconds from the raise to the pool's exit, workers)."""
+    with pytest.raises(RuntimeError, match="stop"), worker_pool(1, *pool_args) as pool:
+        assert pool.submit(os.getpid).result(timeout=START_TIMEOUT_S) > 0     # the worker is up, initializer run
         job = pool.submit(time.sleep, 120)
         while not job.running():
             time.sleep(0.05)
         workers = list(pool._processes.values())
         raised_at = time.monotonic()          # timed from the exception, not from the (slow when busy) worker start
         raise RuntimeError("stop")
-    assert time.monotonic() - raised_at < START_TIMEOUT_S / 2 + 10
-    assert all(not w.is_alive() for w in workers)
+    return time.monotonic() - raised_at, workers
+
+
+def test_an_exception_in_the_pool_stops_running_jobs_at_once():
+    seconds, workers = _stop_a_running_job()
+    assert seconds < TERMINATE_GRACE_S + 10
+    assert workers and all(not w.is_alive() for w in workers)
+
+
+def test_a_worker_that_ignores_sigterm_is_killed():
+    """A job (or a library it calls) may block or ignore SIGTERM: the pool then sends SIGKILL."""
+    seconds, workers = _stop_a_running_job((signal.signal, (signal.SIGTERM, signal.SIG_IGN)))
+    assert TERMINATE_GRACE_S - 0.5 < seconds < TERMINATE_GRACE_S + 10, "SIGTERM ignored, then SIGKILL"
+    assert workers and all(not w.is_alive() for w in workers)
 
 
 def test_every_worker_pool_is_the_one_that_dies_with_its_parent():
