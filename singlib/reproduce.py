@@ -310,8 +310,9 @@ def detectable_difference(sd: float, n_per_side: int, alpha: float = 0.05, power
     return float((norm.ppf(1 - alpha / 2) + norm.ppf(power)) * sd * math.sqrt(2 / n_per_side))
 
 
-def _shaping_lines(aggregates: dict, checkpoint: str) -> list[str]:
-    """RL-ES - RL and RL-LES - RL in success points, with the pooled and the per-seed test."""
+def shaping_lines(aggregates: dict, checkpoint: str) -> list[str]:
+    """RL-ES - RL and RL-LES - RL in success points, with the pooled and the per-seed test: Markdown bullets,
+    ``checkpoint`` ('best' or 'last') naming which weights ``aggregates`` are of."""
     lines = []
     for shaped in ("rl-es", "rl-les"):
         if shaped in aggregates and "rl" in aggregates:
@@ -352,7 +353,7 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
               f"policies: {selection} (disjoint from the evaluation scenes), trained with {schedule}.", ""]
     if last_aggregates:
         lines += ["### The last epoch's weights (no checkpoint selection)", "", paper_table(last_aggregates), ""]
-    shaping = _shaping_lines(aggregates, "best") + _shaping_lines(last_aggregates or {}, "last")
+    shaping = shaping_lines(aggregates, "best") + shaping_lines(last_aggregates or {}, "last")
     if shaping:
         lines += ["## Does shaping help?", "", *shaping, "", "Paper: RL-ES − RL = +5.7, RL-LES − RL = +3.2 points.",
                   ""]
@@ -427,6 +428,7 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     if settings.quick:
         models = {p: [shipped_model(p)] for p in LEARNED}
         last_models = {}                                  # the shipped actors are best checkpoints only
+        training_logs = None                              # the quick run draws no validation curves
         ae_path = shipped_model("autoencoder")
     else:
         data, ae_path, agents = out / "dataset", out / "autoencoder.pt", out / "agents"
@@ -455,8 +457,10 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
                                                       validation_scenes=settings.config.validation_scenes,
                                                       device=settings.device),
                f"train {len(LEARNED) * len(settings.seeds)} agents ({settings.ddpg.epochs} epochs each)")
-        models = {p: [agents / run_name(p, s) / "actor.pt" for s in settings.seeds] for p in LEARNED}
-        last_models = {p: [agents / run_name(p, s) / "actor_last.pt" for s in settings.seeds] for p in LEARNED}
+        runs = {p: [agents / run_name(p, s) for s in settings.seeds] for p in LEARNED}     # one folder an agent
+        models = {p: [run / "actor.pt" for run in folders] for p, folders in runs.items()}
+        last_models = {p: [run / "actor_last.pt" for run in folders] for p, folders in runs.items()}
+        training_logs = {p: [run / "log.csv" for run in folders] for p, folders in runs.items()}
 
     evaluations = out / "evaluations"
     evaluations.mkdir(exist_ok=True)
@@ -484,8 +488,6 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     transitions = {"es": make_policy("es"), "les": make_policy("les")}
     for policy in LEARNED:
         transitions[policy] = make_policy(policy, model=str(models[policy][0]))
-    training_logs = None if settings.quick else {p: [agents / run_name(p, s) / "log.csv" for s in settings.seeds]
-                                                 for p in LEARNED}
     _stage(settings, "figures",
            lambda: make_figures(out / "figures", results, errors, ae_path, transitions, progress=settings.progress,
                                 training_logs=training_logs, validation_scenes=settings.config.validation_scenes),
