@@ -1,7 +1,7 @@
 """The build's one addition to pyproject.toml: the course travels inside the wheel.
 
 A wheel installed without a checkout has no ``notebooks/`` and no ``results/`` beside it, yet ``singlib course``
-copies the notebooks and notebooks 08-10 read the reported runs. So the wheel carries both, as
+copies the notebooks and notebooks 08-11 read the reported runs. So the wheel carries both, as
 ``singlib/bundled/notebooks/`` (the notebooks and their solutions) and ``singlib/bundled/results/`` (the committed
 runs); ``singlib.files.course_root`` and ``results_root`` find them there, or in the checkout. The folders are
 copied at build time (not declared as packages: they hold data, not modules).
