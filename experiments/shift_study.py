@@ -26,12 +26,10 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from scipy.stats import binomtest
-
 from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, parse_run_name, shipped_model
 from singlib.config import ReproductionConfig
 from singlib.evaluation import evaluate
-from singlib.stats import wilson_interval
+from singlib.stats import mcnemar_test, wilson_interval
 from singlib.figures import save_figure, shift_figure
 from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, write_digest
 from singlib.shifts import SHIFTS, shift_label, shifted_config
@@ -148,10 +146,9 @@ def paired_rows(cells: list[dict]) -> list[dict]:
                     continue
                 only_h = sum(h[s] and not a[s] for s in h)
                 only_a = sum(a[s] and not h[s] for s in h)
-                p = binomtest(only_h, only_h + only_a).pvalue if only_h + only_a else 1.0
                 rows.append({"world": world, "heuristic": heuristic["policy"], "agent": learned["agent"],
                              "difference": (only_h - only_a) / len(h), "only_heuristic": only_h,
-                             "only_agent": only_a, "p_value": p, "scenes": len(h)})
+                             "only_agent": only_a, "p_value": mcnemar_test(only_h, only_a), "scenes": len(h)})
     return rows
 
 

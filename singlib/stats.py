@@ -6,6 +6,7 @@ intervals, seeds of one policy, one policy against another), ``similarity`` (dec
 * ``wilson_interval`` -- the Wilson score interval of a binomial proportion (Wilson 1927, JASA 22:209-212); it does
   not collapse at 0 % or 100 % as the normal approximation p +- z sqrt(p (1 - p) / n) does;
 * ``two_proportion_test`` -- the pooled two-proportion z-test of two success rates (all episodes of a side pooled);
+* ``mcnemar_test`` -- McNemar's exact test of two policies played on the same scenes (paired outcomes);
 * ``t_interval`` and ``welch_test`` -- over seeds: the Student t interval of a mean of a few per-seed values and
   Welch's unequal-variance t-test of two such sets;
 * ``standard_error`` -- of a mean;
@@ -19,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import mannwhitneyu, norm, t, ttest_ind
+from scipy.stats import binomtest, mannwhitneyu, norm, t, ttest_ind
 
 Z95 = 1.959964
 """The standard normal quantile of a two-sided 95 % interval, z_{0.975}."""
@@ -49,6 +50,22 @@ def two_proportion_test(rate_a: float, trials_a: int, rate_b: float, trials_b: i
         return 1.0
     z = (rate_a - rate_b) / math.sqrt(pooled * (1 - pooled) * (1 / trials_a + 1 / trials_b))
     return float(2 * norm.sf(abs(z)))
+
+
+def mcnemar_test(only_a: int, only_b: int) -> float:
+    """Two-sided p-value of McNemar's exact test of two policies played on the same scenes.
+
+    only_a: the scenes only policy a succeeded on; only_b: those only b did. The scenes both (or neither) succeeded
+    on say nothing about which is better; under the null hypothesis each discordant scene is a's or b's with
+    probability 1/2, so the test is the exact binomial test of only_a out of only_a + only_b (McNemar 1947,
+    Psychometrika 12:153-157). 1.0 when there is no discordant scene: no evidence of a difference.
+    """
+    if only_a < 0 or only_b < 0 or only_a != int(only_a) or only_b != int(only_b):
+        raise ValueError(f"mcnemar_test takes two counts of scenes (whole numbers >= 0), got {only_a!r}, {only_b!r}")
+    discordant = int(only_a) + int(only_b)
+    if discordant == 0:
+        return 1.0
+    return float(binomtest(int(only_a), discordant, 0.5).pvalue)
 
 
 def t_interval(values, confidence: float = 0.95) -> tuple[float, float]:

@@ -41,6 +41,20 @@ def test_two_proportion_test_by_hand():
     assert stats.two_proportion_test(1.0, 50, 1.0, 80) == 1.0 == stats.two_proportion_test(0.0, 50, 0.0, 80)
 
 
+def test_mcnemar_test_by_hand_and_the_shift_study_recomputed():
+    # every one of 6 discordant scenes is a's: two-sided exact p = 2 * 0.5**6; symmetric; no discordant scene: 1
+    assert stats.mcnemar_test(6, 0) == pytest.approx(2 * 0.5 ** 6, abs=1e-15) == stats.mcnemar_test(0, 6)
+    assert stats.mcnemar_test(0, 0) == 1.0 and stats.mcnemar_test(1, 0) == 1.0 and stats.mcnemar_test(5, 5) == 1.0
+    assert stats.mcnemar_test(18, 2) == pytest.approx(2 * sum(math.comb(20, k) for k in range(3)) / 2 ** 20, rel=1e-12)
+    for bad in ((-1, 3), (2.5, 1)):
+        with pytest.raises(ValueError, match="two counts of scenes"):
+            stats.mcnemar_test(*bad)
+    study = json.loads((ROOT / "results" / "shift" / "results.json").read_text(encoding="utf-8"))
+    assert study["pairs"]
+    for pair in study["pairs"]:
+        assert stats.mcnemar_test(pair["only_heuristic"], pair["only_agent"]) == pair["p_value"]
+
+
 def test_welch_test_is_scipys_and_undefined_without_two_varying_values_a_side():
     a, b = [0.91, 0.88, 0.93], [0.86, 0.90, 0.84, 0.85]
     assert stats.welch_test(a, b) == ttest_ind(a, b, equal_var=False).pvalue
