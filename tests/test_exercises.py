@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import shapely
 from scipy.ndimage import distance_transform_edt
-from scipy.stats import norm
+from scipy.stats import binomtest, chi2, norm
 
 from singlib.exercises import (EXERCISES, FAILED, NOT_ATTEMPTED, PASSED, RAISED, TIMED_OUT, CheckUsageError,
                                ExerciseFailed, check, framework, hint)
@@ -295,6 +295,50 @@ def detectable_without_power(sd, n_per_side, alpha, power):
     return norm.ppf(1 - alpha / 2) * sd * math.sqrt(2 / n_per_side)
 
 
+def _discordant(singulated_a, singulated_b):
+    a, b = np.asarray(singulated_a, bool), np.asarray(singulated_b, bool)
+    return int(np.sum(a & ~b)), int(np.sum(b & ~a)), len(a)
+
+
+def mcnemar_unpaired(singulated_a, singulated_b):
+    """The pooled two-proportion z-test of the two rates: ignores that the scenes are the same."""
+    n = len(singulated_a)
+    rate_a, rate_b = float(np.mean(singulated_a)), float(np.mean(singulated_b))
+    pooled = (rate_a + rate_b) / 2
+    if pooled in (0, 1):
+        return rate_a - rate_b, 1.0
+    return rate_a - rate_b, 2 * norm.sf(abs(rate_a - rate_b) / math.sqrt(pooled * (1 - pooled) * 2 / n))
+
+
+def mcnemar_one_sided(singulated_a, singulated_b):
+    """A one-sided binomial test (a better than b)."""
+    only_a, only_b, n = _discordant(singulated_a, singulated_b)
+    p = binomtest(only_a, only_a + only_b, 0.5, alternative="greater").pvalue if only_a + only_b else 1.0
+    return (only_a - only_b) / n, float(p)
+
+
+def mcnemar_over_every_scene(singulated_a, singulated_b):
+    """only_a out of all n scenes: the concordant scenes counted as if they were b's."""
+    only_a, only_b, n = _discordant(singulated_a, singulated_b)
+    return (only_a - only_b) / n, float(binomtest(only_a, n, 0.5).pvalue)
+
+
+def mcnemar_chi_square(singulated_a, singulated_b):
+    """The textbook large-sample statistic (|b - c| - 1)^2 / (b + c) against chi-square(1): not exact."""
+    only_a, only_b, n = _discordant(singulated_a, singulated_b)
+    if only_a + only_b == 0:
+        return 0.0, 1.0
+    statistic = (abs(only_a - only_b) - 1) ** 2 / (only_a + only_b)
+    return (only_a - only_b) / n, float(chi2.sf(statistic, 1))
+
+
+def mcnemar_b_minus_a(singulated_a, singulated_b):
+    """The difference the wrong way round."""
+    only_a, only_b, n = _discordant(singulated_a, singulated_b)
+    p = binomtest(only_a, only_a + only_b, 0.5).pvalue if only_a + only_b else 1.0
+    return (only_b - only_a) / n, float(p)
+
+
 WRONG = {
     "limits_distance_map": [ldm_of_the_released_code, ldm_square_only],
     "obstacle_distance_brute_force": [odt_to_every_obstacle_pixel, odt_city_block, odt_zero_without_obstacles],
@@ -310,6 +354,8 @@ WRONG = {
     "two_proportion_test": [two_proportion_unpooled, two_proportion_one_sided, two_proportion_b_minus_a],
     "decision_error": [error_linear_in_the_angle, error_sign_error],
     "detectable_difference": [detectable_one_group, detectable_one_sided, detectable_without_power],
+    "mcnemar_test": [mcnemar_unpaired, mcnemar_one_sided, mcnemar_over_every_scene, mcnemar_chi_square,
+                     mcnemar_b_minus_a],
 }
 RAISING = {wilson_without_trials_check}
 """The wrong answers that raise on a case (ZeroDivisionError) instead of returning a wrong value."""

@@ -2,8 +2,9 @@
 
 Every exercise is an ``Exercise`` in the registry ``EXERCISES`` (name -> exercise), defined in the module of its
 notebook (``ch02_maps``, ``ch05_autoencoder``, ``ch06_training``, ``ch08_statistics``, ``ch09_similarity``,
-``ch10_power``); the machinery is ``framework``. Its ``reference`` is the library's own function (or a thin wrapper
-that calls it with the learner's arguments), so the grader checks the learner against exactly what singlib runs.
+``ch10_power``, ``ch11_beyond``); the machinery is ``framework``. Its ``reference`` is the library's own function
+(or a thin wrapper that calls it with the learner's arguments), so the grader checks the learner against exactly
+what singlib runs.
 ``check(name, fn)``:
 
 * runs ``fn`` and the reference on the same cases -- hand-picked edge cases first (an empty map, a full map, a

@@ -252,7 +252,8 @@ _FAILURES: dict[str, int] = {}
 _HINTS_SHOWN: dict[str, int] = {}
 """How many of each exercise's hint steps the learner has seen."""
 
-CHAPTERS = ("ch02_maps", "ch05_autoencoder", "ch06_training", "ch08_statistics", "ch09_similarity", "ch10_power")
+CHAPTERS = ("ch02_maps", "ch05_autoencoder", "ch06_training", "ch08_statistics", "ch09_similarity", "ch10_power",
+            "ch11_beyond")
 """The modules of ``singlib.exercises`` that hold the exercises, one per notebook, in the course's order. Each has
 an ``EXERCISES`` list; a module is imported only when one of its exercises is asked for (the maps need no torch)."""
 
