@@ -11,9 +11,12 @@ skipped, so an interrupted study resumes with the same command. Once every cell 
 ``--report``), the tables ``results.md`` and ``results.json`` and the figure ``shift.png`` / ``shift.pdf`` are
 written from all the cells in the folder.
 
-Learned agents: ``--agents DIR`` takes the folders ``<policy>_seed<k>/actor.pt`` that ``singlib reproduce`` writes
-(``<run>/agents``), every seed found; without it, or for a policy with no actor there, the shipped seed-0 actor
-(``singlib/models/``) is used. Each cell records the model's file, digest and source.
+Learned agents: ``--agents DIR [DIR ...]`` takes the folders ``<policy>_seed<k>/actor.pt`` that ``singlib
+reproduce`` writes (``<run>/agents``, and ``<run>/beyond/agents`` for the agents beyond the paper, where a DDPG+BC
+agent's folder ends in ``_lambda<w>`` and only the lambda its ``sweep.json`` chose is taken), every seed found;
+without it, or for a paper policy with no actor there, the shipped seed-0 actor (``singlib/models/``) is used; a
+policy beyond the paper with no actor is left out. Each cell records the model's file, digest and source; a cell
+made with another model than the one found now (e.g. the shipped actor, then a fresh run's) is run again.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from scipy.stats import binomtest
 
-from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, parse_run_name, shipped_model
+from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, TRAINED_POLICIES, parse_run_name, shipped_model
 from singlib.config import ReproductionConfig
 from singlib.evaluation import evaluate
 from singlib.stats import wilson_interval
@@ -44,26 +47,45 @@ REGENERATE = "delete it and run experiments/shift_study.py again"
 REPRODUCTION = ReproductionConfig()
 
 
-def find_agents(policies, agents_dir: Path | None) -> list[dict]:
+def chosen_weights(agents_dir: Path) -> dict:
+    """{policy: lambda} that the beyond stage's sweep chose (``<agents_dir>/../sweep.json``), or {} without one."""
+    sweep = agents_dir.parent / "sweep.json"
+    return read_json(sweep, "lambda sweep", REGENERATE)["chosen"] if sweep.is_file() else {}
+
+
+def find_agents(policies, agents_dirs=()) -> list[dict]:
     """Every agent to evaluate: {name, policy, seed, model (path or None), source}. Heuristic policies need no
-    model; a learned policy takes every ``<policy>_seed<k>/actor.pt`` of agents_dir, else the shipped actor."""
+    model; a trained policy takes every ``<policy>_seed<k>[_lambda<chosen>]/actor.pt`` of the agents_dirs, else
+    (the paper's three only) the shipped actor."""
     found = []
     for policy in policies:
-        if policy not in LEARNED_POLICIES:
+        if policy not in TRAINED_POLICIES:
             found.append({"name": policy, "policy": policy, "seed": None, "model": None, "source": "none"})
             continue
         runs = []
-        if agents_dir is not None:
+        for agents_dir in agents_dirs or ():
+            chosen = chosen_weights(agents_dir).get(policy)
             for actor in sorted(agents_dir.glob(f"{policy}_seed*/actor.pt")):
                 name, seed = parse_run_name(actor.parent.name)
-                if name == policy:
-                    runs.append({"name": actor.parent.name, "policy": policy, "seed": seed, "model": actor,
-                                 "source": "agents"})
-        if not runs:   # the shipped actor: seed 0 of the paper-schedule run
+                lambda_part = actor.parent.name.partition("_lambda")[2]
+                if name != policy or (lambda_part and (chosen is None or float(lambda_part) != chosen)):
+                    continue
+                runs.append({"name": actor.parent.name, "policy": policy, "seed": seed, "model": actor,
+                             "source": "agents"})
+        if not runs and policy in LEARNED_POLICIES:   # the shipped actor: seed 0 of the paper-schedule run
             runs = [{"name": f"{policy}_seed0", "policy": policy, "seed": 0, "model": shipped_model(policy),
                      "source": "shipped"}]
         found.extend(runs)
     return found
+
+
+def cell_done(out: Path, agent: dict, world: str) -> bool:
+    """Whether the cell is there and was made with this agent's model (by digest)."""
+    path = cell_path(out, agent, world)
+    if not path.exists():
+        return False
+    recorded = read_json(path, "shift-study cell", REGENERATE).get("model", {})
+    return agent["model"] is None or recorded.get("digest") == file_digest(agent["model"])
 
 
 def worlds(shift_names) -> list[tuple[str, list[str]]]:
@@ -141,7 +163,7 @@ def paired_rows(cells: list[dict]) -> list[dict]:
     rows = []
     for world, group in by_world.items():
         for heuristic in [c for c in group if c["policy"] in HEURISTICS]:
-            for learned in [c for c in group if c["policy"] in LEARNED_POLICIES]:
+            for learned in [c for c in group if c["policy"] in TRAINED_POLICIES]:
                 h = {r["scene_seed"]: r["terminal"] == "singulated" for r in heuristic["records"]}
                 a = {r["scene_seed"]: r["terminal"] == "singulated" for r in learned["records"]}
                 if h.keys() != a.keys():
@@ -216,8 +238,9 @@ def write_report(out: Path, command: str) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/shift", help="the study's folder (default: %(default)s)")
-    parser.add_argument("--agents", type=Path, default=None,
-                        help="a folder of <policy>_seed<k>/actor.pt (default: the shipped seed-0 actors)")
+    parser.add_argument("--agents", type=Path, nargs="+", default=[],
+                        help="folders of <policy>_seed<k>/actor.pt, e.g. RUN/agents RUN/beyond/agents (default: the "
+                             "shipped seed-0 actors)")
     parser.add_argument("--episodes", type=int, default=REPRODUCTION.episodes,
                         help="scenes per cell (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=REPRODUCTION.evaluation_seed,
@@ -232,14 +255,15 @@ def main(argv=None) -> int:
     if args.episodes < 1 or args.workers < 1:
         print("shift_study: --episodes and --workers must be at least 1", file=sys.stderr)
         return 2
-    if args.agents is not None and not args.agents.is_dir():
-        print(f"shift_study: --agents {args.agents} is not a folder", file=sys.stderr)
-        return 2
+    for folder in args.agents:
+        if not folder.is_dir():
+            print(f"shift_study: --agents {folder} is not a folder", file=sys.stderr)
+            return 2
     out = Path(args.out)
     command = "python experiments/shift_study.py " + " ".join(sys.argv[1:] if argv is None else argv)
     if not args.report:
         agents, plan = find_agents(args.policies, args.agents), worlds(args.shifts)
-        todo = [(w, s, a) for w, s in plan for a in agents if not cell_path(out, a, w).exists()]
+        todo = [(w, s, a) for w, s in plan for a in agents if not cell_done(out, a, w)]
         print(f"shift_study: {len(plan)} worlds x {len(agents)} agents, {len(todo)} cells to run", flush=True)
         for i, (world, specs, agent) in enumerate(todo, 1):
             start = time.perf_counter()

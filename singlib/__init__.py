@@ -22,7 +22,8 @@ below it, never from above, so each layer can be read, tested and reused without
 5. **learning** -- ``device`` (CPU or GPU), ``dataset``, ``autoencoder``, ``ddpg``, ``ensemble`` (K agents
    as one batched model), ``actor_input``, ``agents`` (learned policies, ``make_policy``, the shipped models),
    ``training``, ``wrappers`` (the actor's input as a Gymnasium observation);
-6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``;
+6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``, ``beyond`` (the agents beyond the
+   paper: behaviour cloning and DDPG+BC on the run's data);
 7. **front** -- ``cli``, ``course`` (the notebooks copied into a folder of yours), ``demo``, ``widgets``,
    ``bench``, ``exercises`` (the graders of the course).
 """
@@ -44,7 +45,7 @@ LAYERS = (
     ("task", ("rewards", "env", "policies", "rollout")),
     ("learning", ("device", "dataset", "autoencoder", "ddpg", "ensemble", "actor_input", "agents", "training",
                   "wrappers")),
-    ("paper", ("evaluation", "similarity", "figures", "reproduce", "minari_export")),
+    ("paper", ("evaluation", "similarity", "figures", "reproduce", "beyond", "minari_export")),
     ("front", ("cli", "course", "demo", "widgets", "bench", "exercises")),
 )
 """The package's layers, bottom first: a module imports only from its own layer or those below."""

@@ -1,9 +1,11 @@
 """The learned agents as policies, the shipped models, and ``make_policy``: any policy by name.
 
 * ``LearnedPolicy``: autoencoder + scaler + actor as a policy ``act(V, info)``.
-* ``make_policy(name)``: 'random', 'es', 'les' (``singlib.policies``) or a learned 'rl', 'rl-es', 'rl-les'.
+* ``make_policy(name)``: 'random', 'es', 'les' (``singlib.policies``), a learned 'rl', 'rl-es', 'rl-les' (the
+  paper's), or one of the agents beyond the paper, 'bc-es', 'bc-les', 'rl-bc-es', 'rl-bc-les'.
 * The reward schemes map to the paper's agents: sparse -> RL, es -> RL-ES, les -> RL-LES
-  (``SCHEME_OF_POLICY``); a training run of one agent lives in a folder named ``run_name(policy, seed)``.
+  (``SCHEME_OF_POLICY``). ``AGENT_KINDS`` says how every trained policy learns (reward, method, heuristic
+  imitated); a training run of one agent lives in a folder named ``run_name(policy, seed)``.
 * ``shipped_model`` / ``ship_models``: the models inside the package (``singlib/models/``).
 """
 
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,26 +29,68 @@ from .policies import HEURISTIC_POLICIES, HeuristicPolicy, Policy, RandomPolicy
 MODEL_DIR = Path(__file__).parent / "models"
 """Where the shipped models live (inside the package)."""
 SCHEME_OF_POLICY = {"rl": "sparse", "rl-es": "es", "rl-les": "les"}
-"""The reward scheme each learned policy is trained with."""
+"""The reward scheme each of the paper's learned policies is trained with."""
 POLICY_OF_SCHEME = {v: k for k, v in SCHEME_OF_POLICY.items()}
 LEARNED_POLICIES = tuple(SCHEME_OF_POLICY)
-POLICY_NAMES = (*HEURISTIC_POLICIES, *LEARNED_POLICIES)
+"""The paper's learned policies: DDPG on the sparse, the ES-shaped and the LES-shaped reward."""
 
-_RUN_NAME = re.compile(r"^(?P<policy>[a-z-]+)_seed(?P<seed>\d+)$")
+
+class AgentKind(NamedTuple):
+    """How a trained policy learns: its reward scheme, ``DDPGConfig.method`` and ``DDPGConfig.imitation``."""
+
+    reward: str
+    method: str
+    imitation: str
+
+
+AGENT_KINDS = {
+    **{policy: AgentKind(scheme, "ddpg", "none") for policy, scheme in SCHEME_OF_POLICY.items()},
+    "bc-es": AgentKind("sparse", "bc", "es"),        # behaviour cloning of ES (the reward is not used)
+    "bc-les": AgentKind("sparse", "bc", "les"),
+    "rl-bc-es": AgentKind("sparse", "ddpg", "es"),   # DDPG on the sparse reward, regularised toward ES's action
+    "rl-bc-les": AgentKind("sparse", "ddpg", "les"),
+}
+"""Every trained policy: the paper's three and the agents beyond the paper (issue "which use of the heuristic
+helps": behaviour cloning, and DDPG+BC whose lambda is ``DDPGConfig.imitation_weight``)."""
+BEYOND_POLICIES = tuple(p for p in AGENT_KINDS if p not in SCHEME_OF_POLICY)
+"""The agents beyond the paper: 'bc-es', 'bc-les' (behaviour cloning), 'rl-bc-es', 'rl-bc-les' (DDPG+BC)."""
+TRAINED_POLICIES = tuple(AGENT_KINDS)
+POLICY_NAMES = (*HEURISTIC_POLICIES, *TRAINED_POLICIES)
+
+
+def policy_of(reward: str, method: str = "ddpg", imitation: str = "none") -> str:
+    """The trained policy that learns this way ('rl-es' for the es reward with plain DDPG); behaviour cloning
+    ignores the reward. ValueError for a combination no policy names."""
+    for policy, kind in AGENT_KINDS.items():
+        if (kind.method, kind.imitation) == (method, imitation) and (method == "bc" or kind.reward == reward):
+            return policy
+    raise ValueError(f"no policy learns with reward {reward!r}, method {method!r} and imitation {imitation!r}; "
+                     f"the trained policies are {dict(AGENT_KINDS)}")
+
+
+def kind_overrides(policy: str) -> dict:
+    """The DDPGConfig fields that make a policy's kind: {'method': ..., 'imitation': ...}."""
+    if policy not in AGENT_KINDS:
+        raise ValueError(f"policy must be one of {list(TRAINED_POLICIES)}, got {policy!r}")
+    kind = AGENT_KINDS[policy]
+    return {"method": kind.method, "imitation": kind.imitation}
+
+_RUN_NAME = re.compile(r"^(?P<policy>[a-z-]+)_seed(?P<seed>\d+)(_lambda[0-9.e+-]+)?$")
 
 
 def run_name(policy: str, seed: int) -> str:
     """The folder name of one agent's training run: ``<policy>_seed<seed>``, e.g. ``rl-es_seed2``."""
-    if policy not in LEARNED_POLICIES:
-        raise ValueError(f"policy must be one of {list(LEARNED_POLICIES)}, got {policy!r}")
+    if policy not in TRAINED_POLICIES:
+        raise ValueError(f"policy must be one of {list(TRAINED_POLICIES)}, got {policy!r}")
     return f"{policy}_seed{int(seed)}"
 
 
 def parse_run_name(name: str) -> tuple[str, int]:
-    """Inverse of ``run_name``: 'rl-es_seed2' -> ('rl-es', 2); ValueError for any other name."""
+    """Inverse of ``run_name``: 'rl-es_seed2' -> ('rl-es', 2), and 'rl-bc-es_seed0_lambda0.1' (a DDPG+BC agent of
+    its own lambda, ``singlib.training.Member.folder_name``) -> ('rl-bc-es', 0); ValueError for any other name."""
     match = _RUN_NAME.match(Path(name).name)
-    if not match or match["policy"] not in LEARNED_POLICIES:
-        raise ValueError(f"{name!r} is not a run folder name <policy>_seed<k> with policy in {list(LEARNED_POLICIES)}")
+    if not match or match["policy"] not in TRAINED_POLICIES:
+        raise ValueError(f"{name!r} is not a run folder name <policy>_seed<k> with policy in {list(TRAINED_POLICIES)}")
     return match["policy"], int(match["seed"])
 
 
@@ -94,34 +139,40 @@ class LearnedPolicy(Policy):
 
 
 def recorded_policy(actor_path) -> str | None:
-    """The learned policy an actor file was trained as ('rl', 'rl-es', 'rl-les'; from the reward its training
-    report records), or None if it records none."""
-    _, _, extra = load_actor(actor_path)
+    """The trained policy an actor file was trained as ('rl', 'rl-es', 'bc-les', ...: from the reward its training
+    report records and the method and imitation of its config), or None if it records no reward."""
+    _, config, extra = load_actor(actor_path)
     reward = extra.get("reward")
-    return POLICY_OF_SCHEME.get(reward, f"unknown ({reward})") if reward is not None else None
+    if reward is None:
+        return None
+    try:
+        return policy_of(reward, config.method, config.imitation)
+    except ValueError:
+        return f"unknown (reward {reward}, method {config.method}, imitation {config.imitation})"
 
 
 def make_policy(name: str, config: SingulationConfig = SingulationConfig(), seed: int = 0,
                 model: str | None = None, device="cpu", autoencoder: str | None = None) -> Policy:
-    """A policy by name: 'random', 'es', 'les', or a learned 'rl', 'rl-es', 'rl-les' (from ``model``, with
-    ``autoencoder`` (default: the one the actor records), run on ``device``).
+    """A policy by name: 'random', 'es', 'les', or a trained one ('rl', 'rl-es', 'rl-les', or beyond the paper
+    'bc-es', 'bc-les', 'rl-bc-es', 'rl-bc-les'; from ``model``, with ``autoencoder`` (default: the one the actor
+    records), run on ``device``). Only the paper's three are shipped: the others need ``model``.
 
-    A learned model trained with another reward than ``name``'s is refused (ValueError): an actor trained on
-    the sparse reward must not be reported as RL-LES."""
+    A model trained as another policy than ``name`` is refused (ValueError): an actor trained on the sparse
+    reward must not be reported as RL-LES, nor a cloned ES as RL."""
     if name == "random":
         return RandomPolicy(seed)
     if name in ("es", "les"):
         return HeuristicPolicy(name == "les", config)
-    if name in LEARNED_POLICIES:
+    if name in TRAINED_POLICIES:
         path = Path(model) if model else shipped_model(name)
         if not path.exists():
             raise ModelNotFoundError(f"no trained model for policy {name!r} at {path}: train one with "
                                      "`singlib train` and pass --model, or regenerate the shipped ones")
         trained_as = recorded_policy(path)
         if trained_as is not None and trained_as != name:
-            raise ValueError(f"{path}: this actor was trained as {trained_as} (reward "
-                             f"{SCHEME_OF_POLICY.get(trained_as, '?')}), not as {name} (reward "
-                             f"{SCHEME_OF_POLICY[name]}); use --policy {trained_as} or another --model")
+            raise ValueError(f"{path}: this actor was trained as {trained_as} "
+                             f"({AGENT_KINDS.get(trained_as, '?')}), not as {name} ({AGENT_KINDS[name]}); use "
+                             f"--policy {trained_as} or another --model")
         return LearnedPolicy.load(path, autoencoder, name=name, device=device)
     raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
 

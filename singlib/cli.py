@@ -29,9 +29,10 @@ import signal
 import sys
 from pathlib import Path
 
-from .agents import (LEARNED_POLICIES, MODEL_DIR, POLICY_NAMES, POLICY_OF_SCHEME, ModelNotFoundError, run_name,
+from .agents import (LEARNED_POLICIES, MODEL_DIR, POLICY_NAMES, ModelNotFoundError, policy_of, run_name,
                      ship_models)
 from .bench import format_benchmark, run_benchmark
+from .beyond import run_beyond
 from .config import (PRESETS, SCENES_LIMIT, SEED_RANGE, STAGE_CONFIGS, WORKERS_RANGE, AutoencoderConfig,
                      DatasetConfig, DDPGConfig, Range, ReproductionConfig, check_memory)
 from .course import install_course
@@ -207,8 +208,13 @@ def _train_ae(args):
     return 0
 
 
+def _default_agent_folder(args) -> str:
+    """runs/<policy>_seed<seed>: the policy from the reward, --method and --imitation (``singlib.agents.policy_of``)."""
+    return f"runs/{run_name(policy_of(args.reward, args.method, args.imitation), args.seed)}"
+
+
 def _train(args):
-    out = args.out or f"runs/{run_name(POLICY_OF_SCHEME[args.reward], args.seed)}"   # set by main (_output_of)
+    out = args.out or _default_agent_folder(args)   # set by main (_output_of)
     report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed,
                          ddpg_overrides=config_changes(DDPGConfig, args), validation_scenes=args.validation_scenes,
                          progress=not args.quiet, device=args.device)
@@ -229,6 +235,8 @@ def _train_all(args):
 
 
 def _reproduce(args):
+    if args.beyond and args.quick:
+        raise ValueError("--beyond trains on the run's own dataset and autoencoder: it cannot go with --quick")
     config = config_from_args(ReproductionConfig, args)
     run = ReproductionRun(out=Path(args.out).resolve(), quick=args.quick,   # the agents record absolute paths
                           config=dataclasses.replace(config, workers=cap_workers(config.workers)),
@@ -240,6 +248,10 @@ def _reproduce(args):
     path = reproduce(run, command=command)
     print(path.read_text(encoding="utf-8"))
     print(f"wrote {path} and the figures in {Path(args.out) / 'figures'}")
+    if args.beyond:
+        beyond = run_beyond(run, command=command)
+        print(beyond.read_text(encoding="utf-8"))
+        print(f"wrote {beyond}")
     if args.ship and not args.quick:
         args.run, args.seed = args.out, run.seeds[0]
         _ship(args)
@@ -444,6 +456,10 @@ def _add_run_commands(sub):
     rp.add_argument("--quick", action="store_true",
                     help=f"the shipped models on {REPRODUCTION.quick_episodes} scenes: a few minutes")
     rp.add_argument("--ship", action="store_true", help="then ship the first seed's agents and the autoencoder")
+    rp.add_argument("--beyond", action="store_true",
+                    help="then the agents beyond the paper into OUT/beyond: behaviour cloning of ES and LES, and DDPG "
+                         "regularised toward them with lambda chosen on the validation scenes (singlib.beyond; about "
+                         "twice the agents stage)")
     add_config_options(rp, ReproductionConfig)
     add_config_options(rp, DatasetConfig, only=("transitions",))
     add_config_options(rp, AutoencoderConfig, only=("images", "epochs"), prefix="ae-")
@@ -516,7 +532,7 @@ def _output_of(args) -> tuple[Path, bool, str] | None:
     if args.command == "ship":
         return MODEL_DIR, True, "shipped models"
     if args.command == "train" and not args.out:
-        args.out = f"runs/{run_name(POLICY_OF_SCHEME[args.reward], args.seed)}"
+        args.out = _default_agent_folder(args)
     if getattr(args, "out", None) and args.command in OUTPUTS:
         folder, kind = OUTPUTS[args.command]
         return Path(args.out), folder, kind
@@ -534,9 +550,9 @@ def _locks(args) -> contextlib.ExitStack:
             check_writable(path, kind, folder=folder)
             stack.enter_context(output_lock(path, kind, folder=folder))
         if args.command == "train-all":
-            for reward in args.rewards:
+            for policy in dict.fromkeys(policy_of(r, args.method, args.imitation) for r in args.rewards):
                 for seed in args.seeds:
-                    stack.enter_context(output_lock(Path(args.out) / run_name(POLICY_OF_SCHEME[reward], seed),
+                    stack.enter_context(output_lock(Path(args.out) / run_name(policy, seed),
                                                     "agent's checkpoints", folder=True))
     except BaseException:
         stack.close()

@@ -506,6 +506,21 @@ class DDPGConfig(DictConfig):
         ("What the critic sees besides the action. 'full_state': the exact poses and sizes (paper / code, the "
         "asymmetric actor-critic). 'actor': the actor's own observation (latent + edges) -- an ablation that "
         "takes the privileged geometry away from the critic."), choices=("full_state", "actor"))
+    method: str = _const("ddpg", "-", "ours",
+        ("How the actor learns. 'ddpg': maximise the critic's Q (the paper), plus imitation_weight times the "
+         "imitation loss when ``imitation`` names a heuristic (DDPG+BC, TD3+BC's form with ES or LES as the "
+         "demonstrator). 'bc': behaviour cloning, the actor regressed onto the heuristic's action on every dataset "
+         "state (the imitation loss alone; no critic is trained)."), choices=("ddpg", "bc"))
+    imitation: str = _const("none", "-", "ours",
+        ("The heuristic whose action a_h(o) on each dataset state the actor is pulled toward: 'none', 'es' or "
+         "'les'. The imitation loss is d(pi(o), a_h)^2 = |u(a0) - u(a0_h)|^2 + (a1 - a1_h)^2 with u(x) = "
+         "(cos pi x, sin pi x): the push angle pi a0 is compared on the circle, since a0 = +-1 are one direction "
+         "(``singlib.ddpg.imitation_distance``)."), choices=("none", "es", "les"))
+    imitation_weight: float = _const(0.0, "1", "ours",
+        ("lambda of DDPG+BC: the actor loss is -Q + lambda d(pi(o), a_h)^2 + the pre-activation penalty. "
+         "0 without imitation; the reproduction chooses it on the validation scenes from "
+         "ReproductionConfig.imitation_weights. Ignored by method 'bc' (its loss is the imitation loss alone)."),
+        valid=Range(0, 1e6))
 
     @property
     def critic_state_dim(self) -> int:
@@ -531,6 +546,14 @@ class DDPGConfig(DictConfig):
             raise ValueError(f"shuffle must be True or False, got {self.shuffle!r}")
         if not (self.actor_lr > 0 and self.critic_lr > 0 and self.preactivation_weight >= 0):
             raise ValueError("learning rates must be > 0 and preactivation_weight >= 0")
+        for name, allowed in (("method", ("ddpg", "bc")), ("imitation", ("none", "es", "les"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
+        if self.method == "bc" and self.imitation == "none":
+            raise ValueError("method 'bc' needs a heuristic to imitate: imitation must be 'es' or 'les'")
+        if self.method == "ddpg" and (self.imitation == "none") != (self.imitation_weight == 0):
+            raise ValueError(f"imitation {self.imitation!r} with imitation_weight {self.imitation_weight!r}: DDPG+BC "
+                             "needs both a heuristic and a weight > 0, plain DDPG neither")
 
 
 
@@ -568,9 +591,15 @@ class ReproductionConfig(DictConfig):
     workers: int = _const(2, "processes", "ours", "processes for collection, training and evaluation",
                           valid=WORKERS_RANGE)
     preset: str = _const("paper", "-", "ours", "the DDPG schedule, a name in PRESETS", choices=tuple(PRESETS))
+    imitation_weights: tuple = _const((0.1, 1.0, 10.0), "1", "ours",
+                                      "--beyond: the lambdas of DDPG+BC tried on the first seed of each heuristic; "
+                                      "the best on the validation scenes trains the other seeds (Q is O(1) here, "
+                                      "the imitation loss 0-8)", valid=Range(0, 1e6))
 
     def __post_init__(self):
         self.check_ranges()
+        if not self.imitation_weights or any(w <= 0 for w in self.imitation_weights):
+            raise ValueError(f"imitation_weights must be numbers > 0, got {self.imitation_weights!r}")
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds must differ (a seed twice would train one folder twice at once), got "
                              f"{list(self.seeds)}")

@@ -65,11 +65,14 @@ ACTOR_FORMAT = "singlib.actor/1"
 """Format of save_actor: the actor alone (what is shipped)."""
 
 LOG_COLUMNS = ("epoch", "critic_loss", "actor_loss", "mean_q", "validation", "seconds", "penalty",
-               "preactivation")
-"""Columns of log.csv and keys of the history dict, one entry per epoch."""
+               "preactivation", "imitation")
+"""Columns of log.csv and keys of the history dict, one entry per epoch (a column the run has no use for is NaN:
+the critic's of behaviour cloning, the imitation loss of plain DDPG)."""
 
 DATA_KEYS = ("actor_obs", "full_state", "action", "reward", "done", "next_actor_obs", "next_full_state")
 """The arrays a training dataset must hold (more keys are ignored)."""
+IMITATION_KEY = "heuristic_action"
+"""The extra array of a dataset for an agent that imitates a heuristic: its action a_h (N, 2) on every state."""
 
 
 # ------------------------------------------------------------------------------------------------
@@ -187,8 +190,15 @@ class DDPGAgent:
 # (K, B rows). singlib.ensemble runs exactly these on its stacked networks.
 # ------------------------------------------------------------------------------------------------
 
-STAT_NAMES = ("critic_loss", "actor_loss", "mean_q", "penalty", "preactivation")
+STAT_NAMES = ("critic_loss", "actor_loss", "mean_q", "penalty", "preactivation", "imitation")
 """The statistics of one DDPG step (``ddpg_step``), in column order; log.csv averages them over an epoch."""
+
+
+def unused_stats(config: DDPGConfig) -> frozenset:
+    """The STAT_NAMES a config's step does not compute (NaN): the critic's under behaviour cloning, the imitation
+    loss without a heuristic to imitate."""
+    unused = {"critic_loss", "mean_q"} if config.method == "bc" else set()
+    return frozenset(unused | ({"imitation"} if config.imitation == "none" else set()))
 
 
 def critic_target(reward: torch.Tensor, done: torch.Tensor, next_actor_obs: torch.Tensor,
@@ -230,10 +240,37 @@ def preactivation_penalty(preact: torch.Tensor, weight: float = 0.05, threshold:
     return weight * F.relu(preactivation_magnitude(preact) - threshold) ** 2
 
 
-def actor_loss(q_of_policy: torch.Tensor, preact: torch.Tensor, weight: float = 0.05,
-               threshold: float = 1.0) -> torch.Tensor:
-    """-mean_B Q(s, mu(o)) + the pre-activation penalty: (B,), (B, A) -> scalar; (K, B), (K, B, A) -> (K,)."""
-    return -q_of_policy.mean(-1) + preactivation_penalty(preact, weight, threshold)
+def imitation_distance(action: torch.Tensor, heuristic_action: torch.Tensor) -> torch.Tensor:
+    """d(a, a_h)^2 = |u(a0) - u(a0_h)|^2 + (a1 - a1_h)^2 with u(x) = (cos pi x, sin pi x): (..., 2) -> (...).
+
+    The push angle is pi a0, so a0 = -1 and a0 = +1 are one direction: the angle part is the squared chord between
+    the two push directions on the unit circle, 2 - 2 cos(pi (a0 - a0_h)), in [0, 4] (~ (pi da0)^2 when close).
+    A plain (a0 - a0_h)^2 would call two pushes at +-pi far apart, and an actor regressed on it would answer
+    "straight back" (a0 = 0) to a heuristic that says "+-pi". The distance part a1 (in [-1, 1]) is plain, [0, 4].
+    """
+    angle = math.pi * (action[..., 0] - heuristic_action[..., 0])
+    return 2.0 * (1.0 - torch.cos(angle)) + (action[..., 1] - heuristic_action[..., 1]).pow(2)
+
+
+def imitation_loss(action: torch.Tensor, heuristic_action: torch.Tensor) -> torch.Tensor:
+    """Mean ``imitation_distance`` over the batch: (B, 2), (B, 2) -> scalar; (K, B, 2), (K, B, 2) -> (K,)."""
+    return imitation_distance(action, heuristic_action).mean(-1)
+
+
+def actor_loss(q_of_policy: torch.Tensor | None, preact: torch.Tensor, weight: float = 0.05,
+               threshold: float = 1.0, imitation: torch.Tensor | None = None,
+               imitation_weight: float | torch.Tensor = 0.0) -> torch.Tensor:
+    """-mean_B Q(s, mu(o)) + imitation_weight * imitation + the pre-activation penalty: (B,), (B, A) -> scalar;
+    (K, B), (K, B, A) -> (K,).
+
+    q_of_policy None: no Q term (behaviour cloning). imitation: ``imitation_loss`` of the actor's actions, scalar or
+    (K,), or None; imitation_weight: lambda, a float or one per member (K,)."""
+    loss = preactivation_penalty(preact, weight, threshold)
+    if q_of_policy is not None:
+        loss = loss - q_of_policy.mean(-1)
+    if imitation is not None:
+        loss = loss + imitation_weight * imitation
+    return loss
 
 
 def polyak_fraction(polyak: float, convention: str = "conventional") -> float:
@@ -269,7 +306,8 @@ def soft_update(target, online, polyak: float, convention: str = "conventional")
 
 class Batch(NamedTuple):
     """Float32 tensors, B rows: actor_obs (B, actor_dim), full_state (B, 144), action (B, 2), reward (B,),
-    done (B,) 1.0 for real terminals, next_actor_obs (B, actor_dim), next_full_state (B, 144).
+    done (B,) 1.0 for real terminals, next_actor_obs (B, actor_dim), next_full_state (B, 144), and for an agent
+    that imitates a heuristic heuristic_action (B, 2), its action on the state (else None).
     K stacked agents: the same with a leading member axis, (K, B, ...)."""
 
     actor_obs: torch.Tensor
@@ -279,6 +317,7 @@ class Batch(NamedTuple):
     done: torch.Tensor
     next_actor_obs: torch.Tensor
     next_full_state: torch.Tensor
+    heuristic_action: torch.Tensor | None = None
 
 
 def make_optimizers(agent: DDPGAgent):
@@ -292,47 +331,63 @@ def make_optimizers(agent: DDPGAgent):
             torch.optim.Adam(agent.critic.parameters(), lr=c.critic_lr, fused=True))
 
 
-def ddpg_step(nets, actor_opt, critic_opt, batch: Batch, config: DDPGConfig) -> torch.Tensor:
+def ddpg_step(nets, actor_opt, critic_opt, batch: Batch, config: DDPGConfig,
+              imitation_weight: float | torch.Tensor | None = None) -> torch.Tensor:
     """One DDPG step: the critic, then the actor (against the just-updated critic), then both targets.
 
     nets: anything with ``actor`` (with ``preactivation``), ``critic(state, action)``, ``actor_target`` and
     ``critic_target``: a ``DDPGAgent`` (batch of B rows) or ``singlib.ensemble.EnsembleNetworks`` (K stacked
-    agents, batch (K, B, ...)). Returns the statistics STAT_NAMES, no gradient: (5,), or (K, 5) -- the
-    losses (the actor's includes the penalty), mean Q(s, a) of the dataset actions before the step, the
-    penalty and m = mean |pre-tanh|.
+    agents, batch (K, B, ...)). imitation_weight: lambda of DDPG+BC (default ``config.imitation_weight``; one per
+    member, (K,), for stacked agents). Returns the statistics STAT_NAMES, no gradient: (6,), or (K, 6) -- the
+    losses (the actor's includes the penalty and the imitation term), mean Q(s, a) of the dataset actions before
+    the step, the penalty, m = mean |pre-tanh| and the imitation loss (NaN where ``unused_stats``).
+
+    ``config.method == "bc"`` (behaviour cloning): the actor step alone, on the imitation loss; no critic or
+    target is updated.
     """
     c = config
-    # 1. Critic: regress Q(s, a) on the bootstrapped target (see critic_target for done vs time limit).
-    y = critic_target(batch.reward, batch.done, batch.next_actor_obs, batch.next_full_state,
-                      nets.actor_target, nets.critic_target, c.gamma)
-    q = nets.critic(batch.full_state, batch.action)
-    critic_losses = critic_loss(q, y)
-    critic_opt.zero_grad(set_to_none=True)
-    critic_losses.sum().backward()            # stacked agents share no weight: each gets its own loss's gradient
-    critic_opt.step()
+    cloning = c.method == "bc"
+    if cloning:
+        critic_losses = q_mean = torch.full(batch.reward.shape[:-1], math.nan, device=batch.reward.device)
+    else:
+        # 1. Critic: regress Q(s, a) on the bootstrapped target (see critic_target for done vs time limit).
+        y = critic_target(batch.reward, batch.done, batch.next_actor_obs, batch.next_full_state,
+                          nets.actor_target, nets.critic_target, c.gamma)
+        q = nets.critic(batch.full_state, batch.action)
+        critic_losses, q_mean = critic_loss(q, y), q.mean(-1)
+        critic_opt.zero_grad(set_to_none=True)
+        critic_losses.sum().backward()        # stacked agents share no weight: each gets its own loss's gradient
+        critic_opt.step()
 
-    # 2. Actor: maximise Q(s, mu(o)) with the critic as updated in step 1 (code's order). The gradient goes to
-    #    the actor's weights only (``inputs``): the critic is not changed by the actor's loss.
+    # 2. Actor: maximise Q(s, mu(o)) with the critic as updated in step 1 (code's order), and/or stay near the
+    #    heuristic's action. The gradient goes to the actor's weights only (``inputs``): the critic is not changed
+    #    by the actor's loss.
     preact = nets.actor.preactivation(batch.actor_obs)
-    actor_losses = actor_loss(nets.critic(batch.full_state, torch.tanh(preact)), preact,
-                              c.preactivation_weight, c.preactivation_threshold)
+    action = torch.tanh(preact)
+    imitation = None if c.imitation == "none" else imitation_loss(action, batch.heuristic_action)
+    weight = 1.0 if cloning else c.imitation_weight if imitation_weight is None else imitation_weight
+    actor_losses = actor_loss(None if cloning else nets.critic(batch.full_state, action), preact,
+                              c.preactivation_weight, c.preactivation_threshold, imitation, weight)
     actor_opt.zero_grad(set_to_none=True)
     actor_losses.sum().backward(inputs=list(nets.actor.parameters()))
     actor_opt.step()
 
-    # 3. Targets trail the online networks (direction: see soft_update and polyak_convention).
-    soft_update(nets.actor_target, nets.actor, c.polyak, c.polyak_convention)
-    soft_update(nets.critic_target, nets.critic, c.polyak, c.polyak_convention)
+    if not cloning:
+        # 3. Targets trail the online networks (direction: see soft_update and polyak_convention).
+        soft_update(nets.actor_target, nets.actor, c.polyak, c.polyak_convention)
+        soft_update(nets.critic_target, nets.critic, c.polyak, c.polyak_convention)
 
     with torch.no_grad():
-        return torch.stack([critic_losses, actor_losses, q.mean(-1),
+        return torch.stack([critic_losses, actor_losses, q_mean,
                             preactivation_penalty(preact, c.preactivation_weight, c.preactivation_threshold),
-                            preactivation_magnitude(preact)], -1)
+                            preactivation_magnitude(preact),
+                            torch.full_like(actor_losses, math.nan) if imitation is None else imitation], -1)
 
 
 def update(agent: DDPGAgent, actor_opt, critic_opt, batch: Batch) -> dict:
     """``ddpg_step`` of one agent, its statistics as floats: critic_loss, actor_loss (includes the penalty),
-    mean_q (mean Q(s, a) of the dataset actions, before the step), penalty, preactivation (m = mean |pre-tanh|)."""
+    mean_q (mean Q(s, a) of the dataset actions, before the step), penalty, preactivation (m = mean |pre-tanh|),
+    imitation (the imitation loss, NaN without a heuristic)."""
     return dict(zip(STAT_NAMES, ddpg_step(agent, actor_opt, critic_opt, batch, agent.config).tolist(), strict=True))
 
 
@@ -367,13 +422,23 @@ def check_data(data: dict, config: DDPGConfig) -> int:
         raise ValueError("data['action'] must lie in [-1, 1]")
     if n == 0:
         raise ValueError("training data is empty")
+    if config.imitation != "none":
+        if IMITATION_KEY not in data:
+            raise ValueError(f"imitation {config.imitation!r} needs data[{IMITATION_KEY!r}], the heuristic's action "
+                             "(N, 2) on every state (``singlib.actor_input.training_arrays(..., imitation=...)``)")
+        a = np.asarray(data[IMITATION_KEY])
+        if a.shape != (n, config.action_dim):
+            raise ValueError(f"data[{IMITATION_KEY!r}] must have shape {(n, config.action_dim)}, got {a.shape}")
+        if not np.isfinite(a).all() or np.abs(a).max() > 1 + 1e-6:
+            raise ValueError(f"data[{IMITATION_KEY!r}] must be finite and lie in [-1, 1]")
     return n
 
 
 def data_fingerprint(data: dict) -> str:
-    """A hash of the dataset's arrays (shape, dtype, bytes): resuming on other data is refused."""
+    """A hash of the dataset's arrays (shape, dtype, bytes), the heuristic's actions too where the data hold them:
+    resuming on other data is refused."""
     h = hashlib.blake2b(digest_size=16)
-    for key in DATA_KEYS:
+    for key in (*DATA_KEYS, *((IMITATION_KEY,) if IMITATION_KEY in data else ())):
         a = np.ascontiguousarray(data[key])
         h.update(f"{key}{a.shape}{a.dtype}".encode())
         h.update(memoryview(a).cast("B"))
@@ -381,8 +446,10 @@ def data_fingerprint(data: dict) -> str:
 
 
 def to_tensors(data: dict, device="cpu") -> Batch:
-    """The DATA_KEYS arrays of a dataset dict (N rows) as one float32 Batch of tensors on ``device``."""
-    return Batch(*(torch.as_tensor(np.asarray(data[k], np.float32)).to(device) for k in DATA_KEYS))
+    """The DATA_KEYS arrays of a dataset dict (N rows), and its IMITATION_KEY array if it has one, as one float32
+    Batch of tensors on ``device``."""
+    keys = (*DATA_KEYS, *((IMITATION_KEY,) if IMITATION_KEY in data else ()))
+    return Batch(*(torch.as_tensor(np.asarray(data[k], np.float32)).to(device) for k in keys))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -503,8 +570,8 @@ class AgentLearner:
         self.data = to_tensors(critic_view(train_data, config), self.device)
 
     def step(self, idx: torch.Tensor) -> torch.Tensor:
-        """One ``ddpg_step`` on the rows idx (1, B) -> statistics (1, 5), columns STAT_NAMES."""
-        batch = Batch(*(t.index_select(0, idx[0]) for t in self.data))
+        """One ``ddpg_step`` on the rows idx (1, B) -> statistics (1, 6), columns STAT_NAMES."""
+        batch = Batch(*(None if t is None else t.index_select(0, idx[0]) for t in self.data))
         return ddpg_step(self.agent, self.actor_opt, self.critic_opt, batch, self.config)[None]
 
     def member(self, k: int) -> DDPGAgent:
@@ -523,7 +590,9 @@ class AgentLearner:
 def _check_finite(means: list[list[float]], epoch: int, configs, folders) -> None:
     """DivergedError naming the epoch and the agent if any member's epoch statistics are NaN or infinite."""
     for k, row in enumerate(means):
-        bad = [(name, value) for name, value in zip(STAT_NAMES, row, strict=True) if not math.isfinite(value)]
+        unused = unused_stats(configs[k])
+        bad = [(name, value) for name, value in zip(STAT_NAMES, row, strict=True)
+               if name not in unused and not math.isfinite(value)]
         if bad:
             name, value = bad[0]
             where = str(folders[k]) if folders[k] is not None else f"agent {k} (seed {configs[k].seed})"
@@ -556,6 +625,8 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
             checkpoint = read_checkpoint(last, configs[k], fingerprints[k])
             learner.load_member(k, checkpoint)
             histories[k], start_epoch = checkpoint.history, checkpoint.epoch
+            for key in LOG_COLUMNS:     # a column added after the checkpoint was written: NaN for its epochs
+                histories[k].setdefault(key, [math.nan] * len(histories[k]["epoch"]))
             best[k] = (checkpoint.best_score, checkpoint.best_epoch)
             resumed.append(k)
         write_run_config(Path(folder), configs[k], n, fingerprints[k])

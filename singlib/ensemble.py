@@ -25,8 +25,10 @@ moments hold them). A member's bits also depend on the group it trains in (the b
 depends on K): the same members in the same groups, on the same device, torch and thread count, give the same
 bits every time (``singlib.training.plan_work`` fixes the groups of a run).
 
-All members must share one config except ``seed`` (one learning rate, one batch size, one schedule: the stacked
-tensors take one optimiser step together), and one dataset except ``reward``.
+All members must share one config except ``seed``, the heuristic they imitate (``imitation``, 'es' or 'les', if
+any member imitates one, all must) and its weight ``imitation_weight`` (one learning rate, one batch size, one
+schedule, one method: the stacked tensors take one optimiser step together), and one dataset except ``reward`` and
+the heuristic's actions.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from torch import nn
 
 from .config import DDPGConfig
 from .ddpg import (
+    IMITATION_KEY,
     Batch,
     Checkpoint,
     DDPGAgent,
@@ -171,17 +174,21 @@ class EnsembleNetworks:
         fused = True if fused is None else fused
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr, fused=fused)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.critic_lr, fused=fused)
+        self.imitation_weights = torch.tensor([config.imitation_weight for config in self.configs],
+                                              dtype=torch.float32, device=self.device)
+        """(K,) lambda of every member (DDPG+BC); zeros without imitation."""
         self._loaded_steps: dict[int, tuple] = {}
         """member -> (actor, critic) Adam step of the checkpoint it was loaded from (``load_member``)."""
 
     def update(self, batch: Batch) -> torch.Tensor:
-        """One DDPG step of every member, each on its own rows: ``ddpg.ddpg_step`` on the stacked networks.
+        """One DDPG step of every member, each on its own rows: ``ddpg.ddpg_step`` on the stacked networks, with
+        each member's own imitation weight.
 
         batch: stacked Batch, actor_obs (K, B, actor_dim), full_state (K, B, critic state), action (K, B, 2),
-        reward (K, B), done (K, B), next_* like the current ones. Returns (K, 5) statistics (no gradient), columns
-        ``ddpg.STAT_NAMES``, each what ``ddpg.update`` returns for that member.
+        reward (K, B), done (K, B), next_* like the current ones, heuristic_action (K, B, 2) or None. Returns (K, 6)
+        statistics (no gradient), columns ``ddpg.STAT_NAMES``, each what ``ddpg.update`` returns for that member.
         """
-        return ddpg_step(self, self.actor_opt, self.critic_opt, batch, self.config)
+        return ddpg_step(self, self.actor_opt, self.critic_opt, batch, self.config, self.imitation_weights)
 
     # --- members <-> single agents -----------------------------------------------------------
     def _stacks(self):
@@ -237,45 +244,67 @@ class EnsembleNetworks:
                              f"{sorted(set(self._loaded_steps.values()), key=str)}")
 
 
+def _shared_part(config: DDPGConfig) -> DDPGConfig:
+    """The config with what members may differ in set to one value: the seed, the heuristic imitated (if any) and
+    its weight."""
+    imitates = config.imitation != "none"
+    return replace(config, seed=0, imitation="es" if imitates else "none", imitation_weight=1.0 if imitates else 0.0)
+
+
 def check_compatible(configs: Sequence[DDPGConfig]) -> None:
-    """ValueError unless the configs are equal apart from ``seed`` (what one stacked optimiser step needs)."""
-    first = replace(configs[0], seed=0)
+    """ValueError unless the configs are equal apart from ``seed``, ``imitation`` ('es' vs 'les') and
+    ``imitation_weight`` (what one stacked optimiser step needs)."""
+    first = _shared_part(configs[0])
     for config in configs[1:]:
-        if replace(config, seed=0) != first:
-            diff = sorted(k for k, v in replace(config, seed=0).to_dict().items() if first.to_dict()[k] != v)
-            raise ValueError(f"ensemble members must share one config except 'seed'; fields {diff} differ")
+        if _shared_part(config) != first:
+            diff = sorted(k for k, v in _shared_part(config).to_dict().items() if first.to_dict()[k] != v)
+            raise ValueError(f"ensemble members must share one config except 'seed', the heuristic imitated and "
+                             f"its weight; fields {diff} differ")
 
 
 # ------------------------------------------------------------------------------------------------
 # Data
 # ------------------------------------------------------------------------------------------------
 
-class StackedData:
-    """The shared training arrays on the device, and each member's reward row.
+def _table(arrays: Sequence[np.ndarray], device) -> tuple[torch.Tensor, torch.Tensor]:
+    """(table, rows): the distinct arrays stacked, float32 (U, N, ...), and for every entry of ``arrays`` the row
+    of the table that holds it, (len(arrays),) long: members with the same reward (or heuristic) share a row."""
+    unique, rows = [], []
+    for array in arrays:
+        found = next((i for i, u in enumerate(unique) if u is array or np.array_equal(u, array)), None)
+        if found is None:
+            unique.append(array)
+            found = len(unique) - 1
+        rows.append(found)
+    table = torch.as_tensor(np.stack([np.asarray(u, np.float32) for u in unique])).to(device)
+    return table, torch.as_tensor(rows, dtype=torch.long, device=device)
 
-    data: the dict ``train_ddpg`` takes (DATA_KEYS); rewards: one (N,) reward array per member (members with the
-    same reward share a row). ``batch(idx)`` gathers a stacked Batch for (K, B) row indices.
+
+class StackedData:
+    """The shared training arrays on the device, and each member's reward row (and heuristic-action row).
+
+    data: the dict ``train_ddpg`` takes (DATA_KEYS); rewards: one (N,) reward array per member; heuristic_actions:
+    None, or one (N, 2) array per member of the heuristic it imitates (members of one ensemble all imitate one, or
+    none does). ``batch(idx)`` gathers a stacked Batch for (K, B) row indices.
     """
 
-    def __init__(self, data: dict, rewards: Sequence[np.ndarray], config: DDPGConfig, device):
-        self.tensors = to_tensors(critic_view(data, config), device)
-        unique, rows = [], []
-        for reward in rewards:
-            found = next((i for i, r in enumerate(unique) if r is reward or np.array_equal(r, reward)), None)
-            if found is None:
-                unique.append(reward)
-                found = len(unique) - 1
-            rows.append(found)
-        self.rewards = list(rewards)
-        self.reward_table = torch.as_tensor(np.stack([np.asarray(r, np.float32) for r in unique])).to(device)
-        self.reward_rows = torch.as_tensor(rows, dtype=torch.long, device=device)
+    def __init__(self, data: dict, rewards: Sequence[np.ndarray], config: DDPGConfig, device,
+                 heuristic_actions: Sequence[np.ndarray] | None = None):
+        self.tensors = to_tensors(critic_view({k: v for k, v in data.items() if k != IMITATION_KEY}, config), device)
+        self.reward_table, self.reward_rows = _table(list(rewards), device)
+        self.imitation_table = self.imitation_rows = None
+        if heuristic_actions is not None:
+            if len(heuristic_actions) != len(rewards):
+                raise ValueError(f"{len(heuristic_actions)} heuristic-action arrays for {len(rewards)} members")
+            self.imitation_table, self.imitation_rows = _table(list(heuristic_actions), device)
 
-    def for_members(self, rewards: Sequence[np.ndarray]) -> StackedData:
-        """The same device tensors (no copy) for a group of members whose rewards are among this one's."""
+    def for_members(self, members: Sequence[int]) -> StackedData:
+        """The same device tensors (no copy) for a group of this data's members (their indices)."""
         group = copy.copy(self)
-        rows = [next(i for i, r in enumerate(self.rewards) if r is reward) for reward in rewards]
-        group.rewards = list(rewards)
-        group.reward_rows = self.reward_rows[torch.as_tensor(rows, device=self.reward_rows.device)]
+        chosen = torch.as_tensor(list(members), dtype=torch.long, device=self.reward_rows.device)
+        group.reward_rows = self.reward_rows[chosen]
+        if self.imitation_rows is not None:
+            group.imitation_rows = self.imitation_rows[chosen]
         return group
 
     def batch(self, idx: torch.Tensor) -> Batch:
@@ -287,8 +316,10 @@ class StackedData:
             return x.index_select(0, flat).view(k, b, *x.shape[1:])
 
         reward = self.reward_table[self.reward_rows.unsqueeze(1), idx]
+        heuristic_action = (None if self.imitation_table is None
+                            else self.imitation_table[self.imitation_rows.unsqueeze(1), idx])
         return Batch(rows(t.actor_obs), rows(t.full_state), rows(t.action), reward, rows(t.done),
-                     rows(t.next_actor_obs), rows(t.next_full_state))
+                     rows(t.next_actor_obs), rows(t.next_full_state), heuristic_action)
 
 
 class EnsembleLearner:
@@ -299,7 +330,7 @@ class EnsembleLearner:
         self.members, self.device = nets.members, nets.device
 
     def step(self, idx: torch.Tensor) -> torch.Tensor:
-        """One step of every member on its rows idx (K, B) -> statistics (K, 5)."""
+        """One step of every member on its rows idx (K, B) -> statistics (K, 6)."""
         return self.nets.update(self.data.batch(idx))
 
     def member(self, k: int) -> DDPGAgent:
@@ -320,12 +351,16 @@ class EnsembleLearner:
 def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: Sequence[np.ndarray] | None = None,
                    validates: Sequence[Callable[[DDPGAgent, int], float] | None] | None = None,
                    checkpoint_dirs: Sequence | None = None, progress: bool = True, device="cpu",
-                   fused: bool | None = None, until: Sequence[int] | None = None):
+                   fused: bool | None = None, until: Sequence[int] | None = None,
+                   heuristic_actions: Sequence[np.ndarray] | None = None):
     """Train K agents together; member k is what ``train_ddpg(data_k, configs[k], validate=validates[k],
-    checkpoint_dir=checkpoint_dirs[k])`` trains, with data_k = train_data with ``reward`` = rewards[k].
+    checkpoint_dir=checkpoint_dirs[k])`` trains, with data_k = train_data with ``reward`` = rewards[k] (and
+    ``heuristic_action`` = heuristic_actions[k]).
 
     train_data: the arrays ``train_ddpg`` takes (N rows, DATA_KEYS), shared by every member; rewards: optional
-    per-member (N,) rewards (default: train_data['reward'] for all). configs: equal except ``seed``.
+    per-member (N,) rewards (default: train_data['reward'] for all); heuristic_actions: for members that imitate a
+    heuristic, per-member (N, 2) actions of theirs (default: train_data['heuristic_action'] for all, if it holds
+    one). configs: equal except ``seed``, ``imitation`` and ``imitation_weight`` (``check_compatible``).
     validates, checkpoint_dirs: optional, one per member (None entries allowed). Each folder gets the single
     trainer's files after every epoch and resumes from its last.pt. If the members' folders hold different
     epochs (a run stopped between two members' files), the members behind train first, among themselves, up to
@@ -350,7 +385,16 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
             raise ValueError(f"{name} has {len(values)} entries for {k_members} members")
     if any(not 1 <= u <= c.epochs for u, c in zip(until, configs, strict=True)):
         raise ValueError(f"until must lie in 1..epochs for every member, got {until}")
-    member_data = [{**train_data, "reward": reward} for reward in rewards]
+    imitates = configs[0].imitation != "none"
+    if imitates and heuristic_actions is None:
+        heuristic_actions = [train_data.get(IMITATION_KEY)] * k_members
+    if not imitates:
+        heuristic_actions = None
+    elif len(heuristic_actions) != k_members:
+        raise ValueError(f"heuristic_actions has {len(heuristic_actions)} entries for {k_members} members")
+    shared = {key: value for key, value in train_data.items() if key != IMITATION_KEY}
+    member_data = [{**shared, "reward": reward, **({IMITATION_KEY: heuristic_actions[k]} if imitates else {})}
+                   for k, reward in enumerate(rewards)]
     n = 0
     for data in member_data:
         n = check_data(data, configs[0])
@@ -371,9 +415,9 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
         ahead = [finished[k] for k in behind if finished[k] > low]
         stop = min([*ahead, *(until[k] for k in group)])
         if stacked_data is None:
-            stacked_data = StackedData(train_data, rewards, configs[0], resolve_device(device))
+            stacked_data = StackedData(shared, rewards, configs[0], resolve_device(device), heuristic_actions)
         nets = EnsembleNetworks([configs[k] for k in group], device, fused)
-        learner = EnsembleLearner(nets, stacked_data.for_members([rewards[k] for k in group]))
+        learner = EnsembleLearner(nets, stacked_data.for_members(group))
         histories = train_epochs(learner, [configs[k] for k in group], n, stop,
                                  validates=[validates[k] for k in group], folders=[folders[k] for k in group],
                                  fingerprints=[fingerprints[k] for k in group], progress=progress,

@@ -54,16 +54,17 @@ def episode_labels(records: list[dict], first_only: bool = False) -> np.ndarray:
                            if r["actions"]]).astype(int) if records else np.empty(0, int)
 
 
-def similarity_analysis(results: dict) -> tuple[dict, dict]:
+def similarity_analysis(results: dict, policies=LEARNED_POLICIES) -> tuple[dict, dict]:
     """Errors of every learned policy against ES and LES, pooled over seeds, and the paper's comparisons.
 
-    results: {policy: [evaluation results per seed]}. Returns (the summary dict written to similarity.json,
-    {(policy, heuristic): every push's error}).
+    results: {policy: [evaluation results per seed]}; policies: whose errors to summarise (default: the paper's
+    three; those missing from results are summarised as empty). Returns (the summary dict written to
+    similarity.json, {(policy, heuristic): every push's error}).
     """
     out = {"per_push": {}, "first_push": {}, "tests": {}}
     errors = {}
     for first_only, key in ((False, "per_push"), (True, "first_push")):
-        for policy in LEARNED_POLICIES:
+        for policy in policies:
             records = [rec for run in results.get(policy, []) for rec in run["records"]]
             for heuristic in HEURISTICS:
                 e = angle_errors(records, heuristic, first_only=first_only)
@@ -71,7 +72,7 @@ def similarity_analysis(results: dict) -> tuple[dict, dict]:
                 if not first_only:
                     errors[(policy, heuristic)] = e
     rl_records = [rec for run in results.get("rl", []) for rec in run["records"]]
-    if rl_records:
+    if rl_records and "rl" in policies:
         labels = episode_labels(rl_records)
         # Same pushes, two references: is RL closer to LES than to ES? (negative = closer to LES)
         out["tests"]["rl_les_minus_rl_es"] = bootstrap_difference(errors[("rl", "les")], errors[("rl", "es")],
@@ -83,7 +84,7 @@ def similarity_analysis(results: dict) -> tuple[dict, dict]:
         out["tests"]["rl_les_minus_rl_es_per_seed"] = per_seed
         for shaped, heuristic in (("rl-es", "es"), ("rl-les", "les")):
             shaped_records = [rec for run in results.get(shaped, []) for rec in run["records"]]
-            if shaped_records:
+            if shaped_records and shaped in policies:
                 out["tests"][f"{shaped}_minus_rl_vs_{heuristic}"] = bootstrap_difference(
                     errors[(shaped, heuristic)], errors[("rl", heuristic)],
                     groups_a=episode_labels(shaped_records), groups_b=labels)

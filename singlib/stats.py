@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import mannwhitneyu, norm, t, ttest_ind
+from scipy.stats import binomtest, mannwhitneyu, norm, t, ttest_ind
 
 Z95 = 1.959964
 """The standard normal quantile of a two-sided 95 % interval, z_{0.975}."""
@@ -116,3 +116,20 @@ def bootstrap_difference(a, b, resamples: int = 5000, seed: int = 0, groups_a=No
     low, high = np.percentile(diffs, [2.5, 97.5])
     return {"difference": float(a.mean() - b.mean()), "ci": [float(low), float(high)],
             "p_mann_whitney": float(mannwhitneyu(a, b, alternative="two-sided").pvalue), "resamples": resamples}
+
+
+def paired_success_test(successes_a, successes_b) -> dict:
+    """Two policies on the same scenes: success a - success b and the exact McNemar test.
+
+    successes_a, successes_b: bool (n,), the outcome of each policy on scene i (pairs, e.g. the same evaluation scene
+    and training seed). Only the discordant pairs carry information: the p-value is the two-sided binomial test of
+    ``only_a`` successes in ``only_a + only_b`` fair coin flips (1.0 without discordant pairs). Returns difference
+    (fraction), only_a, only_b, p, pairs.
+    """
+    a, b = np.asarray(successes_a, bool), np.asarray(successes_b, bool)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError(f"paired outcomes must be two 1-d arrays of one length, got shapes {a.shape} and {b.shape}")
+    only_a, only_b = int(np.sum(a & ~b)), int(np.sum(b & ~a))
+    p = float(binomtest(only_a, only_a + only_b).pvalue) if only_a + only_b else 1.0
+    return {"difference": (only_a - only_b) / len(a) if len(a) else math.nan, "only_a": only_a, "only_b": only_b,
+            "p": p, "pairs": len(a)}

@@ -27,8 +27,14 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .actor_input import ActorInput, actor_inputs_per_state, training_arrays
-from .agents import POLICY_OF_SCHEME, LearnedPolicy, run_name
+from .actor_input import (
+    ActorInput,
+    actor_inputs_per_state,
+    heuristic_actions,
+    heuristic_actions_per_state,
+    training_arrays,
+)
+from .agents import AGENT_KINDS, POLICY_OF_SCHEME, LearnedPolicy, kind_overrides, policy_of, run_name
 from .autoencoder import (
     AutoencoderConfig,
     LatentScaler,
@@ -183,12 +189,15 @@ def finish_agent(out_dir, scheme: str, seed: int, config: DDPGConfig, history: d
     best = load_agent(out_dir / "best.pt")
     scores = history["validation"]
     best_epoch = int(best.extra.get("epoch", len(scores)))
-    report = {"reward": scheme, "policy": POLICY_OF_SCHEME[scheme], "seed": seed, "best_epoch": best_epoch,
+    report = {"reward": scheme, "policy": policy_of(scheme, config.method, config.imitation), "seed": seed,
+              "method": config.method, "imitation": config.imitation, "imitation_weight": config.imitation_weight,
+              "best_epoch": best_epoch,
               "best_validation": best.extra.get("validation", math.nan), "validation_scenes": validation_scenes,
               "last_validation": float(scores[-1]) if scores else math.nan,
               "epochs": config.epochs, "transitions": transitions, "dataset": str(Path(dataset_dir).resolve()),
               "autoencoder_path": str(Path(autoencoder_path).resolve()),
               "autoencoder_digest": file_digest(autoencoder_path),
+              "folder": out_dir.name,
               # Training time over every (resumed) invocation, from the per-epoch log; this call's own time apart.
               "seconds": float(np.nansum(history["seconds"])), "call_seconds": call_seconds}
     save_actor(out_dir / "actor.pt", best, extra=report)
@@ -207,13 +216,17 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
     actor_last.pt, report.json.
 
     Resumes from out_dir/last.pt. Returns a report with the best epoch and its validation success.
+    ddpg_overrides with ``method`` / ``imitation`` / ``imitation_weight`` train the agents beyond the paper
+    (behaviour cloning, DDPG+BC; ``singlib.agents.AGENT_KINDS``).
     """
     _check_scheme(scheme)
     out_dir = check_writable(out_dir, "agent's checkpoints", folder=True)    # before the training, not after it
+    config = DDPGConfig(**{"seed": seed, **(ddpg_overrides or {})})            # a bad combination fails here, early
     start = time.perf_counter()
     actor_input = ActorInput(autoencoder_path)
     dataset = load_dataset(dataset_dir)
-    data = training_arrays(dataset, actor_input, scheme, cache_dir=dataset_dir)
+    data = training_arrays(dataset, actor_input, scheme, cache_dir=dataset_dir, imitation=config.imitation,
+                           progress=progress)
     config = DDPGConfig(**{"actor_dim": data["actor_obs"].shape[1], "seed": seed, **(ddpg_overrides or {})})
     validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
     _, history = train_ddpg(data, config, validate=validate, checkpoint_dir=Path(out_dir), progress=progress,
@@ -223,43 +236,83 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
                         call_seconds=time.perf_counter() - start)
 
 
+class Member(NamedTuple):
+    """One agent of ``train_slice`` / ``train_many``: a trained policy (``singlib.agents.AGENT_KINDS``), its seed and,
+    for DDPG+BC, lambda (None: ``ddpg_overrides``'s). Its folder is ``folder_name``."""
+
+    policy: str
+    seed: int
+    imitation_weight: float | None = None
+
+    @classmethod
+    def of(cls, entry) -> Member:
+        """A Member from a (policy or reward scheme, seed[, imitation_weight]) tuple: ('les', 1) is RL-LES seed 1."""
+        name, seed, *weight = entry
+        policy = POLICY_OF_SCHEME.get(name, name)
+        if policy not in AGENT_KINDS:
+            raise ValueError(f"{name!r} is neither a reward scheme {sorted(POLICY_OF_SCHEME)} nor a trained policy "
+                             f"{list(AGENT_KINDS)}")
+        return cls(policy, int(seed), float(weight[0]) if weight and weight[0] is not None else None)
+
+    @property
+    def reward(self) -> str:
+        return AGENT_KINDS[self.policy].reward
+
+    def config(self, actor_dim: int, ddpg_overrides: dict | None = None) -> DDPGConfig:
+        """The member's DDPGConfig: the overrides, then its kind's method and imitation, then its lambda."""
+        changes = {"actor_dim": actor_dim, "seed": self.seed, **(ddpg_overrides or {}), **kind_overrides(self.policy)}
+        if changes["imitation"] == "none":
+            changes["imitation_weight"] = 0.0
+        elif self.imitation_weight is not None:
+            changes["imitation_weight"] = self.imitation_weight
+        return DDPGConfig(**changes)
+
+    def folder_name(self) -> str:
+        """``run_name(policy, seed)``, with ``_lambda<weight>`` for a member whose lambda is its own."""
+        base = run_name(self.policy, self.seed)
+        return base if self.imitation_weight is None else f"{base}_lambda{self.imitation_weight:g}"
+
+
 def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg_overrides: dict | None = None,
                 validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True, device="cpu",
                 threads: int | None = 1, until: int | None = None) -> list[dict]:
-    """Train a slice of agents as one batched ensemble; members: [(reward scheme, seed)].
+    """Train a slice of agents as one batched ensemble; members: [(reward scheme or trained policy, seed[, lambda])]
+    (``Member.of``), all of one method (DDPG or behaviour cloning).
 
-    Each agent goes to out_dir/<policy>_seed<seed>/ with the files of ``train_agent`` and resumes from them.
+    Each agent goes to out_dir/<policy>_seed<seed>/ (``Member.folder_name``) with the files of ``train_agent`` and
+    resumes from them.
     threads: torch threads for this call (restored after; None leaves them). until: stop every member after this
     epoch (default: the schedule's last; a later call continues from there). Returns the reports of the members
     that reached the schedule's last epoch (actor.pt, actor_last.pt and report.json are written for those only),
     in member order.
     """
-    members = [(str(scheme), int(seed)) for scheme, seed in members]
-    for scheme, _ in members:
-        _check_scheme(scheme)
+    members = [Member.of(m) for m in members]
+    configs = [m.config(1, ddpg_overrides) for m in members]       # a bad combination fails here, before the work
     start = time.perf_counter()
     with torch_threads(threads):
         actor_input = ActorInput(autoencoder_path)
         dataset = load_dataset(dataset_dir)
-        data = training_arrays(dataset, actor_input, members[0][0], cache_dir=dataset_dir)   # shared but the reward
-        rewards = {scheme: dataset.rewards(scheme) for scheme in dict.fromkeys(s for s, _ in members)}
-        configs = [DDPGConfig(**{"actor_dim": data["actor_obs"].shape[1], "seed": seed, **(ddpg_overrides or {})})
-                   for _, seed in members]
-        folders = [Path(out_dir) / run_name(POLICY_OF_SCHEME[scheme], seed) for scheme, seed in members]
+        data = training_arrays(dataset, actor_input, members[0].reward, cache_dir=dataset_dir)  # shared but reward
+        rewards = {scheme: dataset.rewards(scheme) for scheme in dict.fromkeys(m.reward for m in members)}
+        imitated = {c.imitation for c in configs} - {"none"}
+        heuristic = {h: heuristic_actions(dataset, h, cache_dir=dataset_dir) for h in sorted(imitated)}
+        configs = [m.config(data["actor_obs"].shape[1], ddpg_overrides) for m in members]
+        folders = [Path(out_dir) / m.folder_name() for m in members]
         # one validator for the slice: its scenes' first actor inputs are encoded once for every member and epoch
         validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
         epochs = configs[0].epochs
         stop = epochs if until is None else min(int(until), epochs)
-        results = train_ensemble(data, configs, rewards=[rewards[scheme] for scheme, _ in members],
+        results = train_ensemble(data, configs, rewards=[rewards[m.reward] for m in members],
                                  validates=[validate] * len(members), checkpoint_dirs=folders, progress=progress,
-                                 device=device, until=[stop] * len(members))
+                                 device=device, until=[stop] * len(members),
+                                 heuristic_actions=[heuristic[c.imitation] for c in configs] if imitated else None)
     seconds = time.perf_counter() - start
     if stop < epochs:
         return []
-    return [finish_agent(folder, scheme, seed, config, history, transitions=len(dataset), dataset_dir=dataset_dir,
+    return [finish_agent(folder, m.reward, m.seed, config, history, transitions=len(dataset), dataset_dir=dataset_dir,
                          autoencoder_path=autoencoder_path, validation_scenes=validation_scenes,
                          call_seconds=seconds)
-            for (scheme, seed), config, folder, (_, history) in zip(members, configs, folders, results, strict=True)]
+            for m, config, folder, (_, history) in zip(members, configs, folders, results, strict=True)]
 
 
 def plan_slices(members, slices: int) -> list[list]:
@@ -433,7 +486,7 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
                workers: int = REPRODUCTION.workers, ddpg_overrides: dict | None = None,
                validation_scenes: int = REPRODUCTION.validation_scenes,
                progress: bool = True, backend: str = "local", address: str | None = None, device="cpu",
-               threads: int = 1) -> list[dict]:
+               threads: int = 1, members=None) -> list[dict]:
     """Train an agent for every (reward, seed) as batched ensembles on ``workers`` cores; each agent resumes from
     its folder.
 
@@ -446,25 +499,38 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
     however the jobs' times fall.
     The encoded states are computed once here, before the slices start, so they all read the cache. Locally the
     bar counts the epochs finished by all agents (read from their logs every ``PROGRESS_POLL_S``).
-    Returns the reports in (reward, seed) order.
+    members: instead of rewards x seeds, any list of agents, (policy or reward scheme, seed[, lambda]) each
+    (``Member.of``), e.g. [('bc-es', 0), ('rl-bc-les', 0, 1.0)]: the agents beyond the paper. Members of different
+    methods (DDPG, behaviour cloning) cannot stack: each method's members are planned and run in turn, in order of
+    first appearance.
+    Returns the reports in (reward, seed) order (``members``' order).
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     if backend == "ray" and importlib.util.find_spec("ray") is None:
         raise ValueError("the ray backend needs Ray, which is not installed: pip install 'singlib[cluster]'")
     check_writable(out_dir, "agents", folder=True)
-    actor_inputs_per_state(load_dataset(dataset_dir), ActorInput(autoencoder_path), cache_dir=dataset_dir)
-    members = [(r, s) for r in rewards for s in seeds]
-    epochs = DDPGConfig(**{"actor_dim": 1, **(ddpg_overrides or {})}).epochs
+    members = [Member.of(m) for m in (members if members is not None else [(r, s) for r in rewards for s in seeds])]
+    configs = [m.config(1, ddpg_overrides) for m in members]        # a bad combination fails here, before the work
+    if len(set(members)) != len(members):
+        raise ValueError("an agent is listed twice (one folder would be trained twice at once)")
+    dataset = load_dataset(dataset_dir)
+    actor_inputs_per_state(dataset, ActorInput(autoencoder_path), cache_dir=dataset_dir)
+    if any(c.imitation != "none" for c in configs):          # computed once here, before the slices read it
+        heuristic_actions_per_state(dataset, cache_dir=dataset_dir, progress=progress)
+    epochs = configs[0].epochs
     common = {"dataset_dir": str(dataset_dir), "autoencoder_path": str(autoencoder_path), "out_dir": str(out_dir),
               "ddpg_overrides": ddpg_overrides, "validation_scenes": validation_scenes, "device": str(device),
               "threads": threads}
-    jobs = [{**common, "members": job.members, "until": job.until, "after": job.after, "background": job.background}
-            for job in plan_work(members, workers, epochs)]
-    if backend == "local":
-        folders = [Path(out_dir) / run_name(POLICY_OF_SCHEME[r], s) for r, s in members]
-        done = _run_local(jobs, folders, epochs, progress)
-    else:
-        done = _run_ray(jobs, address, progress)
-    by_member = {(report["reward"], report["seed"]): report for part in done for report in part}
-    return [by_member[member] for member in members]
+    done = []
+    for method in dict.fromkeys(c.method for c in configs):
+        group = [tuple(m) for m, c in zip(members, configs, strict=True) if c.method == method]
+        jobs = [{**common, "members": job.members, "until": job.until, "after": job.after,
+                 "background": job.background} for job in plan_work(group, workers, epochs)]
+        if backend == "local":
+            folders = [Path(out_dir) / Member.of(m).folder_name() for m in group]
+            done += _run_local(jobs, folders, epochs, progress)
+        else:
+            done += _run_ray(jobs, address, progress)
+    by_folder = {Path(report["folder"]).name: report for part in done for report in part}
+    return [by_folder[m.folder_name()] for m in members]

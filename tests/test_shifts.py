@@ -13,7 +13,7 @@ from conftest import load_experiment
 from singlib.cli import main as cli_main
 from singlib.config import SingulationConfig
 from singlib.env import SingulationEnv
-from singlib.files import verify_digest
+from singlib.files import atomic_write_json, verify_digest
 from singlib.scene import draw_scene, draw_target
 from singlib.shifts import SHIFTS, Sensor, parse_shift, shift_image, shifted_config
 
@@ -299,11 +299,33 @@ def test_the_study_uses_a_run_folder_of_agents_and_falls_back_to_the_shipped_act
     agents = tmp_path / "agents"
     (agents / "rl_seed2").mkdir(parents=True)
     (agents / "rl_seed2" / "actor.pt").write_bytes(shipped_model("rl").read_bytes())
-    found = study.find_agents(["es", "rl", "rl-es"], agents)
+    found = study.find_agents(["es", "rl", "rl-es"], [agents])
     assert [(a["name"], a["source"]) for a in found] == [("es", "none"), ("rl_seed2", "agents"),
                                                          ("rl-es_seed0", "shipped")]
     record = study.model_record(found[2])
     assert record["file"] == "singlib/models/actor_rl-es.pt" and len(record["digest"]) == 16
+    # a cell made with the shipped actor is run again once a run's own actor of that name is found
+    shipped = {**found[2], "name": "rl_seed2"}
+    cell = tmp_path / "study" / "evaluations" / "rl_seed2" / "paper.json"
+    cell.parent.mkdir(parents=True)
+    atomic_write_json(cell, {"model": study.model_record(shipped)}, digest=True)
+    assert not study.cell_done(tmp_path / "study", found[1], "paper")
+    assert study.cell_done(tmp_path / "study", shipped, "paper")
+
+
+def test_the_study_takes_only_the_chosen_lambda_of_the_beyond_agents(tmp_path):
+    study = load_study()
+    from singlib.agents import shipped_model
+
+    agents = tmp_path / "beyond" / "agents"
+    for name in ("bc-es_seed0", "bc-es_seed1", "rl-bc-les_seed0_lambda0.1", "rl-bc-les_seed0_lambda1",
+                 "rl-bc-les_seed1_lambda1"):
+        (agents / name).mkdir(parents=True)
+        (agents / name / "actor.pt").write_bytes(shipped_model("rl").read_bytes())
+    atomic_write_json(tmp_path / "beyond" / "sweep.json", {"chosen": {"rl-bc-les": 1.0}}, digest=True)
+    found = study.find_agents(["bc-es", "bc-les", "rl-bc-les"], [agents])
+    assert [a["name"] for a in found] == ["bc-es_seed0", "bc-es_seed1", "rl-bc-les_seed0_lambda1",
+                                          "rl-bc-les_seed1_lambda1"]          # no shipped fallback beyond the paper
 
 
 def test_environment_md_documents_every_shift():
