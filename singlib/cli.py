@@ -210,7 +210,14 @@ def _train_ae(args):
 
 def _default_agent_folder(args) -> str:
     """runs/<policy>_seed<seed>: the policy from the reward, --method and --imitation (``singlib.agents.policy_of``)."""
-    return f"runs/{run_name(policy_of(args.reward, args.method, args.imitation), args.seed)}"
+    return f"runs/{run_name(_policy_of_args(args, args.reward), args.seed)}"
+
+
+def _policy_of_args(args, reward: str) -> str:
+    """The trained policy a train / train-all command makes for ``reward`` with its --method and --imitation
+    (unset: DDPGConfig's defaults)."""
+    defaults = DDPGConfig()
+    return policy_of(reward, args.method or defaults.method, args.imitation or defaults.imitation)
 
 
 def _train(args):
@@ -550,7 +557,7 @@ def _locks(args) -> contextlib.ExitStack:
             check_writable(path, kind, folder=folder)
             stack.enter_context(output_lock(path, kind, folder=folder))
         if args.command == "train-all":
-            for policy in dict.fromkeys(policy_of(r, args.method, args.imitation) for r in args.rewards):
+            for policy in dict.fromkeys(_policy_of_args(args, r) for r in args.rewards):
                 for seed in args.seeds:
                     stack.enter_context(output_lock(Path(args.out) / run_name(policy, seed),
                                                     "agent's checkpoints", folder=True))

@@ -30,6 +30,7 @@ from singlib.ddpg import (
     train_ddpg,
 )
 from singlib.ensemble import train_ensemble
+from singlib.files import atomic_torch_save
 from singlib.heuristics import decide_both
 from singlib.observation import visual_state_from_codes
 from singlib.stats import paired_success_test
@@ -42,12 +43,15 @@ def synthetic_data(n: int = 192, actor_dim: int = 6, seed: int = 0) -> dict:
     """Random training arrays of the shapes ``train_ddpg`` takes, with a heuristic action on every row."""
     rng = np.random.default_rng(seed)
     f32 = np.float32
-    return {"actor_obs": rng.normal(size=(n, actor_dim)).astype(f32),
+    data = {"actor_obs": rng.normal(size=(n, actor_dim)).astype(f32),
             "full_state": rng.normal(size=(n, 144)).astype(f32),
             "action": rng.uniform(-1, 1, (n, 2)).astype(f32), "reward": rng.normal(size=n).astype(f32),
             "done": rng.random(n) < 0.1, "next_actor_obs": rng.normal(size=(n, actor_dim)).astype(f32),
             "next_full_state": rng.normal(size=(n, 144)).astype(f32),
-            IMITATION_KEY: np.tanh(rng.normal(size=(n, 2))).astype(f32)}
+            IMITATION_KEY: None}
+    # a heuristic that depends on the observation (as ES and LES do on V), so that it can be learned
+    data[IMITATION_KEY] = np.tanh(0.7 * data["actor_obs"][:, :2]).astype(f32)
+    return data
 
 
 def small_config(**changes) -> DDPGConfig:
@@ -134,12 +138,12 @@ def test_every_trained_policy_has_one_way_of_learning():
 
 def test_behaviour_cloning_fits_the_heuristic_and_trains_no_critic():
     data = synthetic_data()
-    config = small_config(method="bc", imitation="es", epochs=6, actor_lr=3e-3)
+    config = small_config(method="bc", imitation="es", epochs=10, actor_lr=3e-3)
     agent, history = train_ddpg(data, config, progress=False)
     assert all(math.isnan(v) for v in history["critic_loss"] + history["mean_q"])
     # the actor's loss is the imitation loss and the penalty, no Q
     assert np.allclose(history["actor_loss"], np.add(history["imitation"], history["penalty"]), atol=1e-6)
-    assert history["imitation"][-1] < 0.8 * history["imitation"][0], history["imitation"]
+    assert history["imitation"][-1] < 0.5 * history["imitation"][0], history["imitation"]
     # the critic and the targets are untouched: still the initial weights of a fresh agent of that seed
     fresh = DDPGAgent(config)
     for name in ("critic", "critic_target", "actor_target"):
@@ -183,7 +187,7 @@ def test_an_old_log_without_the_imitation_column_resumes(tmp_path):
     train_ddpg(data, config, checkpoint_dir=tmp_path, progress=False)
     last = torch.load(tmp_path / "last.pt", weights_only=False)
     del last["history"]["imitation"]                       # as a checkpoint written before the column existed
-    torch.save(last, tmp_path / "last.pt")
+    atomic_torch_save(last, tmp_path / "last.pt")            # with its digest, as singlib writes it
     _, history = train_ddpg(data, small_config(epochs=2), checkpoint_dir=tmp_path, progress=False)
     assert len(history["imitation"]) == 2 and all(math.isnan(v) for v in history["imitation"])
     assert len(read_log(tmp_path / "log.csv")["imitation"]) == 2

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from singlib.ddpg import (
+    STAT_NAMES,
     Batch,
     DDPGAgent,
     epoch_order,
@@ -59,10 +60,9 @@ def test_members_start_as_the_single_trainer_agents_and_step_like_them():
         idx = orders[:, 32 * step:32 * (step + 1)]
         stats = nets.update(stacked.batch(idx))
         for k, (agent, actor_opt, critic_opt, tensors) in enumerate(singles):
-            single = update(agent, actor_opt, critic_opt, Batch(*(t.index_select(0, idx[k]) for t in tensors)))
-            np.testing.assert_allclose(stats[k].numpy(), [single[n] for n in ("critic_loss", "actor_loss", "mean_q",
-                                                                              "penalty", "preactivation")],
-                                       rtol=1e-5, atol=1e-6)
+            rows = Batch(*(t.index_select(0, idx[k]) for t in tensors if t is not None))
+            single = update(agent, actor_opt, critic_opt, rows)
+            np.testing.assert_allclose(stats[k].numpy(), [single[n] for n in STAT_NAMES], rtol=1e-5, atol=1e-6)
         differences = [max_difference(nets.sync_member(k), singles[k][0]) for k in range(len(CONFIGS))]
         assert max(differences) < TOLERANCE, f"after step {step + 1}: {differences}"
     # the members really differ from one another (seeds and rewards are not ignored)
