@@ -103,16 +103,23 @@ TIMING_INTERVAL = 30.0
 """Seconds between two saves of a running stage's time so far (a run stopped mid-stage keeps what it spent)."""
 
 
+RECOMPUTED_STAGES = ("similarity", "figures", "results.md")
+"""Stages that redo all their work on every call (nothing of theirs is kept): a resumed run records the time of its
+last call, not the sum over calls, so that resuming a finished run (e.g. for ``--beyond``) leaves its times as they
+were."""
+
+
 def _stage(settings: ReproductionRun, name: str, work, what: str = ""):
     """Run one stage, saying when it starts and ends; add its wall time to out/timings.json (kept on resume).
 
     While the stage runs, its time so far is saved every TIMING_INTERVAL seconds, so that a run stopped in the
-    middle of a long stage (the agents) and resumed later still counts the time spent before the stop.
+    middle of a long stage (the agents) and resumed later still counts the time spent before the stop. A
+    ``RECOMPUTED_STAGES`` stage records this call's time alone.
     """
     key = settings.stage_key(name)
     number = f"{key.split()[0]}/{len(settings.stages)}"
     start = time.perf_counter()
-    before = settings.timings.get(key, 0.0)
+    before = 0.0 if name in RECOMPUTED_STAGES else settings.timings.get(key, 0.0)
     stop = threading.Event()
 
     def save_progress():

@@ -121,6 +121,21 @@ def test_reproduce_numbers_the_stages_of_each_run_from_one():
         assert set(recorded) <= {full.stage_key(s) for s in full.stages}, f"the {run} run's keys are unchanged"
 
 
+def test_a_resumed_stage_adds_its_time_but_a_recomputed_one_replaces_it(tmp_path):
+    import time
+
+    from singlib.reproduce import RECOMPUTED_STAGES, ReproductionRun, _stage
+
+    run = ReproductionRun(out=tmp_path)
+    for _ in range(2):                       # the same run called twice: e.g. resumed for --beyond
+        _stage(run, "evaluate", lambda: time.sleep(0.2))
+        _stage(run, "figures", lambda: time.sleep(0.2))
+    recorded = json.loads((tmp_path / "timings.json").read_text(encoding="utf-8"))
+    assert "figures" in RECOMPUTED_STAGES and "evaluate" not in RECOMPUTED_STAGES
+    assert recorded["4 evaluate"] >= 0.4                      # interrupted work goes on: the two calls add up
+    assert 0.2 <= recorded["6 figures"] < 0.4                # redone from scratch: the last call's time
+
+
 def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys):
     """Ship tiny models into a temporary model folder and run the quick reproduction on them."""
     from singlib import agents as agents_module
