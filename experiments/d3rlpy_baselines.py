@@ -41,16 +41,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from singlib.actor_input import ActorInput, actor_inputs_per_state
+from singlib.actor_input import HEURISTIC_INDEX, ActorInput, actor_inputs_per_state, heuristic_actions_per_state
 from singlib.config import DDPGConfig, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
 from singlib.evaluation import summarize
-from singlib.files import (atomic_save_npz, atomic_write_json, atomic_write_text, file_digest, read_json,
+from singlib.files import (atomic_write_json, atomic_write_text, file_digest, read_json,
                            verify_digest, write_digest)
-from singlib.heuristics import decide_both
-from singlib.observation import codes_from_visual_state, visual_state_from_codes
+from singlib.observation import codes_from_visual_state
 from singlib.policies import Policy
 from singlib.rollout import run_episode, scene_seeds
 from singlib.terminal import Ending
@@ -135,25 +134,13 @@ def check_same_transitions(buffer, dataset, per_state: np.ndarray, scheme: str) 
 def heuristic_labels(dataset, policy: str, cache_dir: Path, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(states, actions): every state a push starts from and the ES or LES action there, float32 (S, 2).
 
-    The dataset stores only the heuristics' directions, so the full actions (direction and distance) are computed
-    once per state, for both heuristics, and cached in ``cache_dir`` (keyed on the dataset's digest).
+    The dataset stores only the heuristics' directions; the full actions (direction and distance) are singlib's
+    ``actor_input.heuristic_actions_per_state``, the labels of singlib's own behaviour cloning, cached beside the
+    dataset (``cache_dir``) with its digest.
     """
-    path = Path(cache_dir) / f"heuristic_actions_{dataset.digest}.npz"
-    if path.exists():
-        verify_digest(path, "heuristic-action cache", "delete it: it is computed again")
-        with np.load(path) as cached:
-            return cached["states"], cached[policy]
     states = np.unique(dataset.state)
-    actions = {"es": np.empty((len(states), 2), np.float32), "les": np.empty((len(states), 2), np.float32)}
-    start = time.perf_counter()
-    for i, s in enumerate(states):
-        es, les = decide_both(visual_state_from_codes(dataset.v[s]), dataset.config)
-        actions["es"][i], actions["les"][i] = es.action, les.action
-        if progress and (i + 1) % 5000 == 0:
-            print(f"  heuristic actions: {i + 1} / {len(states)} states, {time.perf_counter() - start:.0f} s",
-                  flush=True)
-    atomic_save_npz(path, {"states": states, **actions})
-    return states, actions[policy]
+    per_state = heuristic_actions_per_state(dataset, cache_dir=cache_dir, progress=progress)
+    return states, per_state[states, HEURISTIC_INDEX[policy]]
 
 
 def make_buffer(rows: dict):
@@ -441,7 +428,7 @@ def main(argv=None) -> int:
     imitation_buffers = {}
     if "bc" in args.algorithms:
         for policy in args.imitate:
-            states, actions = heuristic_labels(dataset, policy, out)
+            states, actions = heuristic_labels(dataset, policy, dataset_dir)
             imitation_buffers[policy] = imitation_buffer(per_state, states, actions)
     for scheme, buffer in reward_buffers.items():      # d3rlpy sees exactly singlib's N transitions
         check_same_transitions(buffer, dataset, per_state, scheme)
