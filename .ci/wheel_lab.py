@@ -1,6 +1,6 @@
 """The course as a pip user meets it: singlib from a wheel, in a fresh venv, opened in JupyterLab in a real browser.
 
-    python .ci/wheel_lab.py [--notebooks 01_the_world 03_map_explorer] [--keep]
+    python .ci/wheel_lab.py [--notebooks 01_the_world 03_map_explorer | --notebooks all] [--keep]
 
 Run it with a Python that has Playwright (the dev extra, e.g. ``.venv/bin/python``). In a temporary folder outside
 the checkout it
@@ -197,7 +197,9 @@ CLEARED_JS = """() => window.jupyterapp.shell.currentWidget.content.widgets
   .every(c => c.model.type !== 'code' || (c.model.executionCount === null && c.model.outputs.length === 0))"""
 FINISHED_JS = """() => {  // the kernel is idle and every code cell has run, or one stopped the run with an error
   const panel = window.jupyterapp.shell.currentWidget;
-  if (panel.sessionContext.session.kernel.status !== 'idle') return false;
+  const session = panel.sessionContext.session;
+  if (!session || !session.kernel || session.kernel.status === 'dead') return 'the notebook lost its kernel';
+  if (session.kernel.status !== 'idle') return false;
   const code = panel.content.widgets.filter(c => c.model.type === 'code');
   if (code.every(c => c.model.executionCount !== null)) return true;
   return code.some(c => c.model.outputs.toJSON().some(o => o.output_type === 'error'));
@@ -309,8 +311,10 @@ def run_notebook(page, name: str, venv: Path, course: Path) -> tuple[str, bool]:
     page.wait_for_function(CLEARED_JS, timeout=STEP_S * 1000)
     started = time.monotonic()
     menu(page, "Run", "Run All Cells")
-    page.wait_for_function(FINISHED_JS, timeout=RUN_ALL_S * 1000, polling=500)
+    finished = page.wait_for_function(FINISHED_JS, timeout=RUN_ALL_S * 1000, polling=500).json_value()
     seconds = time.monotonic() - started
+    if finished is not True:
+        return f"{name}: FAILED after {seconds:.0f} s: {finished}", False
     # images: give the browser a moment to decode the last ones (any still undrawn are counted just below)
     with contextlib.suppress(PlaywrightError):
         page.wait_for_function(f"() => ({IMAGES_JS})()[1] === 0", timeout=STEP_S * 1000)
@@ -337,12 +341,12 @@ def run_notebook(page, name: str, venv: Path, course: Path) -> tuple[str, bool]:
     return line, not problems
 
 
-def shut_down_kernels(url: str, token: str):
-    """Through the server's REST API: end every session, so the next notebook has the CPUs to itself."""
+def shut_down_kernel(url: str, token: str, path: str):
+    """Through the server's REST API: end the notebook's session, so the next notebook has the CPUs to itself."""
     headers = {"Authorization": f"token {token}"}
     with urllib.request.urlopen(urllib.request.Request(f"{url}api/sessions", headers=headers), timeout=30) as r:
         sessions = json.load(r)
-    for session in sessions:
+    for session in (s for s in sessions if s["path"] == path):
         request = urllib.request.Request(f"{url}api/sessions/{session['id']}", method="DELETE", headers=headers)
         urllib.request.urlopen(request, timeout=60).close()
 
@@ -353,15 +357,23 @@ def check_in_browser(url: str, token: str, names: list[str], venv: Path, course:
         browser = playwright.chromium.launch(executable_path=chromium(), headless=True, args=CHROMIUM_ARGS)
         try:
             page = browser.new_page(viewport={"width": 1500, "height": 1100})
-            page.goto(f"{url}lab?token={token}")
-            page.locator(".jp-DirListing-item").first.wait_for(timeout=OPEN_S * 1000)
+            page.goto(f"{url}lab?reset&token={token}")      # reset: no tabs restored from an earlier session
+            try:
+                page.locator(".jp-DirListing-item").first.wait_for(timeout=OPEN_S * 1000)
+            except PlaywrightError as error:
+                page.screenshot(path=str(course.parent / "lab-failed.png"))
+                raise LabFailure(f"JupyterLab's file browser did not show within {OPEN_S} s: "
+                                 f"{str(error).splitlines()[0]}") from None
             for name in names:
                 try:
                     results.append(run_notebook(page, name, venv, course))
                 except PlaywrightError as error:        # a timeout or a missing element: report, go on
                     results.append((f"{name}: FAILED: {type(error).__name__}: {str(error).splitlines()[0]}", False))
                     page.screenshot(path=str(course.parent / f"{name}-failed.png"))
-                shut_down_kernels(url, token)
+                try:
+                    shut_down_kernel(url, token, f"{name}.ipynb")
+                except OSError as error:
+                    results.append((f"{name}: its kernel could not be shut down: {error}", False))
         finally:
             browser.close()
     return results
@@ -370,7 +382,7 @@ def check_in_browser(url: str, token: str, names: list[str], venv: Path, course:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--notebooks", nargs="+", default=list(DEFAULT_NOTEBOOKS), metavar="NAME",
-                        help="notebook names without .ipynb (default: %(default)s)")
+                        help="notebook names without .ipynb, or 'all' (default: %(default)s)")
     parser.add_argument("--keep", action="store_true", help="keep the temporary folder (printed) for a look")
     args = parser.parse_args(argv)
     try:
@@ -393,6 +405,8 @@ def main(argv: list[str] | None = None) -> int:
         course = work / "my-course"
         print(run([str(venv / "bin" / "singlib"), "course", str(course)], "singlib course my-course",
                   cwd=work, env=clean_environment(venv)).strip())
+        if args.notebooks == ["all"]:
+            args.notebooks = sorted(path.stem for path in course.glob("*.ipynb"))
         missing = [name for name in args.notebooks if not (course / f"{name}.ipynb").is_file()]
         if missing:
             raise LabFailure(f"not in the course folder: {', '.join(missing)}")
