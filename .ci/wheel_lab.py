@@ -290,6 +290,28 @@ def where_singlib_came_from(page, venv: Path, course: Path) -> list[str]:
     return problems
 
 
+LINK = re.compile(r"""\]\(\s*<?([^)\s>]+)|(?:href|src)=["']([^"']+)["']""")   # markdown and HTML link targets
+
+
+def broken_links(notebook: Path, course: Path) -> list[str]:
+    """Links in the notebook's markdown to files that are not in the course folder (JupyterLab's root there)."""
+    problems = []
+    cells = json.loads(notebook.read_text(encoding="utf-8"))["cells"]
+    for index, cell in enumerate(cells):
+        if cell["cell_type"] != "markdown":
+            continue
+        for match in LINK.finditer("".join(cell["source"])):
+            target = (match.group(1) or match.group(2)).split("#")[0]
+            if not target or re.match(r"^[a-z][a-z0-9+.-]*:", target, re.IGNORECASE):   # an anchor, http:, ...
+                continue
+            resolved = (notebook.parent / target).resolve()
+            if not resolved.is_relative_to(course.resolve()):
+                problems.append(f"cell {index}: the link {target} leads outside the course folder")
+            elif not resolved.exists():
+                problems.append(f"cell {index}: the link {target} leads to nothing")
+    return problems
+
+
 def save_and_close(page, notebook: Path) -> list[str]:
     """File > Save Notebook (the run's outputs go into the learner's folder), then File > Close Tab."""
     menu(page, "File", "Save Notebook")
@@ -331,6 +353,7 @@ def run_notebook(page, name: str, venv: Path, course: Path) -> tuple[str, bool]:
     if name in WIDGET_NOTEBOOKS and sliders == 0:
         problems.append("no widget slider drawn (is the ipywidgets JupyterLab extension missing?)")
     problems += where_singlib_came_from(page, venv, course)
+    problems += broken_links(course / path, course)
     page.screenshot(path=str(course.parent / f"{name}.png"))         # kept with --keep
     if sliders:
         page.locator(".jp-OutputArea-output .jupyter-widgets").first.screenshot(
@@ -351,8 +374,8 @@ def shut_down_kernel(url: str, token: str, path: str):
         urllib.request.urlopen(request, timeout=60).close()
 
 
-def check_in_browser(url: str, token: str, names: list[str], venv: Path, course: Path) -> list[tuple[str, bool]]:
-    results = []
+def check_in_browser(url: str, token: str, names: list[str], venv: Path, course: Path, report):
+    """Run each notebook in headless Chromium; ``report(line, passed)`` is called once per notebook (or failure)."""
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=chromium(), headless=True, args=CHROMIUM_ARGS)
         try:
@@ -366,17 +389,16 @@ def check_in_browser(url: str, token: str, names: list[str], venv: Path, course:
                                  f"{str(error).splitlines()[0]}") from None
             for name in names:
                 try:
-                    results.append(run_notebook(page, name, venv, course))
+                    report(*run_notebook(page, name, venv, course))
                 except PlaywrightError as error:        # a timeout or a missing element: report, go on
-                    results.append((f"{name}: FAILED: {type(error).__name__}: {str(error).splitlines()[0]}", False))
+                    report(f"{name}: FAILED: {type(error).__name__}: {str(error).splitlines()[0]}", False)
                     page.screenshot(path=str(course.parent / f"{name}-failed.png"))
                 try:
                     shut_down_kernel(url, token, f"{name}.ipynb")
                 except OSError as error:
-                    results.append((f"{name}: its kernel could not be shut down: {error}", False))
+                    report(f"{name}: its kernel could not be shut down: {error}", False)
         finally:
             browser.close()
-    return results
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -399,6 +421,11 @@ def main(argv: list[str] | None = None) -> int:
     if work.is_relative_to(ROOT):
         raise SystemExit(f"wheel_lab: the temporary folder {work} is inside the checkout: set TMPDIR elsewhere")
     server, server_log, results = None, None, []
+
+    def report(line: str, passed: bool):
+        print(line, flush=True)
+        results.append(passed)
+
     try:
         wheel = build_wheel(work)
         venv = make_venv(work, wheel)
@@ -412,21 +439,19 @@ def main(argv: list[str] | None = None) -> int:
             raise LabFailure(f"not in the course folder: {', '.join(missing)}")
         token = secrets.token_hex(16)
         server, url, server_log = start_lab(work, venv, course, token)
-        results = check_in_browser(url, token, args.notebooks, venv, course)
+        check_in_browser(url, token, args.notebooks, venv, course, report)
     except LabFailure as failure:
-        results.append((f"FAILED: {failure}", False))
+        report(f"FAILED: {failure}", False)
     finally:
         if server is not None:
             stop_lab(server)
-        for line, _ in results:
-            print(line)
-        if server_log is not None and not all(ok for _, ok in results):
+        if server_log is not None and not all(results):
             print(f"--- end of the JupyterLab log ---\n{tail(server_log)}")
         if args.keep:
             print(f"kept: {work}")
         else:
             shutil.rmtree(work, ignore_errors=True)
-    passed = bool(results) and all(ok for _, ok in results)
+    passed = bool(results) and all(results)
     print(f"wheel_lab: {'passed' if passed else 'FAILED'} in {time.monotonic() - started:.0f} s")
     return 0 if passed else 1
 
