@@ -207,29 +207,33 @@ FINISHED_JS = """() => {  // the kernel is idle and every code cell has run, or 
 CELLS_RUN_JS = """() => { const code = window.jupyterapp.shell.currentWidget.content.widgets
   .filter(c => c.model.type === 'code');
   return [code.filter(c => c.model.executionCount !== null).length, code.length]; }"""
-PROBLEMS_JS = """() => {  // what a learner would see as an error, from the cells' outputs and from the page
-  const panel = window.jupyterapp.shell.currentWidget;
+PROBLEMS_JS = """() => {  // [problems, progress bars]: what a learner sees as an error, cell by cell, model and page
+  const alarming = /Traceback|\\b[A-Z]\\w*(Error|Warning)\\b/;
+  const progress = /\\d+%\\|/;                 // tqdm's text bar (plain tqdm writes to stderr)
   const problems = [];
-  panel.content.widgets.forEach((cell, i) => {
+  let bars = 0;
+  window.jupyterapp.shell.currentWidget.content.widgets.forEach((cell, i) => {
     if (cell.model.type !== 'code') return;
+    const found = [];
     for (const output of cell.model.outputs.toJSON()) {
-      if (output.output_type === 'error') problems.push(`cell ${i}: ${output.ename}: ${output.evalue}`);
-      if (output.output_type === 'stream' && output.name === 'stderr')
-        problems.push(`cell ${i} stderr: ${String(output.text).slice(0, 300)}`);
+      if (output.output_type === 'error') found.push(`cell ${i}: ${output.ename}: ${output.evalue}`);
+      if (output.output_type === 'stream' && output.name === 'stderr') {
+        const text = [].concat(output.text).join('');
+        if (alarming.test(text) || !progress.test(text)) found.push(`cell ${i} stderr: ${text.slice(0, 300)}`);
+        else bars += 1;
+      }
     }
+    if (!found.length)                        // what the page shows, in case the model hides it
+      cell.node.querySelectorAll('.jp-OutputArea-output .jp-RenderedText').forEach(n => {
+        if (alarming.test(n.textContent)) found.push(`cell ${i} shows: ${n.textContent.trim().slice(0, 300)}`);
+      });
+    cell.node.querySelectorAll('.jp-OutputArea-output').forEach(n => {
+      if (/Error displaying widget|Error rendering|Failed to load model class/.test(n.textContent))
+        found.push(`cell ${i} widget: ${n.textContent.trim().slice(0, 300)}`);
+    });
+    problems.push(...found);
   });
-  const node = panel.node;
-  node.querySelectorAll('.jp-OutputArea-output[data-mime-type="application/vnd.jupyter.stderr"]')
-    .forEach(n => problems.push('stderr shown: ' + n.textContent.trim().slice(0, 300)));
-  node.querySelectorAll('.jp-OutputArea-output .jp-RenderedText').forEach(n => {
-    if (/Traceback|\\b[A-Z]\\w*Error\\b/.test(n.textContent))
-      problems.push('error text: ' + n.textContent.trim().slice(0, 300));
-  });
-  node.querySelectorAll('.jp-OutputArea-output').forEach(n => {
-    if (/Error displaying widget|Error rendering|Failed to load model class/.test(n.textContent))
-      problems.push('widget error: ' + n.textContent.trim().slice(0, 300));
-  });
-  return problems;
+  return [problems, bars];
 }"""
 IMAGES_JS = """() => {  // [drawn, not drawn]: images in the outputs that have loaded with a size
   const images = [...window.jupyterapp.shell.currentWidget.node.querySelectorAll('.jp-OutputArea-output img')];
@@ -341,7 +345,7 @@ def run_notebook(page, name: str, venv: Path, course: Path) -> tuple[str, bool]:
     with contextlib.suppress(PlaywrightError):
         page.wait_for_function(f"() => ({IMAGES_JS})()[1] === 0", timeout=STEP_S * 1000)
     ran, code_cells = page.evaluate(CELLS_RUN_JS)
-    problems = list(page.evaluate(PROBLEMS_JS))
+    problems, progress_bars = page.evaluate(PROBLEMS_JS)
     if ran < code_cells:
         problems.append(f"only {ran} of {code_cells} code cells ran")
     drawn, undrawn = page.evaluate(IMAGES_JS)
@@ -360,7 +364,8 @@ def run_notebook(page, name: str, venv: Path, course: Path) -> tuple[str, bool]:
             path=str(course.parent / f"{name}-widgets.png"))
     problems += save_and_close(page, course / path)
     line = (f"{name}: {ran}/{code_cells} code cells run in {seconds:.0f} s, {drawn} images and {sliders} sliders "
-            f"drawn, {len(problems)} problems" + "".join(f"\n    - {p}" for p in problems))
+            f"drawn, {progress_bars} text progress bars on stderr, {len(problems)} problems")
+    line += "".join(f"\n    - {problem}" for problem in problems)
     return line, not problems
 
 
