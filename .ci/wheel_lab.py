@@ -15,12 +15,15 @@ the checkout it
 4. in headless Chromium (Debian's; Playwright's own browser download does not work everywhere: ``SINGLIB_CHROMIUM``
    may name another binary), opens each notebook from the file browser, clears its stored outputs
    (*Edit > Clear Outputs of All Cells*), runs it (*Run > Run All Cells*) and waits until every code cell has run or
-   one has failed; then it checks that no cell shows an error or anything on stderr, that every image output is
-   drawn (at least one per notebook), that notebook 03's widgets are drawn (sliders), and, in the notebook's
-   kernel, that singlib, its results and its course come from the venv's site-packages and not from a checkout.
+   one has failed; then it checks that no cell shows an error, a warning or other stderr (a tqdm text bar is only
+   counted), that every image output is drawn (at least one per notebook), that notebook 03's widgets are drawn
+   (sliders), in the notebook's kernel that singlib, its results and its course come from the venv's
+   site-packages and not from a checkout, that the markdown's relative links lead to files in the course folder,
+   and that *File > Save Notebook* writes the run into the learner's folder.
 
 It prints one line per notebook (cells run, seconds, problems found), stops the server by its process group in a
-``finally``, removes the temporary folder (unless ``--keep``) and exits with 1 when anything failed.
+``finally``, removes the temporary folder (unless ``--keep``) and exits with 1 when anything failed (2 without
+Chromium or Playwright).
 """
 
 from __future__ import annotations
@@ -274,7 +277,10 @@ def where_singlib_came_from(page, venv: Path, course: Path) -> list[str]:
     printed = page.evaluate(KERNEL_PRINT_JS, [WHERE_CODE, STEP_S * 1000])
     if printed.startswith("ERROR"):
         return [f"kernel: {printed}"]
-    where = json.loads(printed)
+    try:
+        where = json.loads(printed)
+    except ValueError:
+        return [f"kernel: expected one JSON line about singlib, got {printed[:300]!r}"]
     site = Path(subprocess.run([str(venv / "bin" / "python"), "-c",
                                 "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                capture_output=True, text=True, check=True).stdout.strip()).resolve()
