@@ -32,7 +32,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, TRAINED_POLICIES, parse_run_name, shipped_model
 from singlib.config import ReproductionConfig
 from singlib.evaluation import evaluate
-from singlib.stats import mcnemar_test, wilson_interval
+from singlib.stats import paired_success_test, wilson_interval
 from singlib.figures import save_figure, shift_figure
 from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, write_digest
 from singlib.shifts import SHIFTS, shift_label, shifted_config
@@ -166,11 +166,10 @@ def paired_rows(cells: list[dict]) -> list[dict]:
                 a = {r["scene_seed"]: r["terminal"] == "singulated" for r in learned["records"]}
                 if h.keys() != a.keys():
                     continue
-                only_h = sum(h[s] and not a[s] for s in h)
-                only_a = sum(a[s] and not h[s] for s in h)
+                test = paired_success_test([h[s] for s in h], [a[s] for s in h])
                 rows.append({"world": world, "heuristic": heuristic["policy"], "agent": learned["agent"],
-                             "difference": (only_h - only_a) / len(h), "only_heuristic": only_h,
-                             "only_agent": only_a, "p_value": mcnemar_test(only_h, only_a), "scenes": len(h)})
+                             "difference": test["difference"], "only_heuristic": test["only_a"],
+                             "only_agent": test["only_b"], "p_value": test["p"], "scenes": test["pairs"]})
     return rows
 
 

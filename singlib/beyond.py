@@ -24,7 +24,6 @@ agents, and is evaluated like them (best and last checkpoint, the same evaluatio
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -110,10 +109,10 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
     swept = _timed(timings, "DDPG+BC lambda sweep", timings_path, lambda: train_many(
         data, autoencoder, agents_dir, members=sweep_members(seeds, weights), **common))
     chosen = choose_weights(swept, weights)
-    atomic_write_json(folder / "sweep.json", {
-        "seed": seeds[0], "weights": weights, "chosen": chosen,
-        "validation": [{k: r[k] for k in ("policy", "imitation_weight", "best_validation", "best_epoch",
-                                          "last_validation")} for r in swept]}, digest=True)
+    sweep = {"seed": seeds[0], "weights": weights, "chosen": chosen,
+             "validation": [{k: r[k] for k in ("policy", "imitation_weight", "best_validation", "best_epoch",
+                                               "last_validation")} for r in swept]}
+    atomic_write_json(folder / "sweep.json", sweep, digest=True)
     agents = final_members(seeds, chosen)
     swept_members = set(sweep_members(seeds, weights))
     rest = [m for p in REGULARISED for m in agents[p] if m not in swept_members]
@@ -138,8 +137,7 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
     paper_best = load_evaluations(out / "evaluations", "best")
     paper_last = load_evaluations(out / "evaluations", "last")
     results = beyond_results(best, last, paper_best, paper_last,
-                             {p: [reports[m.folder_name()] for m in ms] for p, ms in agents.items()}, chosen,
-                             read_json(folder / "sweep.json", "lambda sweep"))
+                             {p: [reports[m.folder_name()] for m in ms] for p, ms in agents.items()}, chosen, sweep)
     results["command"] = command
     atomic_write_json(folder / "results.json", results, digest=True)
     path = folder / "results.md"
@@ -150,10 +148,6 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
 def _successes(runs: list[dict]) -> np.ndarray:
     """Every episode's success, seed after seed, scene after scene (the pairs of ``paired_success_test``)."""
     return np.array([rec["terminal"] == Ending.SINGULATED for r in runs for rec in r["records"]], bool)
-
-
-def _scene_seeds(runs: list[dict]) -> list:
-    return [rec.get("scene_seed", i) for r in runs for i, rec in enumerate(r["records"])]
 
 
 def paired_tests(new: dict, reference: dict) -> list[dict]:
@@ -188,7 +182,7 @@ def beyond_results(best: dict, last: dict, paper_best: dict, paper_last: dict, r
         "aggregates": {p: aggregate(runs) for p, runs in {**paper_best, **best}.items()},
         "aggregates_last": {p: aggregate(runs) for p, runs in {**paper_last, **last}.items()},
         "paired_best": paired_tests(best, paper_best), "paired_last": paired_tests(last, paper_last),
-        "similarity": {k: v for k, v in similarity["per_push"].items()},
+        "similarity": similarity["per_push"],
         "chosen_weights": chosen, "sweep": sweep, "cost": cost,
         "best_epochs": {p: [r["best_epoch"] for r in rs] for p, rs in reports.items()},
         "episodes": next(iter(best.values()))[0]["episodes"] if best else 0,
@@ -261,8 +255,3 @@ def results_markdown(results: dict) -> str:
     lines += ["", "An agent's time is its share of the batched training steps plus its own validation (log.csv's "
               "seconds); the sweep's other λ are trained but not counted here."]
     return "\n".join(lines) + "\n"
-
-
-def load_beyond(folder) -> dict:
-    """results.json of a beyond stage (checked against its digest)."""
-    return json.loads(json.dumps(read_json(Path(folder) / "results.json", "beyond results")))
