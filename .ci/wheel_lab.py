@@ -35,8 +35,6 @@ import os
 import re
 import secrets
 import shutil
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -51,10 +49,12 @@ except ImportError:
     sync_playwright = None
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))       # the server and browser helpers it shares with tests/test_browser.py
+from lab_harness import (CHROMIUM_ARGS, CHROMIUM_HINT, find_chromium, free_port, lab_command,  # noqa: E402
+                         private_folders, start_server, stop_server, tail, wait_until_up)
+
 DEFAULT_NOTEBOOKS = ("01_the_world", "03_map_explorer")      # the fast ones (their header tables: 15 s and 5 s)
 WIDGET_NOTEBOOKS = {"03_map_explorer"}                      # these must draw ipywidgets sliders
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run"]
 SERVER_START_S = 180        # generous: the machine this runs on may be busy
 OPEN_S = 180                # a notebook opened and its kernel idle
 RUN_ALL_S = 900             # every cell of one notebook in fast mode
@@ -80,16 +80,10 @@ def run(command: list[str], what: str, **kwargs) -> str:
 
 
 def chromium() -> str:
-    for candidate in (os.environ.get("SINGLIB_CHROMIUM"), shutil.which("chromium"), "/usr/bin/chromium"):
-        if candidate and Path(candidate).is_file():
-            return candidate
-    raise LabFailure("no Chromium: install Debian's (apt-get install chromium) or set SINGLIB_CHROMIUM")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    found = find_chromium()
+    if found is None:
+        raise LabFailure(f"no Chromium: {CHROMIUM_HINT}")
+    return found
 
 
 # --- 1. the wheel, built as PyPI would: sdist first, then the wheel from the sdist ---------------------------------
@@ -139,53 +133,16 @@ def clean_environment(venv: Path, extra: dict[str, str] | None = None) -> dict[s
 # --- 3. the course folder and JupyterLab in it -------------------------------------------------------------------
 
 def start_lab(work: Path, venv: Path, course: Path, token: str) -> tuple[subprocess.Popen, str, Path]:
-    private = {name: str(work / "dirs" / name.lower()) for name in (
-        "JUPYTER_CONFIG_DIR", "JUPYTER_DATA_DIR", "JUPYTER_RUNTIME_DIR", "IPYTHONDIR", "MPLCONFIGDIR",
-        "JUPYTERLAB_SETTINGS_DIR", "JUPYTERLAB_WORKSPACES_DIR")}
-    environment = clean_environment(venv, {**private, "SINGLIB_FAST": "1", "OMP_NUM_THREADS": "1"})
+    environment = clean_environment(venv, {**private_folders(work / "dirs"), "SINGLIB_FAST": "1",
+                                           "OMP_NUM_THREADS": "1"})
     port = free_port()
-    command = [str(venv / "bin" / "jupyter"), "lab", "--no-browser", "--ip=127.0.0.1", f"--port={port}",
-               "--port-retries=0", f"--IdentityProvider.token={token}", "--ServerApp.password=",
-               "--LabApp.expose_app_in_browser=True",       # window.jupyterapp: to wait on the kernel's state
-               "--LabApp.news_url=None", "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
-    if os.geteuid() == 0:
-        command.append("--allow-root")
     server_log = work / "jupyterlab.log"
-    with open(server_log, "wb") as out:
-        process = subprocess.Popen(command, cwd=course, env=environment, stdout=out, stderr=subprocess.STDOUT,
-                                   start_new_session=True)      # its own process group: the kernels go with it
+    process = start_server(lab_command([str(venv / "bin" / "jupyter"), "lab"], port, token), course, environment,
+                           server_log)
     url = f"http://127.0.0.1:{port}/"
-    deadline = time.monotonic() + SERVER_START_S
-    while True:
-        if process.poll() is not None:
-            raise LabFailure(f"JupyterLab exited with {process.returncode}:\n{tail(server_log)}")
-        try:
-            with urllib.request.urlopen(f"{url}api/status?token={token}", timeout=5) as response:
-                if response.status == 200:
-                    break
-        except OSError:
-            pass
-        if time.monotonic() > deadline:
-            raise LabFailure(f"JupyterLab did not answer within {SERVER_START_S} s:\n{tail(server_log)}")
-        time.sleep(1)
+    wait_until_up(process, url, server_log, SERVER_START_S, token=token, failure=LabFailure)
     log(f"JupyterLab {url} (pid {process.pid}) serving {course}")
     return process, url, server_log
-
-
-def stop_lab(process: subprocess.Popen):
-    if process.poll() is None:
-        os.killpg(process.pid, signal.SIGTERM)
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=10)
-    with contextlib.suppress(ProcessLookupError):   # a kernel that outlived its server in the same group
-        os.killpg(process.pid, signal.SIGKILL)
-
-
-def tail(path: Path) -> str:
-    return path.read_text(encoding="utf-8", errors="replace")[-3000:] if path.exists() else ""
 
 
 # --- 4. the notebooks in the browser -----------------------------------------------------------------------------
@@ -455,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
         report(f"FAILED: {failure}", False)
     finally:
         if server is not None:
-            stop_lab(server)
+            stop_server(server)
         if server_log is not None and not all(results):
             print(f"--- end of the JupyterLab log ---\n{tail(server_log)}")
         if args.keep:

@@ -33,7 +33,7 @@ import numpy as np
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES
 from .evaluation import aggregate, compare_success
 from .files import atomic_write_json, atomic_write_text, read_json
-from .reproduce import ReproductionRun, _evaluate_cached, evaluation_file, load_evaluations
+from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed
 from .similarity import HEURISTICS, similarity_analysis
 from .stats import paired_success_test
 from .terminal import Ending
@@ -75,15 +75,12 @@ def final_members(seeds, chosen: dict) -> dict:
 
 
 def _timed(timings: dict, key: str, path: Path, work):
-    start = time.perf_counter()
+    """Run one step of the stage, saying when it starts and ends; its time is added to ``path`` (kept on resume)."""
     print(f"[beyond] {key} ...", flush=True)
-    try:
-        return work()
-    finally:
-        seconds = time.perf_counter() - start
-        timings[key] = timings.get(key, 0.0) + seconds
-        atomic_write_json(path, timings, digest=True)
-        print(f"[beyond] {key} done in {seconds / 60:.1f} min", flush=True)
+    start = time.perf_counter()
+    result = timed(timings, key, lambda: atomic_write_json(path, timings, digest=True), work)
+    print(f"[beyond] {key} done in {(time.perf_counter() - start) / 60:.1f} min", flush=True)
+    return result
 
 
 def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond") -> Path:
@@ -127,9 +124,9 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
         best, last = {}, {}
         for policy, members in agents.items():
             runs = [agents_dir / m.folder_name() for m in members]
-            best[policy] = [_evaluate_cached(evaluation_file(evaluations, policy, k), policy, run, r / "actor.pt")
+            best[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k), policy, run, r / "actor.pt")
                             for k, r in enumerate(runs)]
-            last[policy] = [_evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, run,
+            last[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, run,
                                              r / "actor_last.pt") for k, r in enumerate(runs)]
         return best, last
 

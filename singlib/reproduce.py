@@ -109,36 +109,43 @@ last call, not the sum over calls, so that resuming a finished run (e.g. for ``-
 were."""
 
 
-def _stage(settings: ReproductionRun, name: str, work, what: str = ""):
-    """Run one stage, saying when it starts and ends; add its wall time to out/timings.json (kept on resume).
+def timed(timings: dict, key: str, save, work, accumulate: bool = True):
+    """Run ``work()`` and return what it returns; its wall time goes into ``timings[key]``, then ``save()`` writes it.
 
-    While the stage runs, its time so far is saved every TIMING_INTERVAL seconds, so that a run stopped in the
-    middle of a long stage (the agents) and resumed later still counts the time spent before the stop. A
-    ``RECOMPUTED_STAGES`` stage records this call's time alone.
+    The time is added to what ``timings[key]`` held (``accumulate``: a stage interrupted and resumed counts both
+    calls) or replaces it. While the work runs, its time so far is saved every TIMING_INTERVAL seconds, so that a
+    run stopped in the middle of a long stage (the agents) still counts the time spent before the stop.
     """
-    key = settings.stage_key(name)
-    number = f"{key.split()[0]}/{len(settings.stages)}"
     start = time.perf_counter()
-    before = 0.0 if name in RECOMPUTED_STAGES else settings.timings.get(key, 0.0)
+    before = timings.get(key, 0.0) if accumulate else 0.0
     stop = threading.Event()
 
     def save_progress():
         while not stop.wait(TIMING_INTERVAL):
-            settings.timings[key] = before + time.perf_counter() - start
-            _save_timings(settings)
+            timings[key] = before + time.perf_counter() - start
+            save()
 
-    print(f"[reproduce] stage {number}: {what or name} ...", flush=True)
     saver = threading.Thread(target=save_progress, daemon=True)
     saver.start()
     try:
-        result = work()
+        return work()
     finally:
         stop.set()
         saver.join()
-        seconds = time.perf_counter() - start
-        settings.timings[key] = before + seconds
-        _save_timings(settings)
-    print(f"[reproduce] stage {number}: {name} done in {seconds / 60:.1f} min", flush=True)
+        timings[key] = before + time.perf_counter() - start
+        save()
+
+
+def _stage(settings: ReproductionRun, name: str, work, what: str = ""):
+    """Run one stage, saying when it starts and ends; add its wall time to out/timings.json (kept on resume; a
+    ``RECOMPUTED_STAGES`` stage records this call's time alone)."""
+    key = settings.stage_key(name)
+    number = f"{key.split()[0]}/{len(settings.stages)}"
+    print(f"[reproduce] stage {number}: {what or name} ...", flush=True)
+    start = time.perf_counter()
+    result = timed(settings.timings, key, lambda: _save_timings(settings), work,
+                   accumulate=name not in RECOMPUTED_STAGES)
+    print(f"[reproduce] stage {number}: {name} done in {(time.perf_counter() - start) / 60:.1f} min", flush=True)
     return result
 
 
@@ -188,7 +195,9 @@ def load_evaluations(evaluations, checkpoint: str = "best", policies=(*HEURISTIC
     return out
 
 
-def _evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=None) -> dict:
+def evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=None) -> dict:
+    """``policy``'s evaluation on the run's scenes, read from ``path`` when it holds this very evaluation (the same
+    episodes and model), else evaluated and saved there."""
     if path.exists():
         try:
             results = load_results(path)
@@ -384,11 +393,11 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     evaluations.mkdir(exist_ok=True)
 
     def evaluate_all():
-        results = {h: [_evaluate_cached(evaluation_file(evaluations, h), h, settings)] for h in HEURISTICS}
+        results = {h: [evaluate_cached(evaluation_file(evaluations, h), h, settings)] for h in HEURISTICS}
         for policy, paths in models.items():
-            results[policy] = [_evaluate_cached(evaluation_file(evaluations, policy, k), policy, settings, model=path)
+            results[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k), policy, settings, model=path)
                                for k, path in enumerate(paths)]
-        last = {policy: [_evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, settings,
+        last = {policy: [evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, settings,
                                           model=path)
                          for k, path in enumerate(paths)] for policy, paths in last_models.items()}
         return results, last

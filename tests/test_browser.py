@@ -21,21 +21,18 @@ import os
 import re
 import shutil
 import signal
-import socket
-import subprocess
 import sys
 import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
+from lab_harness import (CHROMIUM_ARGS, CHROMIUM_HINT, find_chromium, free_port, lab_command, private_folders,
+                         start_server, stop_server, wait_until_up)
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = "03_map_explorer.ipynb"
 IN_CI = os.environ.get("CI") == "true"
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run"]
 SERVER_START_S = 90
 RUN_ALL_S = 180
 ACTION_S = 30
@@ -48,21 +45,10 @@ def _missing(reason: str):
 
 
 def _chromium() -> str:
-    for candidate in (os.environ.get("SINGLIB_CHROMIUM"), shutil.which("chromium"), "/usr/bin/chromium"):
-        if candidate and Path(candidate).is_file():
-            return candidate
-    _missing("no Chromium found: install Debian's package (apt-get install chromium) or set SINGLIB_CHROMIUM")
-    return ""
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _tail(log: Path) -> str:
-    return log.read_text(encoding="utf-8", errors="replace")[-3000:]
+    chromium = find_chromium()
+    if chromium is None:
+        _missing(f"no Chromium found: {CHROMIUM_HINT}")
+    return chromium
 
 
 def _die_with_parent():
@@ -73,56 +59,26 @@ def _die_with_parent():
     libc.prctl(1, signal.SIGKILL, 0, 0, 0)       # PR_SET_PDEATHSIG = 1, from <linux/prctl.h>
 
 
-def _wait_for_server(process: subprocess.Popen, url: str, log: Path):
-    deadline = time.monotonic() + SERVER_START_S
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            raise AssertionError(f"JupyterLab exited with {process.returncode}:\n{_tail(log)}")
-        try:
-            with urllib.request.urlopen(url + "api/status", timeout=2) as response:
-                if response.status == 200:
-                    return
-        except OSError:
-            time.sleep(0.5)
-    raise AssertionError(f"JupyterLab did not answer within {SERVER_START_S} s:\n{_tail(log)}")
-
-
 @pytest.fixture
 def jupyterlab(tmp_path):
     """The base URL of a JupyterLab server started for this test (on a copy of notebook 03), stopped after it."""
     folder = tmp_path / "notebooks"
     folder.mkdir()
     shutil.copy(ROOT / "notebooks" / NOTEBOOK, folder / NOTEBOOK)
-    env = dict(os.environ)
-    for name in ("JUPYTER_CONFIG_DIR", "JUPYTER_DATA_DIR", "JUPYTER_RUNTIME_DIR", "IPYTHONDIR", "MPLCONFIGDIR",
-                 "JUPYTERLAB_SETTINGS_DIR", "JUPYTERLAB_WORKSPACES_DIR"):
-        env[name] = str(tmp_path / name.lower())
+    env = {**os.environ, **private_folders(tmp_path)}
     env.setdefault("OMP_NUM_THREADS", "1")
-    port = _free_port()
+    port = free_port()
     log = tmp_path / "jupyterlab.log"
-    command = [sys.executable, "-m", "jupyterlab", "--no-browser", "--ip=127.0.0.1", f"--port={port}",
-               "--port-retries=0", "--IdentityProvider.token=", "--ServerApp.password=",
-               f"--ServerApp.root_dir={folder}", "--LabApp.expose_app_in_browser=True",
-               "--LabApp.news_url=None", "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
+    command = [*lab_command([sys.executable, "-m", "jupyterlab"], port), f"--ServerApp.root_dir={folder}",
                "--LabApp.extension_manager=readonly"]
-    if os.geteuid() == 0:
-        command.append("--allow-root")          # CI and these machines run as root
-    with open(log, "wb") as out:
-        process = subprocess.Popen(command, cwd=folder, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                   start_new_session=True,   # its own process group: the kernels go with it
-                                   preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+    process = start_server(command, folder, env, log,
+                           preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
     try:
         url = f"http://127.0.0.1:{port}/"
-        _wait_for_server(process, url, log)
+        wait_until_up(process, url, log, SERVER_START_S)
         yield url
     finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGTERM)
-            try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(process.pid, signal.SIGKILL)
-                process.wait(timeout=10)
+        stop_server(process, timeout_s=20)
 
 
 # JavaScript run in the page (JupyterLab's app is on window.jupyterapp with expose_app_in_browser).

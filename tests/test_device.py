@@ -66,7 +66,7 @@ def test_the_reproduction_evaluates_its_learned_policies_on_its_own_device(tmp_p
     monkeypatch.setattr(reproduce_module, "evaluate", fake_evaluate)
     run = reproduce_module.ReproductionRun(out=tmp_path, device="auto")
     with pytest.raises(RuntimeError, match="stop before saving"):
-        reproduce_module._evaluate_cached(tmp_path / "rl_0.json", "rl", run, model=tmp_path / "actor.pt")
+        reproduce_module.evaluate_cached(tmp_path / "rl_0.json", "rl", run, model=tmp_path / "actor.pt")
     assert seen["policy"] == "rl" and seen["device"] == "auto"
 
 

@@ -136,6 +136,27 @@ def test_a_resumed_stage_adds_its_time_but_a_recomputed_one_replaces_it(tmp_path
     assert 0.2 <= recorded["6 figures"] < 0.4                # redone from scratch: the last call's time
 
 
+def test_a_running_stage_saves_its_time_so_far(monkeypatch):
+    """A run stopped in the middle of a long stage (reproduce's agents, --beyond's training) keeps what it spent."""
+    import time
+
+    from singlib import reproduce
+
+    monkeypatch.setattr(reproduce, "TIMING_INTERVAL", 0.05)
+    timings, saved = {"agents": 10.0}, []
+
+    def work():
+        time.sleep(0.3)
+        return "done"
+
+    assert reproduce.timed(timings, "agents", lambda: saved.append(timings["agents"]), work) == "done"
+    assert len(saved) >= 3, "saved while running, then at the end"
+    assert 10.0 < saved[0] < saved[-2] < saved[-1] == timings["agents"]
+    assert 10.3 <= timings["agents"] < 11.0                       # added to the 10 s an earlier call spent
+    reproduce.timed(timings, "agents", lambda: None, lambda: None, accumulate=False)
+    assert timings["agents"] < 0.1                                # replaced
+
+
 def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys):
     """Ship tiny models into a temporary model folder and run the quick reproduction on them."""
     from singlib import agents as agents_module
