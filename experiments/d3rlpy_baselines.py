@@ -318,7 +318,7 @@ def bench(buffers: dict, steps: int, batch_size: int, actor_dim: int, repeats: i
 
     def ddpg_step():
         rows = torch.from_numpy(rng.integers(0, n, batch_size))
-        update(agent, actor_opt, critic_opt, Batch(*(t.index_select(0, rows) for t in table)))
+        update(agent, actor_opt, critic_opt, Batch(*(t.index_select(0, rows) for t in table if t is not None)))
 
     figures["singlib-ddpg"] = best_of(ddpg_step)
     for name, buffer in buffers.items():

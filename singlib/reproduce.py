@@ -268,7 +268,7 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
     """results.md: the paper's table beside ours (best checkpoints, then last epochs), the shaping effect, the
     similarity result, the deviations and the timings."""
     lines = [f"# singlib reproduction of Kiatos et al. — {'quick run' if settings.quick else 'full run'}", "",
-             f"Command: `{command}` · singlib {__version__} · {time.strftime('%Y-%m-%d %H:%M %Z')}", "",
+             f"Command: `{command}` · singlib {__version__}", "",
              f"{settings.episodes} evaluation scenes (seed {settings.config.evaluation_seed}), T_max = 15. "
              "Learned policies: "
              + ("the shipped agents (seed 0)." if settings.quick
