@@ -357,12 +357,13 @@ def summarize_runs(results: list[dict]) -> dict:
 
 
 def summary_markdown(table: dict, episodes: int) -> str:
-    lines = [f"Success on {episodes} evaluation scenes, mean (std) over seeds, % (d3rlpy; "
+    lines = [f"Success on {episodes} evaluation scenes, %: the mean over seeds, then each seed's rate (d3rlpy; "
              "experiments/d3rlpy_baselines.py)", "",
              "| algorithm / target | seeds | best of validation | last epoch | training h | validation h |",
              "|---|---|---|---|---|---|"]
     def cell(row, which):
-        return f"{100 * row[which]['mean']:.1f} ({100 * row[which]['std']:.1f})"
+        seeds = ", ".join(f"{100 * rate:.1f}" for rate in row[which]["success_rates"])
+        return f"{100 * row[which]['mean']:.1f} ({seeds})"
 
     for key, row in table.items():
         lines.append(f"| {key} | {len(row['seeds'])} | {cell(row, 'best')} | {cell(row, 'last')} | "
