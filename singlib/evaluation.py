@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from pathlib import Path
 
@@ -93,7 +92,6 @@ def compare_success(a: dict, b: dict) -> dict:
 # --- running many episodes ------------------------------------------------------------------
 def _worker_run(job: tuple) -> list[tuple[int, dict]]:
     policy_name, model, autoencoder, config_dict, reward, chunk, device = job
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     config = SingulationConfig.from_dict(config_dict)
     env = SingulationEnv(config, reward=reward)
     policy = make_policy(policy_name, config, model=model, device=device, autoencoder=autoencoder)

@@ -12,6 +12,10 @@ interpreter per worker: no state copied by ``fork``, the same results as one pro
   when the parent ends, on every platform) -- the portable line where there is no ``prctl`` (macOS,
   Windows: there a parent's death never changes the child's parent pid, so a pid check would wait forever),
   and a second line on Linux;
+* **compute on one thread each.** W workers share W cores, so a worker whose environment does not set
+  ``OMP_NUM_THREADS`` runs torch (and OpenMP) on one thread: without it each would start one thread per core and
+  the workers would slow each other down (2 evaluation workers on 2 cores took 2.7x as long). An initializer
+  may set another count (training does, from its ``threads``);
 * **ignore Ctrl-C.** The terminal sends SIGINT to the whole process group; the parent alone handles it
   (a worker is started with SIGINT blocked, so even one still importing never prints a KeyboardInterrupt):
   on any exception (Ctrl-C included) leaving the ``with`` block it cancels the queued jobs and stops the
@@ -95,14 +99,27 @@ def _watch_parent(parent_pid: int):
         time.sleep(WATCHDOG_PERIOD_S)
 
 
+def _one_thread_unless_told():
+    """OMP_NUM_THREADS=1 in this worker unless its environment sets it; torch, imported already with the main
+    module (spawn), is told too."""
+    if "OMP_NUM_THREADS" in os.environ:
+        return
+    os.environ["OMP_NUM_THREADS"] = "1"
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
 def _init_worker(parent_pid: int, initializer: Callable | None, initargs: tuple):
-    """Runs first in every worker: die with the parent, leave Ctrl-C to it, then the caller's initializer."""
+    """Runs first in every worker: die with the parent, leave Ctrl-C to it, one thread, then the caller's
+    initializer."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):                 # blocked since its start (see _Pool): now ignored
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _ask_kernel_to_kill_me_with_parent()
     # The watchdog also covers a parent that died before the line above took effect (its sentinel is ready).
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="singlib-parent-watchdog", daemon=True).start()
+    _one_thread_unless_told()
     if initializer is not None:
         initializer(*initargs)
 

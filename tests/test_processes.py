@@ -198,6 +198,22 @@ def test_a_worker_that_ignores_sigterm_is_killed():
     assert workers and all(not w.is_alive() for w in workers)
 
 
+def _threads_in_a_worker(_):
+    import torch
+
+    return os.environ.get("OMP_NUM_THREADS"), torch.get_num_threads()
+
+
+def test_a_worker_computes_on_one_thread_unless_its_environment_says_otherwise(monkeypatch):
+    """W workers on W cores: without OMP_NUM_THREADS each worker's torch would start a thread per core."""
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    with worker_pool(1) as pool:
+        assert pool.submit(_threads_in_a_worker, None).result(timeout=120) == ("1", 1)
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")                 # the user's own choice is kept
+    with worker_pool(1) as pool:
+        assert pool.submit(_threads_in_a_worker, None).result(timeout=120) == ("2", 2)
+
+
 def test_every_worker_pool_is_the_one_that_dies_with_its_parent():
     """Everyone starts workers through singlib.processes.worker_pool, never a plain ProcessPoolExecutor."""
     sources = [*PACKAGE.glob("*.py"), *PACKAGE.parent.glob("benchmarks/*.py"), *PACKAGE.parent.glob("experiments/*.py")]
