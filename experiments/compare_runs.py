@@ -62,12 +62,19 @@ def compare(first: Path, second: Path) -> tuple[list[dict], bool, float]:
     return rows, agree, sd
 
 
-def markdown(rows: list[dict], first: Path, second: Path, agree: bool, sd: float) -> str:
+def markdown(rows: list[dict], first: Path, second: Path, agree: bool, sd: float,
+             names: tuple[str, str] | None = None) -> str:
     def rate(agg):
         per = ", ".join(f"{100 * s:.1f}" for s in agg["success_per_seed"])
         return f"{100 * agg['success_rate']:.1f}" + (f" ({per})" if agg["seeds"] > 1 else "")
 
-    lines = [f"# `{first.name}` against `{second.name}`", "",
+    first_name, second_name = names or (f"`{first.name}`", f"`{second.name}`")
+    lines = [f"# {first_name} (first) against {second_name} (second)", "",
+             "Within seed noise, for a learned policy and checkpoint: the per-seed Welch test does not reject "
+             "equality (p >= 0.05) and the difference is at most 2 SE of a difference of two n-seed means, "
+             "2 s sqrt(2 / n), s the per-seed standard deviation pooled over every learned policy and checkpoint of "
+             "both runs. A heuristic must give the same episodes in both. "
+             "(`python experiments/compare_runs.py FIRST SECOND`)", "",
              "| policy | checkpoint | first: success % (seeds) | second | second − first (points) | 2 SE of a "
              "difference | Welch p | pooled p | verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -80,11 +87,14 @@ def markdown(rows: list[dict], first: Path, second: Path, agree: bool, sd: float
               "", f"**{'The runs agree within seed noise.' if agree else 'The runs do not agree within seed noise.'}**",
               "", "| stage | first (min) | second (min) | second / first |", "|---|---|---|---|"]
     times = [read_json(run / "timings.json", "stage timings") for run in (first, second)]
-    for stage in dict.fromkeys([*times[0], *times[1]]):
+    for stage in sorted(dict.fromkeys([*times[0], *times[1]]), key=lambda key: int(key.split()[0])):
         a, b = times[0].get(stage, math.nan) / 60, times[1].get(stage, math.nan) / 60
         lines.append(f"| {stage} | {a:.1f} | {b:.1f} | {b / a:.2f} |")
     total = [sum(t.values()) / 60 for t in times]
     lines.append(f"| total | {total[0]:.1f} | {total[1]:.1f} | {total[1] / total[0]:.2f} |")
+    lines += ["", "The stage times are wall minutes on the machine of each run; a machine's speed can change by up to "
+              "2x between days, so the ratio of two runs' times is not the ratio of their code's speed "
+              "(`benchmarks/bench_revisions.py` measures that, both revisions at once)."]
     return "\n".join(lines) + "\n"
 
 
@@ -93,9 +103,11 @@ def main(argv=None) -> int:
     parser.add_argument("first", type=Path)
     parser.add_argument("second", type=Path)
     parser.add_argument("--out", type=Path, default=None, help="write the table here too (with its digest)")
+    parser.add_argument("--names", nargs=2, default=None, metavar=("FIRST", "SECOND"),
+                        help="what to call the two runs in the table (default: their folder names)")
     args = parser.parse_args(argv)
     rows, agree, sd = compare(args.first, args.second)
-    text = markdown(rows, args.first, args.second, agree, sd)
+    text = markdown(rows, args.first, args.second, agree, sd, tuple(args.names) if args.names else None)
     print(text)
     if args.out is not None:
         atomic_write_text(args.out, text, digest=True)

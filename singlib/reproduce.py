@@ -149,8 +149,14 @@ def _stage(settings: ReproductionRun, name: str, work, what: str = ""):
     return result
 
 
+def _stage_number(key: str) -> int:
+    """The number of a timings key ('4 evaluate' -> 4): stages are listed in their order, however they were run."""
+    return int(key.split()[0])
+
+
 def _save_timings(settings: ReproductionRun):
-    atomic_write_text(settings.out / "timings.json", json.dumps(settings.timings, indent=1), digest=True)
+    ordered = {key: settings.timings[key] for key in sorted(settings.timings, key=_stage_number)}
+    atomic_write_text(settings.out / "timings.json", json.dumps(ordered, indent=1), digest=True)
 
 
 def _load_timings(settings: ReproductionRun):
@@ -304,7 +310,7 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
                   f"(paper: closer to LES). Per seed: "
                   + ", ".join(f"{v:+.3f}" for v in tests.get("rl_les_minus_rl_es_per_seed", [])) + ".", ""]
     lines += ["## Time", "", "| stage | minutes |", "|---|---|"]
-    lines += [f"| {k} | {v / 60:.1f} |" for k, v in settings.timings.items()]
+    lines += [f"| {k} | {settings.timings[k] / 60:.1f} |" for k in sorted(settings.timings, key=_stage_number)]
     lines += [f"| total | {sum(settings.timings.values()) / 60:.1f} |", "",
               "## Deviations from the paper and the authors' code", "",
               "See `environment.md` (the world, the heuristics, the evaluation) and the README's learning section; "
