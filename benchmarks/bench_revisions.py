@@ -81,8 +81,8 @@ def start_training(source: Path, dataset: Path, out: Path, args) -> subprocess.P
                "--out", str(out), "--dataset", str(dataset), "--autoencoder", str(args.autoencoder),
                "--rewards", *args.rewards, "--seeds", *map(str, args.seeds), "--epochs", str(args.epochs),
                "--workers", "1", "--threads", "1", "--quiet"]
-    log = open(out.with_suffix(".log"), "w", encoding="utf-8")  # noqa: SIM115 (closed by the child's exit)
-    return subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=source)
+    with open(out.with_suffix(".log"), "w", encoding="utf-8") as log:     # the child keeps its own copy
+        return subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=source)
 
 
 def wait_with_cpu(process: subprocess.Popen) -> float:
@@ -114,6 +114,8 @@ def main(argv=None) -> None:
     parser.add_argument("--epochs", type=int, default=1, help="default: %(default)s")
     parser.add_argument("--rounds", type=int, default=2, help="default: %(default)s")
     args = parser.parse_args(argv)
+    if not hasattr(os, "wait4"):
+        raise SystemExit("bench_revisions: needs a POSIX system (os.wait4 gives each revision's CPU time)")
     if not (args.dataset / "manifest.json").is_file():
         raise SystemExit(f"bench_revisions: {args.dataset} is not a dataset folder (no manifest.json)")
     if not args.autoencoder.is_file():
