@@ -8,8 +8,9 @@ seed, so within a world every policy meets the same scenes and, under a sensing 
 worlds are the paper's and each shift at each of its study levels (``Shift.levels``). A cell is written to
 ``<out>/evaluations/<agent>/<world>.json`` with its digest as soon as it is done, and a cell already there is
 skipped, so an interrupted study resumes with the same command. Once every cell asked for is there (or with
-``--report``), the tables ``results.md`` and ``results.json`` and the figure ``shift.png`` / ``shift.pdf`` are
-written from all the cells in the folder.
+``--report``), the tables ``results.md`` and ``results.json`` and the figures ``shift.png`` (success against each
+shift's level) and ``shift-grid.png`` (every policy in every world), each with its PDF, are written from all the
+cells in the folder.
 
 Learned agents: ``--agents DIR [DIR ...]`` takes the folders ``<policy>_seed<k>/actor.pt`` that ``singlib
 reproduce`` writes (``<run>/agents``, and ``<run>/beyond/agents`` for the agents beyond the paper, where a DDPG+BC
@@ -32,8 +33,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, TRAINED_POLICIES, parse_run_name, shipped_model
 from singlib.config import ReproductionConfig
 from singlib.evaluation import evaluate
-from singlib.stats import paired_success_test, wilson_interval
-from singlib.figures import save_figure, shift_figure
+from singlib.stats import mcnemar_test, paired_success_test, wilson_interval
+from singlib.figures import save_figure, shift_figure, shift_grid_figure
 from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, write_digest
 from singlib.shifts import SHIFTS, shift_label, shifted_config
 
@@ -125,17 +126,20 @@ def load_cells(out: Path) -> list[dict]:
 
 
 def summary_rows(cells: list[dict]) -> list[dict]:
-    """One row per (policy, world): the episodes of every seed pooled, with a Wilson interval."""
+    """One row per (policy, world): the episodes of every seed pooled, with a Wilson interval, and each agent's
+    (seed's) own success rate in ``per_agent``."""
     rows = {}
-    for cell in cells:
+    for cell in sorted(cells, key=lambda c: c["agent"]):
         key = (cell["policy"], cell["world"])
         row = rows.setdefault(key, {"policy": cell["policy"], "world": cell["world"], "shifts": cell["shifts"],
-                                    "successes": 0, "episodes": 0, "fell": 0, "agents": [], "models": []})
+                                    "successes": 0, "episodes": 0, "fell": 0, "agents": [], "models": [],
+                                    "per_agent": []})
         row["successes"] += cell["terminal_counts"]["singulated"]
         row["fell"] += cell["terminal_counts"]["fell"]
         row["episodes"] += cell["episodes"]
         row["agents"].append(cell["agent"])
         row["models"].append(cell["model"])
+        row["per_agent"].append({"agent": cell["agent"], "success_rate": cell["success_rate"]})
     for row in rows.values():
         row["success_rate"] = row["successes"] / row["episodes"]
         row["success_ci"] = list(wilson_interval(row["successes"], row["episodes"]))
@@ -151,39 +155,69 @@ def summary_rows(cells: list[dict]) -> list[dict]:
 HEURISTICS = ("es", "les")
 
 
+def outcomes(cell: dict) -> dict:
+    """{scene seed: whether the target was singulated} of a cell's episodes."""
+    return {r["scene_seed"]: r["terminal"] == "singulated" for r in cell["records"]}
+
+
 def paired_rows(cells: list[dict]) -> list[dict]:
-    """Heuristic vs learned agent on the same scenes of a world: each scene is a pair of outcomes. The
-    difference of success rates, the discordant pairs and the exact McNemar p-value (two-sided binomial test on
-    the discordant pairs)."""
+    """A heuristic against a learned policy on the same scenes of a world, the policy's seeds pooled.
+
+    Every (scene, seed) is a pair of outcomes: the heuristic's on that scene and that seed's agent's. The row holds
+    the difference of success rates (heuristic - policy), the discordant pairs (only the heuristic, only the agent
+    singulated), the exact McNemar p-value (two-sided binomial test on the discordant pairs, as the beyond stage's
+    paired test does), the pairs counted (``scenes``: scenes x seeds), and each seed's own difference
+    (``per_agent``). An agent whose scenes are not the heuristic's is left out."""
     by_world = {}
     for cell in cells:
         by_world.setdefault(cell["world"], []).append(cell)
     rows = []
     for world, group in by_world.items():
+        learned = {}
+        for cell in sorted(group, key=lambda c: c["agent"]):
+            if cell["policy"] in TRAINED_POLICIES:
+                learned.setdefault(cell["policy"], []).append(cell)
         for heuristic in [c for c in group if c["policy"] in HEURISTICS]:
-            for learned in [c for c in group if c["policy"] in TRAINED_POLICIES]:
-                h = {r["scene_seed"]: r["terminal"] == "singulated" for r in heuristic["records"]}
-                a = {r["scene_seed"]: r["terminal"] == "singulated" for r in learned["records"]}
-                if h.keys() != a.keys():
+            h = outcomes(heuristic)
+            for policy, agent_cells in learned.items():
+                only_heuristic = only_agent = pairs = 0
+                per_agent = []
+                for agent_cell in agent_cells:
+                    a = outcomes(agent_cell)
+                    if a.keys() != h.keys():
+                        continue
+                    test = paired_success_test([h[s] for s in h], [a[s] for s in h])
+                    only_heuristic, only_agent = only_heuristic + test["only_a"], only_agent + test["only_b"]
+                    pairs += test["pairs"]
+                    per_agent.append({"agent": agent_cell["agent"], "difference": test["difference"]})
+                if not per_agent:
                     continue
-                test = paired_success_test([h[s] for s in h], [a[s] for s in h])
-                rows.append({"world": world, "heuristic": heuristic["policy"], "agent": learned["agent"],
-                             "difference": test["difference"], "only_heuristic": test["only_a"],
-                             "only_agent": test["only_b"], "p_value": test["p"], "scenes": test["pairs"]})
+                rows.append({"world": world, "heuristic": heuristic["policy"], "policy": policy,
+                             "agents": [p["agent"] for p in per_agent],
+                             "difference": (only_heuristic - only_agent) / pairs, "only_heuristic": only_heuristic,
+                             "only_agent": only_agent, "p_value": mcnemar_test(only_heuristic, only_agent),
+                             "scenes": pairs, "per_agent": per_agent})
     return rows
 
 
+def p_text(p: float) -> str:
+    return "p < 0.001" if p < 0.001 else f"p {p:.3f}"
+
+
 def results_markdown(rows: list[dict], command: str, pairs: list[dict] = ()) -> str:
-    """The table: a line per world, a column per policy, success % [95 % CI]."""
+    """The tables: success % [95 % CI] with a line per world and a column per policy; then, for each heuristic,
+    its paired lead over each learned policy in each world."""
     policies = [p for p in POLICY_NAMES if any(r["policy"] == p for r in rows)]
     world_order = [PAPER_WORLD] + [shift_label(s, level) for s in SHIFTS.values() for level in s.levels]
     seen = {r["world"] for r in rows}
     table = {(r["policy"], r["world"]): r for r in rows}
+    seeds = {p: max(len(r["agents"]) for r in rows if r["policy"] == p) for p in policies}
     lines = ["# Which policy survives a changed world?", "",
              "Success % [95 % Wilson interval] on the same evaluation scenes for every policy in a world "
-             "(the episodes of every seed of an agent pooled); `singlib config` and environment.md, "
-             "\"Shifted worlds\", define each shift. A missing cell was not run.", "",
-             "| world | " + " | ".join(p.upper() for p in policies) + " |",
+             "(a learned policy's seeds pooled: its column heading gives how many); `singlib config` and "
+             "environment.md, \"Shifted worlds\", define each shift. A missing cell was not run.", "",
+             "| world | " + " | ".join(p.upper() + (f" ({seeds[p]} seeds)" if seeds[p] > 1 else "")
+                                      for p in policies) + " |",
              "|---|" + "---|" * len(policies)]
     for world in [w for w in world_order if w in seen]:
         cells = []
@@ -195,25 +229,30 @@ def results_markdown(rows: list[dict], command: str, pairs: list[dict] = ()) -> 
             lo, hi = row["success_ci"]
             cells.append(f"{100 * row['success_rate']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]")
         lines.append(f"| {world} | " + " | ".join(cells) + " |")
-    if pairs:
-        lines += ["", "Heuristic − learned agent on the same scenes (paired): success difference in points, the "
-                  "scenes only one of them singulated, exact McNemar p (two-sided binomial test on those scenes).",
-                  "", "| world | pair | difference (points) | only the heuristic | only the agent | p |",
-                  "|---|---|---|---|---|---|"]
-        order = {w: i for i, w in enumerate(world_order)}
-        for pair in sorted(pairs, key=lambda r: (order.get(r["world"], 99), r["heuristic"], r["agent"])):
-            lines.append(f"| {pair['world']} | {pair['heuristic'].upper()} − {pair['agent']} | "
-                         f"{100 * pair['difference']:+.1f} | {pair['only_heuristic']} | {pair['only_agent']} | "
-                         f"{pair['p_value']:.3f} |")
+    paired = {(q["world"], q["heuristic"], q["policy"]): q for q in pairs}
+    for heuristic in HEURISTICS:
+        opponents = [p for p in policies if any(k[1:] == (heuristic, p) for k in paired)]
+        if not opponents:
+            continue
+        lines += ["", f"{heuristic.upper()} − learned policy on the same scenes (paired, the policy's seeds pooled): "
+                  "the difference of success rates in points and the exact McNemar p (two-sided binomial test on "
+                  "the (scene, seed) pairs only one of the two singulated).", "",
+                  "| world | " + " | ".join(f"{heuristic.upper()} − {p.upper()}" for p in opponents) + " |",
+                  "|---|" + "---|" * len(opponents)]
+        for world in [w for w in world_order if any((w, heuristic, p) in paired for p in opponents)]:
+            cells = [f"{100 * q['difference']:+.1f} ({p_text(q['p_value'])})"
+                     if (q := paired.get((world, heuristic, p))) else "–" for p in opponents]
+            lines.append(f"| {world} | " + " | ".join(cells) + " |")
     models = {}
     for row in rows:
         for model in row["models"]:
             if model.get("file"):
                 models[model["file"]] = model
-    lines += ["", "Episodes per cell: " + ", ".join(sorted({f"{r['episodes']}" for r in rows})) + ".",
+    per_cell = sorted({r["episodes"] // len(r["agents"]) for r in rows})
+    lines += ["", "Episodes per cell: " + ", ".join(str(n) for n in per_cell) + ".",
               "", "Models used:", ""]
     lines += [f"* `{m['file']}` ({m['source']}, seed {m['seed']}, sha256 prefix {m['digest']})"
-              for m in models.values()]
+              for m in sorted(models.values(), key=lambda m: m["file"])]
     lines += ["", f"Written by `{command}` from the cells in `evaluations/` (each records its world, agent, model, "
               "seconds and every episode's scene seed, pushes and ending)."]
     return "\n".join(lines) + "\n"
@@ -226,7 +265,8 @@ def write_report(out: Path, command: str) -> Path:
         raise SystemExit(f"shift_study: no cells in {out / 'evaluations'} yet")
     atomic_write_json(out / "results.json", {"rows": rows, "pairs": pairs, "command": command}, digest=True)
     if any(row["shift"] for row in rows):
-        for path in save_figure(shift_figure(rows), "shift", out):
+        figures = save_figure(shift_figure(rows), "shift", out) + save_figure(shift_grid_figure(rows), "shift-grid", out)
+        for path in figures:
             write_digest(path)
     return atomic_write_text(out / "results.md", results_markdown(rows, command, pairs), digest=True)
 
@@ -261,14 +301,17 @@ def main(argv=None) -> int:
         agents, plan = find_agents(args.policies, args.agents), worlds(args.shifts)
         todo = [(w, s, a) for w, s in plan for a in agents if not cell_done(out, a, w)]
         print(f"shift_study: {len(plan)} worlds x {len(agents)} agents, {len(todo)} cells to run", flush=True)
+        began = time.perf_counter()
         for i, (world, specs, agent) in enumerate(todo, 1):
             start = time.perf_counter()
             cell = run_cell(agent, world, specs, args.episodes, args.seed, args.workers)
             if cell["episodes"] != args.episodes:
                 raise AssertionError("a cell must hold every episode")
             atomic_write_json(cell_path(out, agent, world), cell, digest=True)
-            print(f"[{i}/{len(todo)}] {agent['name']:>12} {world:<18} success {100 * cell['success_rate']:5.1f} % "
-                  f"({time.perf_counter() - start:.0f} s)", flush=True)
+            now = time.perf_counter()
+            left = (now - began) / i * (len(todo) - i) / 60
+            print(f"[{i}/{len(todo)}] {agent['name']:>22} {world:<18} success {100 * cell['success_rate']:5.1f} % "
+                  f"({now - start:.0f} s; about {left:.0f} min to go)", flush=True)
     print(f"wrote {write_report(out, command)}")
     return 0
 

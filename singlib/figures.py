@@ -20,7 +20,7 @@ from matplotlib.patches import Arc, Polygon, Rectangle
 from scipy.stats import t
 
 from .actions import action_to_push
-from .agents import shipped_model
+from .agents import POLICY_NAMES, shipped_model
 from .autoencoder import load_autoencoder, reconstruct
 from .config import SingulationConfig
 from .ddpg import read_log
@@ -39,7 +39,7 @@ from .observation import codes_from_visual_state, pixel_to_world, visual_state_f
 from .plotting import table_extent
 from .push import plan_push
 from .render import TARGET_RGB, height_colour, render_scene
-from .shifts import SHIFTS
+from .shifts import SHIFTS, shift_label
 
 STYLE = {
     "figure.dpi": 100,
@@ -53,7 +53,9 @@ STYLE = {
 }
 TARGET_COLOUR = tuple(v / 255 for v in TARGET_RGB)
 POLICY_COLOURS = {"es": "#1f77b4", "les": "#ff7f0e", "rl": "#2ca02c", "rl-es": "#d62728", "rl-les": "#9467bd",
-                  "random": "#7f7f7f"}
+                  "random": "#7f7f7f", "bc-es": "#8c564b", "bc-les": "#e377c2", "rl-bc-es": "#bcbd22",
+                  "rl-bc-les": "#17becf"}
+"""One colour per policy, the paper's six and the agents beyond the paper (matplotlib's tab10)."""
 
 
 @contextmanager
@@ -469,7 +471,37 @@ def shift_figure(rows: list[dict]):
         for ax in axes[:, 0]:
             ax.set_ylabel("success (%)")
         handles, labels = axes.flat[0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="lower center", ncol=len(policies), frameon=False,
-                   bbox_to_anchor=(0.5, -0.02))
-        fig.tight_layout(rect=(0, 0.05, 1, 1))
+        legend_lines = math.ceil(len(policies) / 6)
+        fig.legend(handles, labels, loc="lower center", ncol=math.ceil(len(policies) / legend_lines),
+                   frameon=False, bbox_to_anchor=(0.5, -0.02))
+        fig.tight_layout(rect=(0, 0.05 * legend_lines, 1, 1))
+    return fig
+
+
+def shift_grid_figure(rows: list[dict]):
+    """The whole shift study at a glance: success % of every policy (columns) in every world (rows), the paper's
+    world first, as a coloured grid with the numbers written in; an empty square was not run.
+
+    rows: as ``shift_figure`` takes them (policy, world, success_rate; the world names of
+    ``singlib.shifts.shift_label``, 'paper' for the unshifted one).
+    """
+    policies = [p for p in POLICY_NAMES if any(r["policy"] == p for r in rows)]
+    order = ["paper"] + [shift_label(s, level) for s in SHIFTS.values() for level in s.levels]
+    worlds = [w for w in order if any(r["world"] == w for r in rows)]
+    grid = np.full((len(worlds), len(policies)), np.nan)
+    for r in rows:
+        if r["policy"] in policies and r["world"] in worlds:
+            grid[worlds.index(r["world"]), policies.index(r["policy"])] = 100 * r["success_rate"]
+    with paper_style():
+        fig, ax = plt.subplots(figsize=(1.0 + 0.62 * len(policies), 0.8 + 0.27 * len(worlds)))
+        image = ax.imshow(grid, cmap="viridis", vmin=min(50.0, np.nanmin(grid)), vmax=100, aspect="auto")
+        for (i, j), value in np.ndenumerate(grid):
+            if not np.isnan(value):
+                ax.text(j, i, f"{value:.0f}", ha="center", va="center", fontsize=7,
+                        color="black" if value > 80 else "white")
+        ax.set_xticks(range(len(policies)), [p.upper() for p in policies], rotation=45, ha="right")
+        ax.set_yticks(range(len(worlds)), ["the paper's" if w == "paper" else w for w in worlds])
+        ax.axhline(0.5, color="white", lw=2)
+        fig.colorbar(image, ax=ax, label="success (%)", fraction=0.05, pad=0.02)
+        fig.tight_layout()
     return fig

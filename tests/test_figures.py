@@ -241,3 +241,16 @@ def test_a_long_episode_embeds_at_most_max_frames():
     assert 10 <= html.count("data:image/png;base64") <= 11            # every n-th frame and the last one
     short = show_episode(frames[:5], captions[:5], every=1, inches=1).data
     assert short.count("data:image/png;base64") == 5
+
+
+def test_every_policy_has_its_own_colour_and_the_shift_figure_draws_the_agents_beyond_the_paper():
+    from singlib.agents import POLICY_NAMES
+
+    assert set(figures.POLICY_COLOURS) == set(POLICY_NAMES)
+    assert len(set(figures.POLICY_COLOURS.values())) == len(figures.POLICY_COLOURS)
+    rows = [{"policy": policy, "shift": shift, "level": level, "success_rate": 0.9, "success_ci": [0.85, 0.94]}
+            for policy in POLICY_NAMES for shift, level in ((None, None), ("obstacles", 2.0))]
+    fig = figures.shift_figure(rows)
+    labels = fig.legends[0].get_texts()
+    assert [t.get_text() for t in labels] == [p.upper() for p in figures.POLICY_COLOURS]
+    plt.close(fig)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from conftest import load_experiment
 
+from singlib import stats
 from singlib.cli import main as cli_main
 from singlib.config import SingulationConfig
 from singlib.env import SingulationEnv
@@ -282,7 +283,7 @@ def test_the_study_resumes_and_skips_what_is_done(tmp_path, capsys):
     cell = json.loads(lost.read_text(encoding="utf-8"))
     assert cell["shifts"] == ["camera-offset=4"] and cell["config"]["sensing"] == "camera-offset=4"
     assert cell["model"] == {"source": "none"} and len(cell["records"]) == 2
-    for name in ("results.md", "results.json", "shift.png", "shift.pdf"):
+    for name in ("results.md", "results.json", "shift.png", "shift.pdf", "shift-grid.png", "shift-grid.pdf"):
         verify_digest(tmp_path / name, "shift study output")                # each with a sidecar that verifies
     table = (tmp_path / "results.md").read_text(encoding="utf-8")
     assert "| camera-offset=2 |" in table and "| paper |" in table
@@ -351,3 +352,28 @@ def test_a_pickled_env_in_a_shifted_world_continues_with_the_same_sensing_errors
         assert first[1:4] == second[1:4]
         if first[2] or first[3]:
             break
+
+
+def test_the_paired_rows_pool_a_policys_seeds_scene_by_scene():
+    """Two seeds of RL against LES on the same 4 scenes: the pairs are (scene, seed), the counts add up, and each
+    seed keeps its own difference; an agent that met other scenes is left out."""
+    study = load_study()
+
+    def cell(policy, agent, outcomes, seeds=(1, 2, 3, 4)):
+        return {"policy": policy, "agent": agent, "world": "paper",
+                "records": [{"scene_seed": s, "terminal": "singulated" if ok else "timeout"}
+                            for s, ok in zip(seeds, outcomes)]}
+
+    cells = [cell("les", "les", [1, 1, 1, 0]), cell("rl", "rl_seed0", [1, 0, 0, 1]),
+             cell("rl", "rl_seed1", [1, 1, 0, 0]), cell("rl", "rl_seed2", [1, 1, 1, 1], seeds=(5, 6, 7, 8))]
+    (row,) = study.paired_rows(cells)
+    assert (row["heuristic"], row["policy"], row["agents"]) == ("les", "rl", ["rl_seed0", "rl_seed1"])
+    # seed 0: only LES on scenes 2 and 3, only RL on 4; seed 1: only LES on 3
+    assert (row["only_heuristic"], row["only_agent"], row["scenes"]) == (3, 1, 8)
+    assert row["difference"] == pytest.approx((3 - 1) / 8)
+    assert row["p_value"] == stats.mcnemar_test(3, 1)
+    assert [p["difference"] for p in row["per_agent"]] == [pytest.approx(0.25), pytest.approx(0.25)]
+    table = study.results_markdown(study.summary_rows(
+        [{**c, "shifts": [], "terminal_counts": {"singulated": 2, "fell": 0}, "episodes": 4, "success_rate": 0.5,
+          "model": {"source": "none"}} for c in cells[:3]]), "cmd", [row])
+    assert "| LES − RL |" in table and "| paper | +25.0 (p 0.625) |" in table and "RL (2 seeds)" in table
