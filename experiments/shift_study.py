@@ -265,7 +265,8 @@ def write_report(out: Path, command: str) -> Path:
         raise SystemExit(f"shift_study: no cells in {out / 'evaluations'} yet")
     atomic_write_json(out / "results.json", {"rows": rows, "pairs": pairs, "command": command}, digest=True)
     if any(row["shift"] for row in rows):
-        figures = save_figure(shift_figure(rows), "shift", out) + save_figure(shift_grid_figure(rows), "shift-grid", out)
+        figures = save_figure(shift_figure(rows), "shift", out)
+        figures += save_figure(shift_grid_figure(rows), "shift-grid", out)
         for path in figures:
             write_digest(path)
     return atomic_write_text(out / "results.md", results_markdown(rows, command, pairs), digest=True)

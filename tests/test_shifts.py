@@ -362,7 +362,7 @@ def test_the_paired_rows_pool_a_policys_seeds_scene_by_scene():
     def cell(policy, agent, outcomes, seeds=(1, 2, 3, 4)):
         return {"policy": policy, "agent": agent, "world": "paper",
                 "records": [{"scene_seed": s, "terminal": "singulated" if ok else "timeout"}
-                            for s, ok in zip(seeds, outcomes)]}
+                            for s, ok in zip(seeds, outcomes, strict=True)]}
 
     cells = [cell("les", "les", [1, 1, 1, 0]), cell("rl", "rl_seed0", [1, 0, 0, 1]),
              cell("rl", "rl_seed1", [1, 1, 0, 0]), cell("rl", "rl_seed2", [1, 1, 1, 1], seeds=(5, 6, 7, 8))]
