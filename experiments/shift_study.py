@@ -26,6 +26,7 @@ import argparse
 import os
 import sys
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -33,6 +34,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, TRAINED_POLICIES, parse_run_name, shipped_model
 from singlib.config import ReproductionConfig
 from singlib.evaluation import evaluate
+from singlib.processes import cap_workers, worker_pool
 from singlib.stats import mcnemar_test, paired_success_test, wilson_interval
 from singlib.figures import save_figure, shift_figure, shift_grid_figure
 from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, write_digest
@@ -109,9 +111,10 @@ def model_record(agent: dict) -> dict:
     return {"source": agent["source"], "file": shown, "digest": file_digest(path), "seed": agent["seed"]}
 
 
-def run_cell(agent: dict, world: str, specs: list[str], episodes: int, seed: int, workers: int) -> dict:
-    """Evaluate one agent in one world; the results without the bulky parts of the records."""
-    results = evaluate(agent["policy"], episodes=episodes, seed=seed, workers=workers,
+def run_cell(agent: dict, world: str, specs: list[str], episodes: int, seed: int, pool=None) -> dict:
+    """Evaluate one agent in one world (on the study's worker pool, else in this process); the results without
+    the bulky parts of the records."""
+    results = evaluate(agent["policy"], episodes=episodes, seed=seed, workers=1, pool=pool,
                        config=shifted_config(specs), model=str(agent["model"]) if agent["model"] else None,
                        progress=False)
     results["records"] = [{k: r[k] for k in RECORD_KEYS} for r in results["records"]]
@@ -286,7 +289,8 @@ def main(argv=None) -> int:
                         help="(default: all)")
     parser.add_argument("--shifts", nargs="*", default=list(SHIFTS), choices=tuple(SHIFTS),
                         help="(default: all; none: the paper's world only)")
-    parser.add_argument("--workers", type=int, default=1, help="processes per cell (default: %(default)s)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="worker processes, one pool for the whole study (default: %(default)s)")
     parser.add_argument("--report", action="store_true", help="only write the tables and figure from the cells")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
@@ -303,16 +307,19 @@ def main(argv=None) -> int:
         todo = [(w, s, a) for w, s in plan for a in agents if not cell_done(out, a, w)]
         print(f"shift_study: {len(plan)} worlds x {len(agents)} agents, {len(todo)} cells to run", flush=True)
         began = time.perf_counter()
-        for i, (world, specs, agent) in enumerate(todo, 1):
-            start = time.perf_counter()
-            cell = run_cell(agent, world, specs, args.episodes, args.seed, args.workers)
-            if cell["episodes"] != args.episodes:
-                raise AssertionError("a cell must hold every episode")
-            atomic_write_json(cell_path(out, agent, world), cell, digest=True)
-            now = time.perf_counter()
-            left = (now - began) / i * (len(todo) - i) / 60
-            print(f"[{i}/{len(todo)}] {agent['name']:>22} {world:<18} success {100 * cell['success_rate']:5.1f} % "
-                  f"({now - start:.0f} s; about {left:.0f} min to go)", flush=True)
+        # one pool for the whole study: starting two workers for every cell would cost a few seconds a cell
+        with worker_pool(cap_workers(args.workers)) if todo and args.workers > 1 else nullcontext() as pool:
+            for i, (world, specs, agent) in enumerate(todo, 1):
+                start = time.perf_counter()
+                cell = run_cell(agent, world, specs, args.episodes, args.seed, pool)
+                if cell["episodes"] != args.episodes:
+                    raise AssertionError("a cell must hold every episode")
+                atomic_write_json(cell_path(out, agent, world), cell, digest=True)
+                now = time.perf_counter()
+                left = (now - began) / i * (len(todo) - i) / 60
+                print(f"[{i}/{len(todo)}] {agent['name']:>22} {world:<18} success "
+                      f"{100 * cell['success_rate']:5.1f} % ({now - start:.0f} s; about {left:.0f} min to go)",
+                      flush=True)
     print(f"wrote {write_report(out, command)}")
     return 0
 

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -101,20 +102,24 @@ def _worker_run(job: tuple) -> list[tuple[int, dict]]:
 def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEFAULT_EVALUATION_SEED, *,
              scene_set: str = "evaluation", workers: int = REPRODUCTION.workers,
              config: SingulationConfig | None = None, model: str | None = None, autoencoder: str | None = None,
-             reward: str = "sparse", progress: bool = True, device: str = "cpu") -> dict:
+             reward: str = "sparse", progress: bool = True, device: str = "cpu",
+             pool=None) -> dict:
     """Evaluate a named policy on ``episodes`` scenes of a scene set; returns the results dict.
 
     workers: processes (1 runs in this process), at most the usable cores (``cap_workers``, with a note). The
     results do not depend on it. autoencoder: a learned policy's autoencoder file (default: the one its actor
     file records, else the shipped one).
     device: where a learned policy's autoencoder and actor run ('cpu', 'cuda', 'auto'; ``singlib.device``).
+    pool: an open ``singlib.processes.worker_pool`` to run the episodes on instead of starting ``workers`` new
+    processes (then ``workers`` is the pool's): a study of many evaluations keeps one pool for all of them and
+    saves each one the start of its workers (a few seconds).
     The dict holds policy, episodes, seed, scene_set, the summary of ``summarize``,
     the config, and ``records`` (one per episode, in scene order).
     """
     config = config or SingulationConfig()
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    workers = cap_workers(workers)
+    workers = pool.workers if pool is not None else cap_workers(workers)
     # fail here, clearly, before any worker starts
     make_policy(policy, config, model=model, device=device, autoencoder=autoencoder)
     seeds = scene_seeds(scene_set, episodes, seed)
@@ -122,7 +127,7 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
     start = time.perf_counter()
     records: list[dict | None] = [None] * episodes
     bar = tqdm(total=episodes, desc=f"evaluate {policy}", disable=not progress)
-    if workers == 1:
+    if workers == 1 and pool is None:
         for index, record in _worker_run((policy, model, autoencoder, config.to_dict(), reward, indexed, device)):
             records[index] = record
             bar.update()
@@ -131,8 +136,8 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
         size = max(1, min(10, episodes // (4 * workers)))
         chunks = [indexed[i:i + size] for i in range(0, episodes, size)]
         jobs = [(policy, model, autoencoder, config.to_dict(), reward, chunk, device) for chunk in chunks]
-        with worker_pool(workers) as pool:
-            for done in pool.map(_worker_run, jobs):
+        with contextlib.nullcontext(pool) if pool is not None else worker_pool(workers) as runner:
+            for done in runner.map(_worker_run, jobs):
                 for index, record in done:
                     records[index] = record
                 bar.update(len(done))

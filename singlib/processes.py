@@ -181,15 +181,16 @@ def worker_pool(workers: int, initializer: Callable | None = None, initargs: tup
         ProcessPoolExecutor]:
     """``with worker_pool(n) as pool:`` -- a spawn-context process pool whose workers die with this process.
 
-    workers: the number of processes (>= 1). initializer(*initargs) runs in every worker after the
-    die-with-parent set-up (e.g. to set torch's thread count). On a normal exit the pool is shut down
-    after its jobs; on an exception (Ctrl-C included) the queued jobs are cancelled and the workers
+    workers: the number of processes (>= 1), kept as ``pool.workers``. initializer(*initargs) runs in every
+    worker after the die-with-parent set-up (e.g. to set torch's thread count). On a normal exit the pool is shut
+    down after its jobs; on an exception (Ctrl-C included) the queued jobs are cancelled and the workers
     stopped at once, and the exception goes on.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     pool = _Pool(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker,
                  initargs=(os.getpid(), initializer, initargs))
+    pool.workers = workers
     try:
         yield pool
     except BaseException:

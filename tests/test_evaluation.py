@@ -62,6 +62,17 @@ def test_two_workers_give_the_same_results_as_one():
     assert one["success_rate"] == two["success_rate"]
 
 
+def test_a_shared_pool_gives_the_same_results_and_stays_open_for_the_next_evaluation():
+    from singlib.processes import worker_pool
+
+    alone = evaluate("random", episodes=6, workers=1, progress=False)
+    with worker_pool(2) as pool:
+        first = evaluate("random", episodes=6, pool=pool, progress=False)
+        second = evaluate("es", episodes=2, workers=1, pool=pool, progress=False)    # the pool's two workers
+    assert first["records"] == alone["records"] and first["workers"] == second["workers"] == 2
+    assert second["records"] == evaluate("es", episodes=2, workers=1, progress=False)["records"]
+
+
 def test_learned_policies_without_a_model_fail_cleanly():
     with pytest.raises(ModelNotFoundError, match="no trained model for policy 'rl-es'"):
         make_policy("rl-es", model="no/such/actor.pt")

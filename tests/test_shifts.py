@@ -293,6 +293,18 @@ def test_the_study_resumes_and_skips_what_is_done(tmp_path, capsys):
         study.main(args)
 
 
+def test_the_study_on_two_workers_writes_the_cells_of_one(tmp_path, capsys):
+    study = load_study()
+    args = ["--episodes", "3", "--policies", "random", "les", "--shifts", "flips"]
+    assert study.main(["--out", str(tmp_path / "one"), *args]) == 0
+    assert study.main(["--out", str(tmp_path / "two"), "--workers", "2", *args]) == 0
+    assert "6 cells to run" in capsys.readouterr().out
+    for cell in sorted((tmp_path / "one" / "evaluations").glob("*/*.json")):
+        one = json.loads(cell.read_text(encoding="utf-8"))
+        two = json.loads((tmp_path / "two" / cell.relative_to(tmp_path / "one")).read_text(encoding="utf-8"))
+        assert one["records"] == two["records"] and (one["workers"], two["workers"]) == (1, 2)
+
+
 def test_the_study_uses_a_run_folder_of_agents_and_falls_back_to_the_shipped_actor(tmp_path):
     study = load_study()
     from singlib.agents import shipped_model
