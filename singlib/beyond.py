@@ -33,7 +33,7 @@ import numpy as np
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES
 from .evaluation import aggregate, compare_success
 from .files import atomic_write_json, atomic_write_text, read_json
-from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed
+from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, evaluation_pool, load_evaluations, timed
 from .similarity import HEURISTICS, similarity_analysis
 from .stats import paired_success_test
 from .terminal import Ending
@@ -122,12 +122,13 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
 
     def evaluate_all():
         best, last = {}, {}
-        for policy, members in agents.items():
-            runs = [agents_dir / m.folder_name() for m in members]
-            best[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k), policy, run, r / "actor.pt")
-                            for k, r in enumerate(runs)]
-            last[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, run,
-                                             r / "actor_last.pt") for k, r in enumerate(runs)]
+        with evaluation_pool(run) as pool:
+            for policy, members in agents.items():
+                runs = [agents_dir / m.folder_name() for m in members]
+                best[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k), policy, run,
+                                                r / "actor.pt", pool=pool) for k, r in enumerate(runs)]
+                last[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, run,
+                                                r / "actor_last.pt", pool=pool) for k, r in enumerate(runs)]
         return best, last
 
     best, last = _timed(timings, "evaluate", timings_path, evaluate_all)

@@ -17,6 +17,7 @@ Every stage says when it starts and ends, and the long ones show a progress bar 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import threading
@@ -36,6 +37,7 @@ from .dataset import collect
 from .env import SingulationEnv
 from .evaluation import aggregate, compare_success, evaluate, load_results, save_results
 from .files import atomic_write_text, check_writable, read_json
+from .processes import cap_workers, worker_pool
 from .similarity import HEURISTICS, similarity_analysis
 from .training import train_autoencoder_on_dataset, train_many
 
@@ -201,9 +203,17 @@ def load_evaluations(evaluations, checkpoint: str = "best", policies=(*HEURISTIC
     return out
 
 
-def evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=None) -> dict:
+def evaluation_pool(settings: ReproductionRun):
+    """``with evaluation_pool(settings) as pool:`` one worker pool for every evaluation of a stage (None with one
+    worker; its processes start at the first evaluation that is not cached). Each evaluation would otherwise start
+    its own workers, a few seconds each."""
+    workers = cap_workers(settings.workers)
+    return worker_pool(workers) if workers > 1 else contextlib.nullcontext()
+
+
+def evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=None, pool=None) -> dict:
     """``policy``'s evaluation on the run's scenes, read from ``path`` when it holds this very evaluation (the same
-    episodes and model), else evaluated and saved there."""
+    episodes and model), else evaluated and saved there (on ``pool``, an ``evaluation_pool``, when given)."""
     if path.exists():
         try:
             results = load_results(path)
@@ -214,7 +224,7 @@ def evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=No
                 return results
     results = evaluate(policy, episodes=settings.episodes, seed=settings.config.evaluation_seed,
                        workers=settings.workers, model=str(model) if model else None, progress=settings.progress,
-                       device=settings.device)
+                       device=settings.device, pool=pool)
     save_results(results, path)
     return results
 
@@ -399,13 +409,15 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     evaluations.mkdir(exist_ok=True)
 
     def evaluate_all():
-        results = {h: [evaluate_cached(evaluation_file(evaluations, h), h, settings)] for h in HEURISTICS}
-        for policy, paths in models.items():
-            results[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k), policy, settings, model=path)
-                               for k, path in enumerate(paths)]
-        last = {policy: [evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, settings,
-                                          model=path)
-                         for k, path in enumerate(paths)] for policy, paths in last_models.items()}
+        with evaluation_pool(settings) as pool:
+            results = {h: [evaluate_cached(evaluation_file(evaluations, h), h, settings, pool=pool)]
+                       for h in HEURISTICS}
+            for policy, paths in models.items():
+                results[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k), policy, settings,
+                                                   model=path, pool=pool) for k, path in enumerate(paths)]
+            last = {policy: [evaluate_cached(evaluation_file(evaluations, policy, k, "last"), policy, settings,
+                                              model=path, pool=pool)
+                             for k, path in enumerate(paths)] for policy, paths in last_models.items()}
         return results, last
 
     results, last_results = _stage(settings, "evaluate", evaluate_all,
