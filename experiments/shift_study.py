@@ -23,19 +23,21 @@ made with another model than the one found now (e.g. the shipped actor, then a f
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
 from contextlib import nullcontext
 from pathlib import Path
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")        # before numpy and torch start their thread pools
 
+import numpy as np
 from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, TRAINED_POLICIES, parse_run_name, shipped_model
 from singlib.config import ReproductionConfig
 from singlib.evaluation import evaluate
 from singlib.processes import cap_workers, worker_pool
-from singlib.stats import mcnemar_test, paired_success_test, wilson_interval
+from singlib.stats import mcnemar_test, paired_success_test, scene_test, wilson_interval
 from singlib.figures import save_figure, shift_figure, shift_grid_figure
 from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, write_digest
 from singlib.shifts import SHIFTS, shift_label, shifted_config
@@ -168,9 +170,11 @@ def paired_rows(cells: list[dict]) -> list[dict]:
 
     Every (scene, seed) is a pair of outcomes: the heuristic's on that scene and that seed's agent's. The row holds
     the difference of success rates (heuristic - policy), the discordant pairs (only the heuristic, only the agent
-    singulated), the exact McNemar p-value (two-sided binomial test on the discordant pairs, as the beyond stage's
-    paired test does), the pairs counted (``scenes``: scenes x seeds), and each seed's own difference
-    (``per_agent``). An agent whose scenes are not the heuristic's is left out."""
+    singulated), the exact McNemar p-value of those pooled pairs (``p_value``), the pairs counted (``scenes``:
+    scenes x seeds), and each seed's own difference (``per_agent``). With several seeds the pooled pairs repeat the
+    heuristic's one outcome on a scene once per seed, so ``p_scenes`` tests at the level of the scene instead
+    (``singlib.stats.scene_test`` on the heuristic's success minus the policy's mean over its seeds, scene by
+    scene): the p the tables show. An agent whose scenes are not the heuristic's is left out."""
     by_world = {}
     for cell in cells:
         by_world.setdefault(cell["world"], []).append(cell)
@@ -184,7 +188,7 @@ def paired_rows(cells: list[dict]) -> list[dict]:
             h = outcomes(heuristic)
             for policy, agent_cells in learned.items():
                 only_heuristic = only_agent = pairs = 0
-                per_agent = []
+                per_agent, agent_outcomes = [], []
                 for agent_cell in agent_cells:
                     a = outcomes(agent_cell)
                     if a.keys() != h.keys():
@@ -193,12 +197,15 @@ def paired_rows(cells: list[dict]) -> list[dict]:
                     only_heuristic, only_agent = only_heuristic + test["only_a"], only_agent + test["only_b"]
                     pairs += test["pairs"]
                     per_agent.append({"agent": agent_cell["agent"], "difference": test["difference"]})
+                    agent_outcomes.append([a[s] for s in h])
                 if not per_agent:
                     continue
+                per_scene = np.array([h[s] for s in h], float) - np.mean(agent_outcomes, axis=0)
                 rows.append({"world": world, "heuristic": heuristic["policy"], "policy": policy,
                              "agents": [p["agent"] for p in per_agent],
                              "difference": (only_heuristic - only_agent) / pairs, "only_heuristic": only_heuristic,
                              "only_agent": only_agent, "p_value": mcnemar_test(only_heuristic, only_agent),
+                             "p_scenes": scene_test(per_scene) if len(per_scene) > 1 else math.nan,
                              "scenes": pairs, "per_agent": per_agent})
     return rows
 
@@ -238,12 +245,13 @@ def results_markdown(rows: list[dict], command: str, pairs: list[dict] = ()) -> 
         if not opponents:
             continue
         lines += ["", f"{heuristic.upper()} − learned policy on the same scenes (paired, the policy's seeds pooled): "
-                  "the difference of success rates in points and the exact McNemar p (two-sided binomial test on "
-                  "the (scene, seed) pairs only one of the two singulated).", "",
+                  "the difference of success rates in points and p, a paired t-test over the scenes of the "
+                  "heuristic's success minus the policy's mean success over its seeds (with one seed, close to "
+                  "McNemar's test; results.json also has McNemar's exact p of the pooled (scene, seed) pairs).", "",
                   "| world | " + " | ".join(f"{heuristic.upper()} − {p.upper()}" for p in opponents) + " |",
                   "|---|" + "---|" * len(opponents)]
         for world in [w for w in world_order if any((w, heuristic, p) in paired for p in opponents)]:
-            cells = [f"{100 * q['difference']:+.1f} ({p_text(q['p_value'])})"
+            cells = [f"{100 * q['difference']:+.1f} ({p_text(q['p_scenes'])})"
                      if (q := paired.get((world, heuristic, p))) else "–" for p in opponents]
             lines.append(f"| {world} | " + " | ".join(cells) + " |")
     models = {}

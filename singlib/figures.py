@@ -73,14 +73,16 @@ def paper_style():
 
 
 def save_figure(fig, name: str, out: str | Path = "figures", formats=("png", "pdf")) -> list[Path]:
-    """Save ``fig`` as out/<name>.<format> for each format, each written to a temporary file and renamed."""
+    """Save ``fig`` as out/<name>.<format> for each format, each written to a temporary file and renamed. The same
+    figure gives the same bytes every time: a PDF carries no creation date (so its digest changes only with it)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for fmt in formats:
         path = out / f"{name}.{fmt}"
+        metadata = {"CreationDate": None} if fmt == "pdf" else None
         with atomic_open(path, "wb") as f:
-            fig.savefig(f, format=fmt, bbox_inches="tight")
+            fig.savefig(f, format=fmt, bbox_inches="tight", metadata=metadata)
         paths.append(path)
     return paths
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import binomtest, mannwhitneyu, norm, t, ttest_ind
+from scipy.stats import binomtest, mannwhitneyu, norm, t, ttest_1samp, ttest_ind
 
 Z95 = 1.959964
 """The standard normal quantile of a two-sided 95 % interval, z_{0.975}."""
@@ -66,6 +66,23 @@ def mcnemar_test(only_a: int, only_b: int) -> float:
     if discordant == 0:
         return 1.0
     return float(binomtest(int(only_a), discordant, 0.5).pvalue)
+
+
+def scene_test(differences) -> float:
+    """Two-sided p-value that paired differences average 0: a one-sample t-test over the scenes.
+
+    differences: float (n,), one per scene, e.g. a heuristic's success on the scene minus a learned policy's mean
+    success over its seeds on that scene. The scene is the unit that is drawn independently; several seeds on one
+    scene are not independent pairs against a heuristic's single outcome there, so pooling them into McNemar's test
+    would count that outcome once per seed. 1.0 when every difference is 0; with one seed the differences are -1, 0,
+    1 and the test is close to McNemar's normal approximation.
+    """
+    d = np.asarray(differences, float)
+    if d.ndim != 1 or len(d) < 2:
+        raise ValueError(f"scene_test needs a 1-d array of at least 2 differences, got shape {d.shape}")
+    if np.all(d == d[0]):
+        return 1.0 if d[0] == 0 else 0.0
+    return float(ttest_1samp(d, 0.0).pvalue)
 
 
 def t_interval(values, confidence: float = 0.95) -> tuple[float, float]:

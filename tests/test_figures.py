@@ -1,6 +1,7 @@
 """Every figure function runs (saving off) and draws what its data say; the similarity statistics."""
 
 import math
+import time
 
 import matplotlib
 import numpy as np
@@ -63,6 +64,10 @@ def test_save_figure_writes_png_and_pdf(tmp_path, v):
     paths = figures.save_figure(figures.global_vs_local_figure(v), "gvl", tmp_path)
     assert sorted(p.suffix for p in paths) == [".pdf", ".png"] and all(p.stat().st_size > 1000 for p in paths)
     assert not list(tmp_path.glob(".*tmp*"))
+    first = {p.suffix: p.read_bytes() for p in paths}
+    time.sleep(1.1)                                         # a creation date would now differ by a second
+    again = figures.save_figure(figures.global_vs_local_figure(v), "gvl", tmp_path)
+    assert {p.suffix: p.read_bytes() for p in again} == first, "the same figure must give the same bytes (digests)"
     plt.close("all")
 
 

@@ -385,7 +385,10 @@ def test_the_paired_rows_pool_a_policys_seeds_scene_by_scene():
     assert row["difference"] == pytest.approx((3 - 1) / 8)
     assert row["p_value"] == stats.mcnemar_test(3, 1)
     assert [p["difference"] for p in row["per_agent"]] == [pytest.approx(0.25), pytest.approx(0.25)]
+    # the scene-level test: LES's outcome minus RL's mean over its two seeds, scene by scene
+    assert row["p_scenes"] == stats.scene_test([1 - 1, 1 - 0.5, 1 - 0, 0 - 0.5])
     table = study.results_markdown(study.summary_rows(
         [{**c, "shifts": [], "terminal_counts": {"singulated": 2, "fell": 0}, "episodes": 4, "success_rate": 0.5,
           "model": {"source": "none"}} for c in cells[:3]]), "cmd", [row])
-    assert "| LES − RL |" in table and "| paper | +25.0 (p 0.625) |" in table and "RL (2 seeds)" in table
+    assert "| LES − RL |" in table and f"| paper | +25.0 (p {row['p_scenes']:.3f}) |" in table
+    assert "RL (2 seeds)" in table

@@ -55,6 +55,16 @@ def test_mcnemar_test_by_hand_and_the_shift_study_recomputed():
         assert stats.mcnemar_test(pair["only_heuristic"], pair["only_agent"]) == pair["p_value"]
 
 
+def test_scene_test_is_a_one_sample_t_test_and_1_without_any_difference():
+    from scipy.stats import ttest_1samp
+
+    differences = [1, 0, 0.5, 1, -1 / 3, 0, 1]
+    assert stats.scene_test(differences) == ttest_1samp(differences, 0.0).pvalue
+    assert stats.scene_test([0, 0, 0]) == 1.0 and stats.scene_test([1, 1, 1]) == 0.0
+    with pytest.raises(ValueError, match="at least 2 differences"):
+        stats.scene_test([0.5])
+
+
 def test_welch_test_is_scipys_and_undefined_without_two_varying_values_a_side():
     a, b = [0.91, 0.88, 0.93], [0.86, 0.90, 0.84, 0.85]
     assert stats.welch_test(a, b) == ttest_ind(a, b, equal_var=False).pvalue
