@@ -25,7 +25,7 @@ import numpy as np
 
 from singlib.evaluation import aggregate, compare_success
 from singlib.files import atomic_write_text, read_json
-from singlib.reproduce import load_evaluations
+from singlib.reproduce import load_evaluations, stage_number
 from singlib.similarity import HEURISTICS
 
 
@@ -87,7 +87,7 @@ def markdown(rows: list[dict], first: Path, second: Path, agree: bool, sd: float
               "", f"**{'The runs agree within seed noise.' if agree else 'The runs do not agree within seed noise.'}**",
               "", "| stage | first (min) | second (min) | second / first |", "|---|---|---|---|"]
     times = [read_json(run / "timings.json", "stage timings") for run in (first, second)]
-    for stage in sorted(dict.fromkeys([*times[0], *times[1]]), key=lambda key: int(key.split()[0])):
+    for stage in sorted(dict.fromkeys([*times[0], *times[1]]), key=stage_number):
         a, b = times[0].get(stage, math.nan) / 60, times[1].get(stage, math.nan) / 60
         lines.append(f"| {stage} | {a:.1f} | {b:.1f} | {b / a:.2f} |")
     total = [sum(t.values()) / 60 for t in times]

@@ -27,7 +27,6 @@ import math
 import os
 import sys
 import time
-from contextlib import nullcontext
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")        # before numpy and torch start their thread pools
@@ -35,15 +34,12 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")        # before numpy and torch st
 import numpy as np
 from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, TRAINED_POLICIES, parse_run_name, shipped_model
 from singlib.config import ReproductionConfig
-from singlib.evaluation import evaluate
-from singlib.processes import cap_workers, worker_pool
+from singlib.evaluation import evaluate, evaluation_pool
 from singlib.stats import mcnemar_test, paired_success_test, scene_test, wilson_interval
 from singlib.figures import save_figure, shift_figure, shift_grid_figure
 from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, write_digest
-from singlib.shifts import SHIFTS, shift_label, shifted_config
+from singlib.shifts import PAPER_WORLD, SHIFTS, shift_label, shifted_config, study_worlds
 
-PAPER_WORLD = "paper"
-"""The name of the unshifted world's cell."""
 RECORD_KEYS = ("scene_seed", "pushes", "terminal")
 """What a cell keeps of every episode (enough for paired comparisons; the actions are left out to keep it small)."""
 REGENERATE = "delete it and run experiments/shift_study.py again"
@@ -218,7 +214,7 @@ def results_markdown(rows: list[dict], command: str, pairs: list[dict] = ()) -> 
     """The tables: success % [95 % CI] with a line per world and a column per policy; then, for each heuristic,
     its paired lead over each learned policy in each world."""
     policies = [p for p in POLICY_NAMES if any(r["policy"] == p for r in rows)]
-    world_order = [PAPER_WORLD] + [shift_label(s, level) for s in SHIFTS.values() for level in s.levels]
+    world_order = study_worlds()
     seen = {r["world"] for r in rows}
     table = {(r["policy"], r["world"]): r for r in rows}
     seeds = {p: max(len(r["agents"]) for r in rows if r["policy"] == p) for p in policies}
@@ -315,8 +311,7 @@ def main(argv=None) -> int:
         todo = [(w, s, a) for w, s in plan for a in agents if not cell_done(out, a, w)]
         print(f"shift_study: {len(plan)} worlds x {len(agents)} agents, {len(todo)} cells to run", flush=True)
         began = time.perf_counter()
-        # one pool for the whole study: starting two workers for every cell would cost a few seconds a cell
-        with worker_pool(cap_workers(args.workers)) if todo and args.workers > 1 else nullcontext() as pool:
+        with evaluation_pool(args.workers) as pool:        # one pool for every cell
             for i, (world, specs, agent) in enumerate(todo, 1):
                 start = time.perf_counter()
                 cell = run_cell(agent, world, specs, args.episodes, args.seed, pool)

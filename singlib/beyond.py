@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES
-from .evaluation import aggregate, compare_success
+from .evaluation import aggregate, compare_success, evaluation_pool
 from .files import atomic_write_json, atomic_write_text, read_json
-from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, evaluation_pool, load_evaluations, timed
+from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed
 from .similarity import HEURISTICS, similarity_analysis
 from .stats import paired_success_test
 from .terminal import Ending
@@ -122,7 +122,7 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
 
     def evaluate_all():
         best, last = {}, {}
-        with evaluation_pool(run) as pool:
+        with evaluation_pool(run.workers) as pool:
             for policy, members in agents.items():
                 runs = [agents_dir / m.folder_name() for m in members]
                 best[policy] = [evaluate_cached(evaluation_file(evaluations, policy, k), policy, run,

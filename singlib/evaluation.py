@@ -99,6 +99,14 @@ def _worker_run(job: tuple) -> list[tuple[int, dict]]:
     return [(index, run_episode(env, policy, seed)) for index, seed in chunk]
 
 
+def evaluation_pool(workers: int):
+    """``with evaluation_pool(workers) as pool:`` one worker pool for many ``evaluate(..., pool=pool)`` calls, of at
+    most the usable cores (``cap_workers``); None with one worker. Its processes start at the first evaluation that
+    uses them; each evaluation would otherwise start its own, a few seconds each."""
+    workers = cap_workers(workers)
+    return worker_pool(workers) if workers > 1 else contextlib.nullcontext()
+
+
 def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEFAULT_EVALUATION_SEED, *,
              scene_set: str = "evaluation", workers: int = REPRODUCTION.workers,
              config: SingulationConfig | None = None, model: str | None = None, autoencoder: str | None = None,
@@ -110,9 +118,9 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
     results do not depend on it. autoencoder: a learned policy's autoencoder file (default: the one its actor
     file records, else the shipped one).
     device: where a learned policy's autoencoder and actor run ('cpu', 'cuda', 'auto'; ``singlib.device``).
-    pool: an open ``singlib.processes.worker_pool`` to run the episodes on instead of starting ``workers`` new
-    processes (then ``workers`` is the pool's): a study of many evaluations keeps one pool for all of them and
-    saves each one the start of its workers (a few seconds).
+    pool: an open ``evaluation_pool`` to run the episodes on instead of starting ``workers`` new processes (then
+    ``workers`` is the pool's): a study of many evaluations keeps one pool for all of them and saves each one the
+    start of its workers (a few seconds).
     The dict holds policy, episodes, seed, scene_set, the summary of ``summarize``,
     the config, and ``records`` (one per episode, in scene order).
     """

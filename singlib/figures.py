@@ -39,7 +39,7 @@ from .observation import codes_from_visual_state, pixel_to_world, visual_state_f
 from .plotting import table_extent
 from .push import plan_push
 from .render import TARGET_RGB, height_colour, render_scene
-from .shifts import SHIFTS, shift_label
+from .shifts import PAPER_WORLD, SHIFTS, study_worlds
 
 STYLE = {
     "figure.dpi": 100,
@@ -488,8 +488,7 @@ def shift_grid_figure(rows: list[dict]):
     ``singlib.shifts.shift_label``, 'paper' for the unshifted one).
     """
     policies = [p for p in POLICY_NAMES if any(r["policy"] == p for r in rows)]
-    order = ["paper"] + [shift_label(s, level) for s in SHIFTS.values() for level in s.levels]
-    worlds = [w for w in order if any(r["world"] == w for r in rows)]
+    worlds = [w for w in study_worlds() if any(r["world"] == w for r in rows)]
     grid = np.full((len(worlds), len(policies)), np.nan)
     for r in rows:
         if r["policy"] in policies and r["world"] in worlds:
@@ -502,7 +501,7 @@ def shift_grid_figure(rows: list[dict]):
                 ax.text(j, i, f"{value:.0f}", ha="center", va="center", fontsize=7,
                         color="black" if value > 80 else "white")
         ax.set_xticks(range(len(policies)), [p.upper() for p in policies], rotation=45, ha="right")
-        ax.set_yticks(range(len(worlds)), ["the paper's" if w == "paper" else w for w in worlds])
+        ax.set_yticks(range(len(worlds)), ["the paper's" if w == PAPER_WORLD else w for w in worlds])
         ax.axhline(0.5, color="white", lw=2)
         fig.colorbar(image, ax=ax, label="success (%)", fraction=0.05, pad=0.02)
         fig.tight_layout()

@@ -17,7 +17,6 @@ Every stage says when it starts and ends, and the long ones show a progress bar 
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import threading
@@ -35,9 +34,8 @@ from .autoencoder import load_autoencoder
 from .config import AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig, __version__
 from .dataset import collect
 from .env import SingulationEnv
-from .evaluation import aggregate, compare_success, evaluate, load_results, save_results
+from .evaluation import aggregate, compare_success, evaluate, evaluation_pool, load_results, save_results
 from .files import atomic_write_text, check_writable, read_json
-from .processes import cap_workers, worker_pool
 from .similarity import HEURISTICS, similarity_analysis
 from .training import train_autoencoder_on_dataset, train_many
 
@@ -151,13 +149,13 @@ def _stage(settings: ReproductionRun, name: str, work, what: str = ""):
     return result
 
 
-def _stage_number(key: str) -> int:
+def stage_number(key: str) -> int:
     """The number of a timings key ('4 evaluate' -> 4): stages are listed in their order, however they were run."""
     return int(key.split()[0])
 
 
 def _save_timings(settings: ReproductionRun):
-    ordered = {key: settings.timings[key] for key in sorted(settings.timings, key=_stage_number)}
+    ordered = {key: settings.timings[key] for key in sorted(settings.timings, key=stage_number)}
     atomic_write_text(settings.out / "timings.json", json.dumps(ordered, indent=1), digest=True)
 
 
@@ -201,14 +199,6 @@ def load_evaluations(evaluations, checkpoint: str = "best", policies=(*HEURISTIC
                                     f"(expected {evaluation_file(evaluations, policy, 0, checkpoint).name})")
         out[policy] = [load_results(f) for f in files]
     return out
-
-
-def evaluation_pool(settings: ReproductionRun):
-    """``with evaluation_pool(settings) as pool:`` one worker pool for every evaluation of a stage (None with one
-    worker; its processes start at the first evaluation that is not cached). Each evaluation would otherwise start
-    its own workers, a few seconds each."""
-    workers = cap_workers(settings.workers)
-    return worker_pool(workers) if workers > 1 else contextlib.nullcontext()
 
 
 def evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=None, pool=None) -> dict:
@@ -320,7 +310,7 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
                   f"(paper: closer to LES). Per seed: "
                   + ", ".join(f"{v:+.3f}" for v in tests.get("rl_les_minus_rl_es_per_seed", [])) + ".", ""]
     lines += ["## Time", "", "| stage | minutes |", "|---|---|"]
-    lines += [f"| {k} | {settings.timings[k] / 60:.1f} |" for k in sorted(settings.timings, key=_stage_number)]
+    lines += [f"| {k} | {settings.timings[k] / 60:.1f} |" for k in sorted(settings.timings, key=stage_number)]
     lines += [f"| total | {sum(settings.timings.values()) / 60:.1f} |", "",
               "## Deviations from the paper and the authors' code", "",
               "See `environment.md` (the world, the heuristics, the evaluation) and the README's learning section; "
@@ -409,7 +399,7 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     evaluations.mkdir(exist_ok=True)
 
     def evaluate_all():
-        with evaluation_pool(settings) as pool:
+        with evaluation_pool(settings.workers) as pool:
             results = {h: [evaluate_cached(evaluation_file(evaluations, h), h, settings, pool=pool)]
                        for h in HEURISTICS}
             for policy, paths in models.items():

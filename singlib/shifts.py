@@ -107,6 +107,16 @@ SHIFTS = {s.name: s for s in (
 """Every shift by name."""
 
 
+PAPER_WORLD = "paper"
+"""The name of the unshifted world in the shift study's records."""
+
+
+def study_worlds() -> list[str]:
+    """The shift study's worlds in order: the paper's, then every shift at each of its study levels
+    ('obstacles=1.5', 'obstacles=2', ...)."""
+    return [PAPER_WORLD] + [shift_label(s, level) for s in SHIFTS.values() for level in s.levels]
+
+
 def valid_shifts_text() -> str:
     """One line: every shift's name and valid range."""
     return "; ".join(f"{s.name}=LEVEL with LEVEL {s.range_text()} ({s.unit})" for s in SHIFTS.values())

@@ -145,15 +145,16 @@ def test_a_reproduction_stage_evaluates_on_one_pool_that_starts_no_process_until
     import multiprocessing
 
     from singlib.config import ReproductionConfig
-    from singlib.reproduce import ReproductionRun, evaluate_cached, evaluation_pool
+    from singlib.evaluation import evaluation_pool
+    from singlib.reproduce import ReproductionRun, evaluate_cached
 
     run = ReproductionRun(out=tmp_path, config=ReproductionConfig(workers=2, episodes=4), progress=False)
-    with evaluation_pool(run) as pool:
+    with evaluation_pool(run.workers) as pool:
         assert pool.workers == 2 and multiprocessing.active_children() == []
         first = evaluate_cached(tmp_path / "es.json", "es", run, pool=pool)
         again = evaluate_cached(tmp_path / "es.json", "es", run, pool=pool)       # read from its file
         random = evaluate_cached(tmp_path / "random.json", "random", run, pool=pool)
     assert first["records"] == again["records"] == evaluate("es", episodes=4, workers=1, progress=False)["records"]
     assert random["records"] == evaluate("random", episodes=4, workers=1, progress=False)["records"]
-    with evaluation_pool(ReproductionRun(out=tmp_path, config=ReproductionConfig(workers=1))) as pool:
+    with evaluation_pool(1) as pool:
         assert pool is None
