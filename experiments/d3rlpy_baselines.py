@@ -42,16 +42,20 @@ import numpy as np
 import torch
 
 from singlib.actor_input import HEURISTIC_INDEX, ActorInput, actor_inputs_per_state, heuristic_actions_per_state
+from singlib.agents import BEYOND_POLICIES, LEARNED_POLICIES
+from singlib.beyond import NAMES
 from singlib.config import DDPGConfig, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
-from singlib.evaluation import summarize
+from singlib.evaluation import aggregate, summarize
 from singlib.files import (atomic_write_json, atomic_write_text, file_digest, read_json,
                            verify_digest, write_digest)
 from singlib.observation import codes_from_visual_state
 from singlib.policies import Policy
+from singlib.reproduce import load_evaluations
 from singlib.rollout import run_episode, scene_seeds
+from singlib.stats import paired_success_test
 from singlib.terminal import Ending
 
 ALGORITHMS = ("td3+bc", "iql", "cql", "bc")
@@ -231,7 +235,7 @@ def run_one(algorithm_name: str, target: str, seed: int, buffer, steps_per_epoch
     result_path = folder / "result.json"
     if result_path.exists():
         done = read_json(result_path, "d3rlpy run result", "delete it: the run is evaluated again")
-        if done["settings"] == settings:
+        if done["settings"] == settings and done["evaluation"]["best"]["episodes"] == args.episodes:
             return done
     progress_path = folder / "progress.json"
     progress = {"settings": settings, "epochs_done": 0, "validation": [], "seconds_training": 0.0,
@@ -371,6 +375,93 @@ def summary_markdown(table: dict, episodes: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+# --- beside singlib's own agents ------------------------------------------------------------------------------------
+
+COUNTERPARTS = {"bc/es": "bc-es", "bc/les": "bc-les"}
+"""d3rlpy's BC beside singlib's BC of the same heuristic (``singlib reproduce --beyond``): one objective, two
+implementations. Every d3rlpy run is also set beside singlib's RL (DDPG on the sparse reward)."""
+
+
+def singlib_agents(run: Path) -> dict:
+    """singlib's trained agents of a ``singlib reproduce`` run: {"best"|"last": {policy: [evaluation per seed]}},
+    RL, RL-ES and RL-LES from RUN/evaluations and, where the run has them, the --beyond agents from
+    RUN/beyond/evaluations (each file checked against its digest)."""
+    agents = {}
+    for which in ("best", "last"):
+        agents[which] = load_evaluations(run / "evaluations", which, LEARNED_POLICIES)
+        beyond = run / "beyond" / "evaluations"
+        if beyond.is_dir():
+            agents[which].update(load_evaluations(beyond, which, BEYOND_POLICIES))
+    return agents
+
+
+def _scene_seeds(evaluation: dict) -> list[int]:
+    return [record["scene_seed"] for record in evaluation["records"]]
+
+
+def _successes(evaluations: list[dict]) -> np.ndarray:
+    return np.array([rec["terminal"] == Ending.SINGULATED for e in evaluations for rec in e["records"]], bool)
+
+
+def beside_singlib(results: list[dict], agents: dict) -> dict:
+    """d3rlpy's runs beside singlib's agents on the same evaluation scenes, best and last: every policy's
+    ``aggregate`` (success with the pooled Wilson interval and per-seed rates) and the paired tests, seed k with seed
+    k, scene by scene (``paired_success_test``), of each d3rlpy run against singlib's RL and, for BC, singlib's BC of
+    the same heuristic. ValueError when the two were evaluated on different scenes."""
+    groups = {}
+    for r in results:
+        groups.setdefault(f"{r['settings']['algorithm']}/{r['settings']['target']}", []).append(r)
+    out = {}
+    for which in ("best", "last"):
+        ours = agents[which]
+        theirs = {key: [{**r["evaluation"][which], "policy": f"d3rlpy {key}"} for r in runs]
+                  for key, runs in sorted(groups.items())}
+        paired = []
+        for key, evaluations in theirs.items():
+            for reference in ("rl", COUNTERPARTS.get(key)):
+                if reference not in ours:
+                    continue
+                k = min(len(evaluations), len(ours[reference]))
+                a, b = evaluations[:k], ours[reference][:k]
+                if [_scene_seeds(e) for e in a] != [_scene_seeds(e) for e in b]:
+                    raise ValueError(f"d3rlpy {key} and singlib's {reference} were evaluated on different scenes; "
+                                     "give --episodes the run's number of evaluation scenes")
+                paired.append({"d3rlpy": key, "singlib": reference, "seeds": k,
+                               **paired_success_test(_successes(a), _successes(b))})
+        out[which] = {"d3rlpy": {key: aggregate(e) for key, e in theirs.items()},
+                      "singlib": {policy: aggregate(e) for policy, e in ours.items()}, "paired": paired}
+    return out
+
+
+def _success_cell(agg: dict) -> str:
+    lo, hi = agg["success_ci"]
+    seeds = ", ".join(f"{100 * rate:.1f}" for rate in agg["success_per_seed"])
+    return f"{100 * agg['success_rate']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] ({seeds})"
+
+
+def beside_markdown(beside: dict) -> str:
+    """The tables of ``beside_singlib``: success of both libraries' policies, then the paired tests."""
+    lines = ["", "## Beside singlib's agents (the same evaluation scenes)", "",
+             "Success % [95 % Wilson interval over all episodes] (each seed's rate); singlib's agents as the run "
+             "trained them, d3rlpy's for the epochs above.", "",
+             "| policy | best of validation | last epoch | fell % (best) |", "|---|---|---|---|"]
+    best, last = beside["best"], beside["last"]
+    for library in ("singlib", "d3rlpy"):
+        for policy, agg in best[library].items():
+            name = NAMES.get(policy, policy) if library == "singlib" else policy
+            lines.append(f"| {library} {name} | {_success_cell(agg)} | {_success_cell(last[library][policy])} | "
+                         f"{100 * agg['fell_rate']:.1f} |")
+    for which in ("best", "last"):
+        lines += ["", f"Paired, {'best of validation' if which == 'best' else 'last epoch'} (seed k with seed k, "
+                  "scene by scene; the exact McNemar test on the discordant pairs):", "",
+                  "| d3rlpy | singlib | difference (points) | only d3rlpy | only singlib | McNemar p |",
+                  "|---|---|---|---|---|---|"]
+        for r in beside[which]["paired"]:
+            lines.append(f"| {r['d3rlpy']} | {NAMES.get(r['singlib'], r['singlib'])} | {100 * r['difference']:+.1f} "
+                         f"| {r['only_a']} | {r['only_b']} | {r['p']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
 def quiet_d3rlpy() -> None:
     """d3rlpy logs every dataset at level info and warns at every epoch's fit that the networks are already built
     (they are: the loop fits one epoch a call); keep its errors only."""
@@ -454,12 +545,22 @@ def main(argv=None) -> int:
                 results.append(run_one(algorithm_name, target, seed, buffer, steps_per_epoch, args, actor_input,
                                        autoencoder, dataset.digest))
     table = summarize_runs(results)
-    atomic_write_json(out / "summary.json", {"runs": table, "episodes": args.episodes,
-                                             "gradient_steps": args.epochs * steps_per_epoch,
-                                             "transitions": len(dataset)}, digest=True)
+    summary = {"runs": table, "episodes": args.episodes, "gradient_steps": args.epochs * steps_per_epoch,
+               "transitions": len(dataset)}
     text = summary_markdown(table, args.episodes)
+    trouble = None
+    if args.run is not None and (Path(args.run) / "evaluations").is_dir():
+        try:
+            summary["beside_singlib"] = beside_singlib(results, singlib_agents(Path(args.run)))
+            text += beside_markdown(summary["beside_singlib"])
+        except (FileNotFoundError, ValueError) as error:       # d3rlpy's own summary is still written
+            trouble = f"d3rlpy_baselines: not set beside singlib's agents: {error}"
+    atomic_write_json(out / "summary.json", summary, digest=True)
     atomic_write_text(out / "summary.md", text, digest=True)
     print(text)
+    if trouble:
+        print(trouble, file=sys.stderr)
+        return 2
     return 0
 
 

@@ -1,0 +1,60 @@
+"""The d3rlpy experiment's comparison with singlib's own agents (experiments/d3rlpy_baselines.py). It needs no
+d3rlpy: the comparison reads only evaluation records, so it runs in the project's venv and in CI."""
+import pytest
+
+from conftest import load_experiment
+from singlib.terminal import Ending
+
+
+@pytest.fixture(scope="module")
+def baselines():
+    return load_experiment("d3rlpy_baselines")
+
+
+def evaluation(outcomes, scenes=None, policy="x"):
+    """An evaluation dict as singlib's harness writes it, from a string of outcomes: s singulated, f fell."""
+    scenes = scenes if scenes is not None else list(range(100, 100 + len(outcomes)))
+    endings = {"s": Ending.SINGULATED, "f": Ending.FELL}
+    records = [{"scene_seed": seed, "terminal": endings[o], "pushes": 2}
+               for seed, o in zip(scenes, outcomes, strict=True)]
+    counts = {str(e): sum(r["terminal"] == e for r in records) for e in (Ending.SINGULATED, Ending.FELL)}
+    counts.update({"invalid": 0, "max_steps": 0})
+    return {"policy": policy, "episodes": len(records), "records": records, "terminal_counts": counts,
+            "success_rate": outcomes.count("s") / len(outcomes), "fell_rate": outcomes.count("f") / len(outcomes)}
+
+
+def d3rlpy_run(algorithm, target, seed, best, last):
+    return {"settings": {"algorithm": algorithm, "target": target, "seed": seed},
+            "evaluation": {"best": best, "last": last}}
+
+
+def test_each_d3rlpy_run_is_paired_with_singlibs_rl_and_its_bc_scene_by_scene(baselines):
+    results = [d3rlpy_run("bc", "les", 0, evaluation("ssff"), evaluation("ssss")),
+               d3rlpy_run("bc", "les", 1, evaluation("sfff"), evaluation("ffff")),
+               d3rlpy_run("td3+bc", "sparse", 0, evaluation("ffff"), evaluation("ffff"))]
+    agents = {which: {"rl": [evaluation("fsff", policy="rl"), evaluation("fsfs", policy="rl"),
+                             evaluation("ssss", policy="rl")],
+                      "bc-les": [evaluation("ssss", policy="bc-les"), evaluation("sfff", policy="bc-les")]}
+              for which in ("best", "last")}
+    beside = baselines.beside_singlib(results, agents)
+    paired = {(r["d3rlpy"], r["singlib"]): r for r in beside["best"]["paired"]}
+    assert set(paired) == {("bc/les", "rl"), ("bc/les", "bc-les"), ("td3+bc/sparse", "rl")}
+    # bc/les seeds 0, 1 against rl seeds 0, 1 (rl's third seed has no partner): ssff|sfff against fsff|fsfs
+    rl = paired["bc/les", "rl"]
+    assert (rl["seeds"], rl["pairs"], rl["only_a"], rl["only_b"]) == (2, 8, 2, 2)
+    bc = paired["bc/les", "bc-les"]
+    assert (bc["only_a"], bc["only_b"], bc["difference"]) == (0, 2, -2 / 8)
+    assert paired["td3+bc/sparse", "rl"]["seeds"] == 1
+    # every policy of both libraries is aggregated: the mean over seeds and the pooled Wilson interval
+    assert beside["best"]["d3rlpy"]["bc/les"]["success_per_seed"] == [0.5, 0.25]
+    assert beside["best"]["singlib"]["rl"]["seeds"] == 3
+    assert beside["last"]["d3rlpy"]["bc/les"]["success_rate"] == 0.5
+    text = baselines.beside_markdown(beside)
+    assert "| bc/les | BC-LES | -25.0 | 0 | 2 |" in text and "| singlib RL |" in text
+
+
+def test_runs_evaluated_on_other_scenes_are_not_compared(baselines):
+    results = [d3rlpy_run("cql", "sparse", 0, evaluation("ssss", scenes=[1, 2, 3, 4]), evaluation("ssss"))]
+    agents = {which: {"rl": [evaluation("ssss")]} for which in ("best", "last")}
+    with pytest.raises(ValueError, match="different scenes"):
+        baselines.beside_singlib(results, agents)
