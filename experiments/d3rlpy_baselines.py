@@ -42,8 +42,7 @@ import numpy as np
 import torch
 
 from singlib.actor_input import HEURISTIC_INDEX, ActorInput, actor_inputs_per_state, heuristic_actions_per_state
-from singlib.agents import BEYOND_POLICIES, LEARNED_POLICIES
-from singlib.beyond import NAMES
+from singlib.agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS
 from singlib.config import DDPGConfig, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
@@ -448,7 +447,7 @@ def beside_markdown(beside: dict) -> str:
     best, last = beside["best"], beside["last"]
     for library in ("singlib", "d3rlpy"):
         for policy, agg in best[library].items():
-            name = NAMES.get(policy, policy) if library == "singlib" else policy
+            name = POLICY_LABELS[policy] if library == "singlib" else policy
             lines.append(f"| {library} {name} | {_success_cell(agg)} | {_success_cell(last[library][policy])} | "
                          f"{100 * agg['fell_rate']:.1f} |")
     for which in ("best", "last"):
@@ -457,7 +456,7 @@ def beside_markdown(beside: dict) -> str:
                   "| d3rlpy | singlib | difference (points) | only d3rlpy | only singlib | McNemar p |",
                   "|---|---|---|---|---|---|"]
         for r in beside[which]["paired"]:
-            lines.append(f"| {r['d3rlpy']} | {NAMES.get(r['singlib'], r['singlib'])} | {100 * r['difference']:+.1f} "
+            lines.append(f"| {r['d3rlpy']} | {POLICY_LABELS[r['singlib']]} | {100 * r['difference']:+.1f} "
                          f"| {r['only_a']} | {r['only_b']} | {r['p']:.3f} |")
     return "\n".join(lines) + "\n"
 

@@ -56,6 +56,9 @@ BEYOND_POLICIES = tuple(p for p in AGENT_KINDS if p not in SCHEME_OF_POLICY)
 """The agents beyond the paper: 'bc-es', 'bc-les' (behaviour cloning), 'rl-bc-es', 'rl-bc-les' (DDPG+BC)."""
 TRAINED_POLICIES = tuple(AGENT_KINDS)
 POLICY_NAMES = (*HEURISTIC_POLICIES, *TRAINED_POLICIES)
+POLICY_LABELS = {"random": "random", "es": "ES", "les": "LES", "rl": "RL", "rl-es": "RL-ES", "rl-les": "RL-LES",
+                 "bc-es": "BC-ES", "bc-les": "BC-LES", "rl-bc-es": "RL+BC-ES", "rl-bc-les": "RL+BC-LES"}
+"""How tables and figures name each policy of ``POLICY_NAMES``."""
 
 
 def policy_of(reward: str, method: str = "ddpg", imitation: str = "none") -> str:

@@ -28,11 +28,13 @@ import math
 import time
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 
-from .agents import BEYOND_POLICIES, LEARNED_POLICIES
+from .agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS
 from .evaluation import aggregate, compare_success, evaluation_pool
-from .files import atomic_write_json, atomic_write_text, read_json
+from .figures import beyond_success_figure, save_figure
+from .files import atomic_write_json, atomic_write_text, read_json, write_digest
 from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed
 from .similarity import HEURISTICS, similarity_analysis
 from .stats import paired_success_test
@@ -140,7 +142,18 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
     atomic_write_json(folder / "results.json", results, digest=True)
     path = folder / "results.md"
     atomic_write_text(path, results_markdown(results), digest=True)
+    save_success_figure(results, folder)
     return path
+
+
+def save_success_figure(results: dict, folder: Path) -> list[Path]:
+    """folder/success.png and .pdf (``figures.beyond_success_figure`` of ``beyond_results``'s dict), with digests."""
+    figure = beyond_success_figure(results)
+    paths = save_figure(figure, "success", folder)
+    plt.close(figure)
+    for written in paths:
+        write_digest(written)
+    return paths
 
 
 def _successes(runs: list[dict]) -> np.ndarray:
@@ -187,17 +200,12 @@ def beyond_results(best: dict, last: dict, paper_best: dict, paper_last: dict, r
     }
 
 
-NAMES = {"es": "ES", "les": "LES", "rl": "RL", "rl-es": "RL-ES", "rl-les": "RL-LES", "bc-es": "BC-ES",
-         "bc-les": "BC-LES", "rl-bc-es": "RL+BC-ES", "rl-bc-les": "RL+BC-LES"}
-"""How the tables name each policy."""
-
-
 def _row(policy: str, agg: dict) -> str:
     lo, hi = agg["success_ci"]
     seeds = (" (seeds: " + ", ".join(f"{100 * s:.1f}" for s in agg["success_per_seed"]) + ")"
              if agg["seeds"] > 1 else "")
     pushes = "–" if math.isnan(agg["mean_pushes"]) else f"{agg['mean_pushes']:.2f} ± {agg['std_pushes']:.2f}"
-    return (f"| {NAMES.get(policy, policy)} | {100 * agg['success_rate']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+    return (f"| {POLICY_LABELS[policy]} | {100 * agg['success_rate']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
             f"{seeds} | {pushes} | {100 * agg['fell_rate']:.1f} |")
 
 
@@ -212,8 +220,8 @@ def _paired(rows: list[dict]) -> list[str]:
              "| per-seed Welch p |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         welch = f"{r['p_seeds']:.2f}" if math.isfinite(r["p_seeds"]) else "n/a"
-        lines.append(f"| {NAMES[r['policy']]} | {NAMES[r['reference']]} | {100 * r['difference']:+.1f} | "
-                     f"{r['only_a']} | {r['only_b']} | {r['p']:.3f} | {welch} |")
+        lines.append(f"| {POLICY_LABELS[r['policy']]} | {POLICY_LABELS[r['reference']]} | "
+                     f"{100 * r['difference']:+.1f} | {r['only_a']} | {r['only_b']} | {r['p']:.3f} | {welch} |")
     return lines
 
 
@@ -231,8 +239,8 @@ def results_markdown(results: dict) -> str:
              "| agent | λ | best validation success | at epoch | last epoch's validation |", "|---|---|---|---|---|"]
     for r in sweep["validation"]:
         mark = " (chosen)" if results["chosen_weights"][r["policy"]] == r["imitation_weight"] else ""
-        lines.append(f"| {NAMES[r['policy']]} | {r['imitation_weight']:g}{mark} | {100 * r['best_validation']:.1f} | "
-                     f"{r['best_epoch']} | {100 * r['last_validation']:.1f} |")
+        lines.append(f"| {POLICY_LABELS[r['policy']]} | {r['imitation_weight']:g}{mark} | "
+                     f"{100 * r['best_validation']:.1f} | {r['best_epoch']} | {100 * r['last_validation']:.1f} |")
     lines += ["", "## Paired against the paper's agents (same scenes, seed k with seed k)", "",
               "Best checkpoints:", "", *_paired(results["paired_best"]), "", "Last epochs:", "",
               *_paired(results["paired_last"]), "",
@@ -243,12 +251,12 @@ def results_markdown(results: dict) -> str:
     for policy in (*LEARNED_POLICIES, *BEYOND_POLICIES):
         es, les = sim.get(f"{policy}_vs_es"), sim.get(f"{policy}_vs_les")
         if es and les and es["n"]:
-            lines.append(f"| {NAMES[policy]} | {es['mean']:.3f} | {les['mean']:.3f} | {es['fraction_below']:.2f} | "
-                         f"{les['fraction_below']:.2f} |")
+            lines.append(f"| {POLICY_LABELS[policy]} | {es['mean']:.3f} | {les['mean']:.3f} | "
+                         f"{es['fraction_below']:.2f} | {les['fraction_below']:.2f} |")
     lines += ["", "## Cost", "", "| agents | trained | minutes an agent | seconds an agent-epoch |",
               "|---|---|---|---|"]
     for policy, c in results["cost"].items():
-        lines.append(f"| {NAMES[policy]} | {c['agents']} | {c['minutes_per_agent']:.1f} | "
+        lines.append(f"| {POLICY_LABELS[policy]} | {c['agents']} | {c['minutes_per_agent']:.1f} | "
                      f"{c['seconds_per_agent_epoch']:.1f} |")
     lines += ["", "An agent's time is its share of the batched training steps plus its own validation (log.csv's "
               "seconds); the sweep's other λ are trained but not counted here."]

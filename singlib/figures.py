@@ -20,7 +20,7 @@ from matplotlib.patches import Arc, Polygon, Rectangle
 from scipy.stats import t
 
 from .actions import action_to_push
-from .agents import POLICY_NAMES, shipped_model
+from .agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS, POLICY_NAMES, shipped_model
 from .autoencoder import load_autoencoder, reconstruct
 from .config import SingulationConfig
 from .ddpg import read_log
@@ -464,7 +464,8 @@ def shift_figure(rows: list[dict]):
                 ci = np.array([[100 * c for c in p[1]["success_ci"]] for p in points])
                 jitter = (k - (len(policies) - 1) / 2) * 0.012 * span    # so the intervals do not hide each other
                 ax.errorbar(x + jitter, y, yerr=[np.maximum(y - ci[:, 0], 0), np.maximum(ci[:, 1] - y, 0)],
-                            color=POLICY_COLOURS[policy], marker="o", ms=3, lw=1, capsize=2, label=policy.upper())
+                            color=POLICY_COLOURS[policy], marker="o", ms=3, lw=1, capsize=2,
+                            label=POLICY_LABELS[policy])
             ax.set_title(f"{name} ({shift.kind})")
             ax.set_xlabel(shift.unit)
             ax.set_ylim(0, 102)
@@ -500,9 +501,42 @@ def shift_grid_figure(rows: list[dict]):
             if not np.isnan(value):
                 ax.text(j, i, f"{value:.0f}", ha="center", va="center", fontsize=7,
                         color="black" if value > 80 else "white")
-        ax.set_xticks(range(len(policies)), [p.upper() for p in policies], rotation=45, ha="right")
+        ax.set_xticks(range(len(policies)), [POLICY_LABELS[p] for p in policies], rotation=45, ha="right")
         ax.set_yticks(range(len(worlds)), ["the paper's" if w == PAPER_WORLD else w for w in worlds])
         ax.axhline(0.5, color="white", lw=2)
         fig.colorbar(image, ax=ax, label="success (%)", fraction=0.05, pad=0.02)
+        fig.tight_layout()
+    return fig
+
+
+def beyond_success_figure(results: dict):
+    """Success on the evaluation scenes of the paper's policies and of the agents beyond the paper, best checkpoint
+    and last epoch side by side: the mean over seeds with its pooled 95 % Wilson interval, each seed's rate as an
+    open dot beside it, the new agents shaded.
+
+    results: ``singlib.beyond.beyond_results``'s dict (results/beyond/results.json): its ``aggregates`` and
+    ``aggregates_last``, {policy: ``singlib.evaluation.aggregate``} with success rates as fractions.
+    """
+    order = ("es", "les", *LEARNED_POLICIES, *BEYOND_POLICIES)
+    with paper_style():
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.2), sharey=True)
+        for ax, key, title in zip(axes, ("aggregates", "aggregates_last"), ("best checkpoint", "last epoch"),
+                                  strict=True):
+            shown = [p for p in order if p in results[key]]
+            for i, policy in enumerate(shown):
+                agg = results[key][policy]
+                rate, (low, high) = 100 * agg["success_rate"], (100 * v for v in agg["success_ci"])
+                ax.errorbar(i, rate, yerr=[[rate - low], [high - rate]], fmt="o", capsize=3,
+                            color=POLICY_COLOURS[policy])
+                if agg["seeds"] > 1:
+                    ax.plot([i + 0.2] * agg["seeds"], [100 * s for s in agg["success_per_seed"]], "o", ms=3,
+                            mfc="none", color=POLICY_COLOURS[policy])
+            ax.set_xticks(range(len(shown)), [POLICY_LABELS[p] for p in shown], rotation=45, ha="right")
+            new = [i for i, p in enumerate(shown) if p in BEYOND_POLICIES]
+            if new:
+                ax.axvspan(min(new) - 0.5, max(new) + 0.5, color="0.93", zorder=-1)
+            ax.set_title(title)
+        axes[0].set_ylabel("success on the evaluation scenes (%)")
+        fig.suptitle("the paper's policies, then (shaded) the new uses of the heuristic", fontsize=9)
         fig.tight_layout()
     return fig

@@ -30,7 +30,7 @@ from singlib.ddpg import (
     train_ddpg,
 )
 from singlib.ensemble import train_ensemble
-from singlib.files import atomic_torch_save
+from singlib.files import atomic_torch_save, verify_digest
 from singlib.heuristics import decide_both
 from singlib.observation import visual_state_from_codes
 from singlib.stats import paired_success_test
@@ -325,6 +325,8 @@ def test_the_beyond_stage_trains_evaluates_and_reports_every_new_agent(tiny_repr
     text = path.read_text(encoding="utf-8")
     for name in ("BC-ES", "BC-LES", "RL+BC-ES", "RL+BC-LES", "(chosen)", "McNemar", "Cost"):
         assert name in text, name
+    for figure in ("success.png", "success.pdf"):
+        verify_digest(folder / figure, "beyond figure")
 
 
 def test_the_beyond_stage_resumes_without_training_again(tiny_reproduction):

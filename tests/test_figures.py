@@ -249,7 +249,7 @@ def test_a_long_episode_embeds_at_most_max_frames():
 
 
 def test_every_policy_has_its_own_colour_and_the_shift_figure_draws_the_agents_beyond_the_paper():
-    from singlib.agents import POLICY_NAMES
+    from singlib.agents import POLICY_LABELS, POLICY_NAMES
 
     assert set(figures.POLICY_COLOURS) == set(POLICY_NAMES)
     assert len(set(figures.POLICY_COLOURS.values())) == len(figures.POLICY_COLOURS)
@@ -257,5 +257,28 @@ def test_every_policy_has_its_own_colour_and_the_shift_figure_draws_the_agents_b
             for policy in POLICY_NAMES for shift, level in ((None, None), ("obstacles", 2.0))]
     fig = figures.shift_figure(rows)
     labels = fig.legends[0].get_texts()
-    assert [t.get_text() for t in labels] == [p.upper() for p in figures.POLICY_COLOURS]
+    assert [t.get_text() for t in labels] == [POLICY_LABELS[p] for p in figures.POLICY_COLOURS]
+    assert set(POLICY_LABELS) == set(POLICY_NAMES)
+    plt.close(fig)
+
+
+def test_the_beyond_figure_draws_each_policys_mean_interval_and_seeds_and_shades_only_the_new_agents():
+    def agg(rate, seeds):
+        return {"success_rate": rate, "success_ci": [rate - 0.05, min(rate + 0.03, 1.0)], "seeds": len(seeds),
+                "success_per_seed": seeds}
+
+    best = {"es": agg(0.99, [0.99]), "rl": agg(0.95, [0.94, 0.95, 0.96]), "bc-les": agg(0.9, [0.8, 0.9, 1.0]),
+            "rl-bc-es": agg(0.97, [0.97, 0.97, 0.97])}
+    fig = figures.beyond_success_figure({"aggregates": best, "aggregates_last": {"rl": agg(0.9, [0.9, 0.9])}})
+    left, right = fig.axes
+    assert [t.get_text() for t in left.get_xticklabels()] == ["ES", "RL", "BC-LES", "RL+BC-ES"]
+    assert [t.get_text() for t in right.get_xticklabels()] == ["RL"]
+    means = [line.get_ydata()[0] for line in left.lines if line.get_marker() == "o" and line.get_mfc() != "none"]
+    assert means == pytest.approx([99, 95, 90, 97])
+    seeds = [list(line.get_ydata()) for line in left.lines if line.get_mfc() == "none"]
+    assert seeds == [pytest.approx([94, 95, 96]), pytest.approx([80, 90, 100]), pytest.approx([97, 97, 97])]
+    (shade,) = [p for p in left.patches if p.get_zorder() == -1]
+    x0, x1 = shade.get_x(), shade.get_x() + shade.get_width()
+    assert (x0, x1) == pytest.approx((1.5, 3.5))                      # BC-LES and RL+BC-ES, not ES or RL
+    assert not [p for p in right.patches if p.get_zorder() == -1]    # no new agent in the last-epoch panel
     plt.close(fig)
