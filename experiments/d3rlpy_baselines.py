@@ -231,8 +231,8 @@ def run_one(algorithm_name: str, target: str, seed: int, buffer, steps_per_epoch
     result_path = folder / "result.json"
     if result_path.exists():
         done = read_json(result_path, "d3rlpy run result", "delete it: the run is evaluated again")
-        if done["settings"] == settings:
-            return done
+        if done["settings"] == settings and done["evaluation"]["last"]["episodes"] == args.episodes:
+            return done                              # (another --episodes: evaluated again, not trained again)
     progress_path = folder / "progress.json"
     progress = {"settings": settings, "epochs_done": 0, "validation": [], "seconds_training": 0.0,
                 "seconds_validation": 0.0}
@@ -247,6 +247,9 @@ def run_one(algorithm_name: str, target: str, seed: int, buffer, steps_per_epoch
     if progress["epochs_done"]:
         verify_digest(model_path, "d3rlpy model", "delete the run's folder: it trains again")
         algorithm.load_model(str(model_path))
+        # d3rlpy's step counter is not in the model file, and TD3+BC updates its actor and targets on every
+        # 2nd step of it: without this, a resumed run would update them on other steps than an uninterrupted one
+        algorithm.set_grad_step(progress["epochs_done"] * steps_per_epoch)
     env = SingulationEnv()
     validation_seeds = scene_seeds("validation", args.validation_scenes, REPRODUCTION.evaluation_seed)
     name = f"{algorithm_name}-{target}"
@@ -412,6 +415,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.run is None and (args.dataset is None or args.autoencoder is None):
         parser.error("give --run, or both --dataset and --autoencoder")
+    for flag, value, valid in (("--epochs", args.epochs, DDPGConfig.field_range("epochs")),
+                               ("--batch-size", args.batch_size, DDPGConfig.field_range("batch_size")),
+                               ("--validation-scenes", args.validation_scenes,
+                                ReproductionConfig.field_range("validation_scenes")),
+                               ("--episodes", args.episodes, ReproductionConfig.field_range("episodes"))):
+        if valid.problem(value):
+            parser.error(f"{flag} {valid.problem(value)}")
     dataset_dir = Path(args.dataset or Path(args.run) / "dataset")
     autoencoder = Path(args.autoencoder or Path(args.run) / "autoencoder.pt")
     out = Path(args.out)
@@ -446,13 +456,17 @@ def main(argv=None) -> int:
     if args.bench_only:
         return 0
     results = []
-    for algorithm_name in args.algorithms:
-        targets = args.imitate if algorithm_name == "bc" else args.rewards
-        for target in targets:
-            buffer = imitation_buffers[target] if algorithm_name == "bc" else reward_buffers[target]
-            for seed in args.seeds:
-                results.append(run_one(algorithm_name, target, seed, buffer, steps_per_epoch, args, actor_input,
-                                       autoencoder, dataset.digest))
+    try:
+        for algorithm_name in args.algorithms:
+            targets = args.imitate if algorithm_name == "bc" else args.rewards
+            for target in targets:
+                buffer = imitation_buffers[target] if algorithm_name == "bc" else reward_buffers[target]
+                for seed in args.seeds:
+                    results.append(run_one(algorithm_name, target, seed, buffer, steps_per_epoch, args,
+                                           actor_input, autoencoder, dataset.digest))
+    except (FileNotFoundError, ValueError) as error:   # a run folder of other settings, or a damaged file in one
+        print(f"d3rlpy_baselines: {error}", file=sys.stderr)
+        return 2
     table = summarize_runs(results)
     atomic_write_json(out / "summary.json", {"runs": table, "episodes": args.episodes,
                                              "gradient_steps": args.epochs * steps_per_epoch,

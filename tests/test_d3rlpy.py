@@ -1,0 +1,312 @@
+"""experiments/d3rlpy_baselines.py on a tiny dataset (40 transitions) and an untrained autoencoder (16 units).
+
+Needs d3rlpy, which lives in its own venv (it pins gymnasium 1.0.0): ``bash experiments/d3rlpy_setup.sh``, then
+``.venv-d3rlpy/bin/python -m pytest tests/test_d3rlpy.py``. Elsewhere the whole file is skipped.
+"""
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+d3rlpy = pytest.importorskip("d3rlpy", reason="d3rlpy is not installed: it has its own venv, "
+                             "`bash experiments/d3rlpy_setup.sh` (see experiments/README.md)")
+
+import torch  # noqa: E402
+from conftest import load_experiment  # noqa: E402
+from d3rlpy.dataset import BasicTransitionPicker  # noqa: E402
+
+from singlib.actor_input import ActorInput, training_arrays  # noqa: E402
+from singlib.autoencoder import ConvAutoencoder, LatentScaler, save_autoencoder  # noqa: E402
+from singlib.config import AutoencoderConfig  # noqa: E402
+from singlib.dataset import collect  # noqa: E402
+from singlib.env import SingulationEnv  # noqa: E402
+from singlib.files import atomic_write_json, file_digest, read_json, verify_digest  # noqa: E402
+from singlib.rollout import scene_seeds  # noqa: E402
+
+baselines = load_experiment("d3rlpy_baselines")
+
+TRANSITIONS = 40
+BATCH = 16
+STEPS_PER_EPOCH = math.ceil(TRANSITIONS / BATCH)   # 3: odd, so TD3's every-2nd-step actor update spans epochs
+RUN_FILES = ("result.json", "progress.json", "policy_epoch001.pt", "policy_epoch002.pt", "model_last.d3")
+
+
+def tiny(epochs=2, episodes=2, bench_steps=0) -> list[str]:
+    """The options of a tiny run: seed 0, 2 epochs of 3 steps, 2 validation scenes, 2 evaluation scenes, no
+    benchmark."""
+    return ["--seeds", "0", "--epochs", str(epochs), "--batch-size", str(BATCH), "--validation-scenes", "2",
+            "--episodes", str(episodes), "--bench-steps", str(bench_steps)]
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    """A `singlib reproduce`-like folder: dataset/ (40 random pushes) and autoencoder.pt (untrained, 16 units)."""
+    root = tmp_path_factory.mktemp("d3rlpy_run")
+    collect(TRANSITIONS, root / "dataset", seed=3, workers=1, episodes_per_chunk=4, progress=False)
+    config = AutoencoderConfig(latent_dim=16)
+    rng = np.random.default_rng(0)
+    scaler = LatentScaler(rng.normal(size=16).astype(np.float32), rng.uniform(0.5, 2, 16).astype(np.float32))
+    save_autoencoder(root / "autoencoder.pt", ConvAutoencoder(config), scaler, config)
+    return root
+
+
+@pytest.fixture(scope="module")
+def trained(run_folder, tmp_path_factory):
+    """One uninterrupted tiny run of TD3+BC (sparse reward) and BC (ES actions), 2 epochs of 3 steps: its --out."""
+    out = tmp_path_factory.mktemp("d3rlpy_out")
+    assert baselines.main(["--run", str(run_folder), "--out", str(out), "--algorithms", "td3+bc", "bc",
+                           "--rewards", "sparse", "--imitate", "es", *tiny(bench_steps=2)]) == 0
+    return out
+
+
+def reward_buffer(run_folder, scheme="sparse"):
+    dataset, per_state = baselines.load_inputs(run_folder / "dataset", run_folder / "autoencoder.pt")
+    return baselines.make_buffer(baselines.episode_rows(dataset, per_state, scheme)), dataset, per_state
+
+
+# --- d3rlpy's transitions are singlib's ----------------------------------------------------------------------------
+
+def test_d3rlpy_transitions_equal_singlibs_training_arrays(run_folder):
+    dataset, per_state = baselines.load_inputs(run_folder / "dataset", run_folder / "autoencoder.pt")
+    rows = baselines.episode_rows(dataset, per_state, "es")
+    ours = training_arrays(dataset, ActorInput(run_folder / "autoencoder.pt"), "es", cache_dir=run_folder / "dataset")
+    assert ours["done"].any() and rows["timeouts"].any()     # both kinds of episode end are in the tiny dataset
+    buffer = baselines.make_buffer(rows)
+    baselines.check_same_transitions(buffer, dataset, per_state, "es")
+    pick = BasicTransitionPicker()           # read back independently of the script's check, against singlib's
+    picked = [pick(episode, i) for episode in buffer.episodes for i in range(episode.transition_count)]
+    assert len(picked) == TRANSITIONS
+    np.testing.assert_array_equal(np.stack([t.observation for t in picked]), ours["actor_obs"])
+    np.testing.assert_array_equal(np.stack([t.action for t in picked]), ours["action"])
+    np.testing.assert_array_equal(np.array([t.reward[0] for t in picked]), ours["reward"])
+    np.testing.assert_array_equal(np.array([bool(t.terminal) for t in picked]), ours["done"])
+    going_on = ~ours["done"]
+    np.testing.assert_array_equal(np.stack([t.next_observation for t in picked])[going_on],
+                                  ours["next_actor_obs"][going_on])
+
+
+def _alter_reward(rows):
+    rows["rewards"][0] += 1.0
+
+
+def _alter_action(rows):
+    rows["actions"][5] = -rows["actions"][5]
+
+
+def _alter_final_state(rows):               # a cut episode's extra row: the next observation of its last push
+    rows["observations"][np.flatnonzero(rows["timeouts"])[0]] += 1.0
+
+
+def _drop_timeout(rows):                   # two episodes run together: one transition too many
+    rows["timeouts"][np.flatnonzero(rows["timeouts"])[0]] = 0.0
+
+
+@pytest.mark.parametrize("alter, message", [
+    (_alter_reward, r"d3rlpy's rewards differ from singlib's \(es reward\)"),
+    (_alter_action, r"d3rlpy's actions differ"),
+    (_alter_final_state, r"d3rlpy's next observations differ"),
+    (_drop_timeout, rf"d3rlpy sees {TRANSITIONS + 1} transitions, singlib's dataset has {TRANSITIONS}"),
+])
+def test_transition_check_refuses_an_altered_row(run_folder, alter, message):
+    dataset, per_state = baselines.load_inputs(run_folder / "dataset", run_folder / "autoencoder.pt")
+    rows = baselines.episode_rows(dataset, per_state, "es")
+    assert np.flatnonzero(rows["timeouts"])[0] < len(rows["timeouts"]) - 1   # not the very last row
+    alter(rows)
+    with pytest.raises(AssertionError, match=message):
+        baselines.check_same_transitions(baselines.make_buffer(rows), dataset, per_state, "es")
+
+
+# --- a tiny run: its files, their digests, the best epoch ----------------------------------------------------------
+
+def test_tiny_run_writes_every_file_with_its_digest(trained):
+    for name in ("summary.json", "summary.md", "bench.json"):
+        verify_digest(trained / name, name)
+    summary = read_json(trained / "summary.json", "summary")
+    assert summary["gradient_steps"] == 2 * STEPS_PER_EPOCH and summary["transitions"] == TRANSITIONS
+    for run, key in (("td3+bc_sparse_seed0", "td3+bc/sparse"), ("bc_es_seed0", "bc/es")):
+        for name in RUN_FILES:
+            verify_digest(trained / run / name, name)
+        result = read_json(trained / run / "result.json", "result")
+        assert result["epochs_done"] == 2 and result["settings"]["steps_per_epoch"] == STEPS_PER_EPOCH
+        scores = result["validation"]
+        assert len(scores) == 2 and set(scores) <= {0.0, 0.5, 1.0}        # 2 validation scenes
+        assert result["best_epoch"] == 1 + scores.index(max(scores))      # the earliest best
+        best, last = result["evaluation"]["best"], result["evaluation"]["last"]
+        assert (best["epoch"], last["epoch"]) == (result["best_epoch"], 2)
+        assert best["episodes"] == last["episodes"] == len(best["records"]) == 2
+        assert result["policy_digests"]["last"] == file_digest(trained / run / "policy_epoch002.pt")
+        row = summary["runs"][key]
+        assert row["seeds"] == [0] and row["best"]["epochs"] == [result["best_epoch"]]
+        assert row["best"]["success_rates"] == [best["success_rate"]]
+        assert row["last"]["success_rates"] == [last["success_rate"]]
+        assert f"| {key} | 1 | {100 * best['success_rate']:.1f} " in (trained / "summary.md").read_text("utf-8")
+    bench = read_json(trained / "bench.json", "bench")
+    assert {"singlib-ddpg", "td3+bc", "bc"} <= set(bench["seconds_per_step"])
+    assert bench["ratio_to_singlib_ddpg"]["singlib-ddpg"] == 1.0
+
+
+@pytest.mark.parametrize("scores, best_epoch", [([0.0, 0.5], 2), ([0.5, 0.5], 1)])
+def test_best_epoch_is_the_earliest_best_validation(run_folder, trained, tmp_path, scores, best_epoch):
+    """The trained run's folder with other validation scores (written as the script writes them) and no result:
+    the next call only evaluates, and picks the earliest best epoch."""
+    shutil.copytree(trained / "td3+bc_sparse_seed0", tmp_path / "td3+bc_sparse_seed0")
+    (tmp_path / "td3+bc_sparse_seed0" / "result.json").unlink()
+    progress_path = tmp_path / "td3+bc_sparse_seed0" / "progress.json"
+    atomic_write_json(progress_path, {**read_json(progress_path, "progress"), "validation": scores}, digest=True)
+    assert baselines.main(["--run", str(run_folder), "--out", str(tmp_path), "--algorithms", "td3+bc",
+                           "--rewards", "sparse", *tiny(episodes=1)]) == 0
+    result = read_json(tmp_path / "td3+bc_sparse_seed0" / "result.json", "result")
+    assert result["best_epoch"] == result["evaluation"]["best"]["epoch"] == best_epoch
+    assert read_json(tmp_path / "summary.json", "summary")["runs"]["td3+bc/sparse"]["best"]["epochs"] == [best_epoch]
+
+
+def test_other_evaluation_scenes_evaluate_again_without_training(run_folder, trained, tmp_path):
+    shutil.copytree(trained / "td3+bc_sparse_seed0", tmp_path / "td3+bc_sparse_seed0")
+    trained_for = read_json(trained / "td3+bc_sparse_seed0" / "progress.json", "progress")["seconds_training"]
+    assert baselines.main(["--run", str(run_folder), "--out", str(tmp_path), "--algorithms", "td3+bc",
+                           "--rewards", "sparse", *tiny(episodes=1)]) == 0
+    result = read_json(tmp_path / "td3+bc_sparse_seed0" / "result.json", "result")
+    assert result["evaluation"]["best"]["episodes"] == result["evaluation"]["last"]["episodes"] == 1
+    assert read_json(tmp_path / "summary.json", "summary")["episodes"] == 1
+    assert result["epochs_done"] == 2 and result["seconds_training"] == trained_for      # not trained again
+
+
+# --- resuming ------------------------------------------------------------------------------------------------------
+
+class Stopped(Exception):
+    """Stands for the process being killed."""
+
+
+def test_a_run_stopped_after_epoch_1_and_resumed_equals_an_uninterrupted_one(run_folder, trained, tmp_path,
+                                                                            monkeypatch, capsys):
+    write = baselines.atomic_write_json
+
+    def write_then_stop_after_epoch_1(path, content, **options):
+        write(path, content, **options)
+        if path.name == "progress.json" and content["epochs_done"] == 1:
+            raise Stopped
+
+    args = ["--run", str(run_folder), "--out", str(tmp_path), "--algorithms", "td3+bc", "--rewards", "sparse",
+            *tiny()]
+    with monkeypatch.context() as patch:
+        patch.setattr(baselines, "atomic_write_json", write_then_stop_after_epoch_1)
+        with pytest.raises(Stopped):
+            baselines.main(args)
+    run = tmp_path / "td3+bc_sparse_seed0"
+    assert not (run / "policy_epoch002.pt").exists()
+    first_policy = file_digest(run / "policy_epoch001.pt")
+    capsys.readouterr()
+    assert baselines.main(args) == 0
+    printed = capsys.readouterr().out
+    assert "epoch 2/2" in printed and "epoch 1/2" not in printed        # it went on, it did not start again
+    assert file_digest(run / "policy_epoch001.pt") == first_policy
+    resumed = read_json(run / "result.json", "result")
+    uninterrupted = read_json(trained / "td3+bc_sparse_seed0" / "result.json", "result")
+    assert resumed["validation"] == uninterrupted["validation"]
+    for which in ("best", "last"):
+        assert resumed["evaluation"][which]["records"] == uninterrupted["evaluation"][which]["records"]
+    _, _, per_state = reward_buffer(run_folder)
+    observations = torch.from_numpy(per_state)
+    with torch.no_grad():
+        actions = [torch.jit.load(str(folder / "policy_epoch002.pt"))(observations).numpy()
+                   for folder in (run, trained / "td3+bc_sparse_seed0")]
+    np.testing.assert_array_equal(*actions)
+
+
+# --- the adapter: a saved d3rlpy policy as a singlib policy --------------------------------------------------------
+
+def visited_states(n=3):
+    """n (visual state, info) pairs of one episode of random pushes on an evaluation scene."""
+    env = SingulationEnv()
+    _, info = env.reset(seed=scene_seeds("evaluation", 1)[0])
+    rng = np.random.default_rng(0)
+    states = []
+    while len(states) < n:
+        states.append((info["visual_state"], info))
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        if terminated or truncated:
+            _, info = env.reset(seed=scene_seeds("evaluation", 2)[1])
+    return states
+
+
+@pytest.mark.parametrize("run, algorithm", [("td3+bc_sparse_seed0", "td3+bc"), ("bc_es_seed0", "bc")])
+def test_policy_adapter_acts_as_d3rlpy_predicts(run_folder, trained, run, algorithm):
+    actor_input = ActorInput(run_folder / "autoencoder.pt")
+    policy = baselines.D3rlpyPolicy(trained / run / "policy_epoch002.pt", actor_input, algorithm)
+    again = baselines.D3rlpyPolicy(trained / run / "policy_epoch002.pt", actor_input, algorithm)
+    model = baselines.make_algorithm(algorithm, BATCH)
+    model.build_with_dataset(reward_buffer(run_folder)[0])
+    model.load_model(str(trained / run / "model_last.d3"))
+    for visual_state, info in visited_states():
+        action = policy.act(visual_state, info)
+        assert action.shape == (2,) and action.dtype == np.float32 and np.all(np.abs(action) <= 1)
+        np.testing.assert_array_equal(action, policy.act(visual_state, info))
+        np.testing.assert_array_equal(action, again.act(visual_state, info))
+        obs = actor_input(baselines.codes_from_visual_state(visual_state)[None],
+                          np.asarray(info["edge_distances"])[None])
+        np.testing.assert_allclose(action, model.predict(obs)[0], rtol=0, atol=1e-6)
+
+
+class Overshooting(torch.nn.Module):
+    """A policy whose actions leave [-1, 1]: 3 x the first two inputs."""
+
+    def forward(self, observations):
+        return 3.0 * observations[:, :2]
+
+
+def test_policy_adapter_clips_to_the_action_box(run_folder, tmp_path):
+    torch.jit.script(Overshooting()).save(str(tmp_path / "overshooting.pt"))
+    policy = baselines.D3rlpyPolicy(tmp_path / "overshooting.pt", ActorInput(run_folder / "autoencoder.pt"), "big")
+    actions = np.array([policy.act(v, info) for v, info in visited_states()])
+    assert np.all(np.abs(actions) <= 1) and np.any(np.abs(actions) == 1)
+
+
+# --- bad input: one line naming the file ---------------------------------------------------------------------------
+
+def one_line_error(capsys, argv) -> str:
+    assert baselines.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_a_run_folder_without_a_dataset_is_one_line(tmp_path, capsys):
+    err = one_line_error(capsys, ["--run", str(tmp_path), "--out", str(tmp_path / "out")])
+    assert str(tmp_path / "dataset") in err
+
+
+@pytest.mark.parametrize("content", [None, b"not a torch file"])
+def test_a_missing_or_corrupt_autoencoder_is_one_line(run_folder, tmp_path, capsys, content):
+    autoencoder = tmp_path / "autoencoder.pt"
+    if content is not None:
+        autoencoder.write_bytes(content)
+    err = one_line_error(capsys, ["--dataset", str(run_folder / "dataset"), "--autoencoder", str(autoencoder),
+                                  "--out", str(tmp_path / "out")])
+    assert str(autoencoder) in err
+
+
+def test_going_on_with_other_settings_is_one_line(run_folder, trained, tmp_path, capsys):
+    shutil.copytree(trained / "td3+bc_sparse_seed0", tmp_path / "td3+bc_sparse_seed0")
+    err = one_line_error(capsys, ["--run", str(run_folder), "--out", str(tmp_path), "--algorithms", "td3+bc",
+                                  "--rewards", "sparse", *tiny(epochs=3)])
+    assert str(tmp_path / "td3+bc_sparse_seed0") in err and "other settings" in err
+
+
+def test_a_corrupt_progress_file_is_one_line(run_folder, trained, tmp_path, capsys):
+    shutil.copytree(trained / "td3+bc_sparse_seed0", tmp_path / "td3+bc_sparse_seed0")
+    (tmp_path / "td3+bc_sparse_seed0" / "result.json").unlink()
+    progress = tmp_path / "td3+bc_sparse_seed0" / "progress.json"
+    progress.write_text(json.dumps({"epochs_done": 7}), encoding="utf-8")       # edited: its digest no longer fits
+    err = one_line_error(capsys, ["--run", str(run_folder), "--out", str(tmp_path), "--algorithms", "td3+bc",
+                                  "--rewards", "sparse", *tiny()])
+    assert str(progress) in err
+
+
+@pytest.mark.parametrize("option", ["--epochs", "--batch-size", "--episodes"])
+def test_a_count_below_one_is_refused(tmp_path, capsys, option):
+    with pytest.raises(SystemExit) as stopped:
+        baselines.main(["--run", str(tmp_path), "--out", str(tmp_path / "out"), option, "0"])
+    assert stopped.value.code == 2 and option in capsys.readouterr().err
