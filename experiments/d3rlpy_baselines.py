@@ -24,9 +24,10 @@ with the same schedule.
 
 Resumable: each run (algorithm, target, seed) is a folder; after every epoch it holds that epoch's policy
 (TorchScript, ``policy_epoch<k>.pt``), the networks and optimiser states to go on (``model_last.d3``) and
-``progress.json``; a second call goes on after the last finished epoch (d3rlpy's sampler is reseeded per epoch, so
-a resumed run draws the same batches as an uninterrupted one). Results: ``<run>/result.json``,
-``summary.json`` and ``summary.md`` (mean and spread over seeds), ``bench.json``, all with their SHA-256 sidecars.
+``progress.json``; a second call goes on after the last finished epoch (d3rlpy's sampler is reseeded per epoch and
+its step counter set to the steps done, so a resumed run makes the same updates as an uninterrupted one). Results:
+``<run>/result.json``, ``summary.json`` and ``summary.md`` (mean and spread over seeds), ``bench.json``, all with
+their SHA-256 sidecars.
 """
 
 from __future__ import annotations

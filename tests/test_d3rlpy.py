@@ -90,31 +90,47 @@ def test_d3rlpy_transitions_equal_singlibs_training_arrays(run_folder):
 
 def _alter_reward(rows):
     rows["rewards"][0] += 1.0
+    return rows
 
 
 def _alter_action(rows):
     rows["actions"][5] = -rows["actions"][5]
+    return rows
 
 
-def _alter_final_state(rows):               # a cut episode's extra row: the next observation of its last push
-    rows["observations"][np.flatnonzero(rows["timeouts"])[0]] += 1.0
+def _final_state(rows) -> int:
+    """The row of the first cut episode's final state (flagged as a timeout)."""
+    return int(np.flatnonzero(rows["timeouts"])[0])
 
 
-def _drop_timeout(rows):                   # two episodes run together: one transition too many
-    rows["timeouts"][np.flatnonzero(rows["timeouts"])[0]] = 0.0
+def _alter_final_state(rows):              # the next observation of that episode's last push
+    rows["observations"][_final_state(rows)] += 1.0
+    return rows
+
+
+def _cut_taken_as_terminal(rows):          # the final state flagged terminal: d3rlpy trains on it as a push
+    final = _final_state(rows)
+    rows["terminals"][final], rows["timeouts"][final] = 1.0, 0.0
+    return rows
+
+
+def _no_final_state_row(rows):             # the cut episode's last push flagged instead: it loses that push
+    final = _final_state(rows)
+    rows = {name: np.delete(column, final, axis=0) for name, column in rows.items()}
+    rows["timeouts"][final - 1] = 1.0
+    return rows
 
 
 @pytest.mark.parametrize("alter, message", [
     (_alter_reward, r"d3rlpy's rewards differ from singlib's \(es reward\)"),
     (_alter_action, r"d3rlpy's actions differ"),
     (_alter_final_state, r"d3rlpy's next observations differ"),
-    (_drop_timeout, rf"d3rlpy sees {TRANSITIONS + 1} transitions, singlib's dataset has {TRANSITIONS}"),
+    (_cut_taken_as_terminal, rf"d3rlpy sees {TRANSITIONS + 1} transitions, singlib's dataset has {TRANSITIONS}"),
+    (_no_final_state_row, rf"d3rlpy sees {TRANSITIONS - 1} transitions, singlib's dataset has {TRANSITIONS}"),
 ])
 def test_transition_check_refuses_an_altered_row(run_folder, alter, message):
     dataset, per_state = baselines.load_inputs(run_folder / "dataset", run_folder / "autoencoder.pt")
-    rows = baselines.episode_rows(dataset, per_state, "es")
-    assert np.flatnonzero(rows["timeouts"])[0] < len(rows["timeouts"]) - 1   # not the very last row
-    alter(rows)
+    rows = alter(baselines.episode_rows(dataset, per_state, "es"))
     with pytest.raises(AssertionError, match=message):
         baselines.check_same_transitions(baselines.make_buffer(rows), dataset, per_state, "es")
 
@@ -251,17 +267,19 @@ def test_policy_adapter_acts_as_d3rlpy_predicts(run_folder, trained, run, algori
 
 
 class Overshooting(torch.nn.Module):
-    """A policy whose actions leave [-1, 1]: 3 x the first two inputs."""
+    """A policy whose first action leaves [-1, 1]: (2, -0.5) whatever it sees."""
 
     def forward(self, observations):
-        return 3.0 * observations[:, :2]
+        return torch.tensor([[2.0, -0.5]]).expand(observations.shape[0], 2)
 
 
 def test_policy_adapter_clips_to_the_action_box(run_folder, tmp_path):
     torch.jit.script(Overshooting()).save(str(tmp_path / "overshooting.pt"))
     policy = baselines.D3rlpyPolicy(tmp_path / "overshooting.pt", ActorInput(run_folder / "autoencoder.pt"), "big")
-    actions = np.array([policy.act(v, info) for v, info in visited_states()])
-    assert np.all(np.abs(actions) <= 1) and np.any(np.abs(actions) == 1)
+    for visual_state, info in visited_states():
+        action = policy.act(visual_state, info)
+        assert action.dtype == np.float32
+        np.testing.assert_array_equal(action, [1.0, -0.5])
 
 
 # --- bad input: one line naming the file ---------------------------------------------------------------------------
