@@ -43,7 +43,7 @@ import numpy as np
 import torch
 
 from singlib.actor_input import HEURISTIC_INDEX, ActorInput, actor_inputs_per_state, heuristic_actions_per_state
-from singlib.config import DDPGConfig, ReproductionConfig
+from singlib.config import DDPGConfig, Range, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
@@ -420,7 +420,8 @@ def main(argv=None) -> int:
                                ("--batch-size", args.batch_size, DDPGConfig.field_range("batch_size")),
                                ("--validation-scenes", args.validation_scenes,
                                 ReproductionConfig.field_range("validation_scenes")),
-                               ("--episodes", args.episodes, ReproductionConfig.field_range("episodes"))):
+                               ("--episodes", args.episodes, ReproductionConfig.field_range("episodes")),
+                               ("--bench-steps", args.bench_steps, Range(0, integer=True))):
         if valid.problem(value):
             parser.error(f"{flag} {valid.problem(value)}")
     dataset_dir = Path(args.dataset or Path(args.run) / "dataset")

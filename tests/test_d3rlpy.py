@@ -31,6 +31,8 @@ baselines = load_experiment("d3rlpy_baselines")
 TRANSITIONS = 40
 BATCH = 16
 STEPS_PER_EPOCH = math.ceil(TRANSITIONS / BATCH)   # 3: odd, so TD3's every-2nd-step actor update spans epochs
+RUNS = {"td3+bc": "td3+bc_sparse_seed0", "iql": "iql_sparse_seed0", "cql": "cql_sparse_seed0", "bc": "bc_es_seed0"}
+"""The tiny run's folder of each algorithm: the sparse reward, and BC on ES's actions."""
 RUN_FILES = ("result.json", "progress.json", "policy_epoch001.pt", "policy_epoch002.pt", "model_last.d3")
 
 
@@ -55,9 +57,9 @@ def run_folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def trained(run_folder, tmp_path_factory):
-    """One uninterrupted tiny run of TD3+BC (sparse reward) and BC (ES actions), 2 epochs of 3 steps: its --out."""
+    """One uninterrupted tiny run of each algorithm (``RUNS``), 2 epochs of 3 steps: its --out."""
     out = tmp_path_factory.mktemp("d3rlpy_out")
-    assert baselines.main(["--run", str(run_folder), "--out", str(out), "--algorithms", "td3+bc", "bc",
+    assert baselines.main(["--run", str(run_folder), "--out", str(out), "--algorithms", *RUNS,
                            "--rewards", "sparse", "--imitate", "es", *tiny(bench_steps=2)]) == 0
     return out
 
@@ -142,7 +144,9 @@ def test_tiny_run_writes_every_file_with_its_digest(trained):
         verify_digest(trained / name, name)
     summary = read_json(trained / "summary.json", "summary")
     assert summary["gradient_steps"] == 2 * STEPS_PER_EPOCH and summary["transitions"] == TRANSITIONS
-    for run, key in (("td3+bc_sparse_seed0", "td3+bc/sparse"), ("bc_es_seed0", "bc/es")):
+    assert sorted(summary["runs"]) == ["bc/es", "cql/sparse", "iql/sparse", "td3+bc/sparse"]
+    for algorithm, run in RUNS.items():
+        key = f"{algorithm}/{'es' if algorithm == 'bc' else 'sparse'}"
         for name in RUN_FILES:
             verify_digest(trained / run / name, name)
         result = read_json(trained / run / "result.json", "result")
@@ -160,7 +164,7 @@ def test_tiny_run_writes_every_file_with_its_digest(trained):
         assert row["last"]["success_rates"] == [last["success_rate"]]
         assert f"| {key} | 1 | {100 * best['success_rate']:.1f} " in (trained / "summary.md").read_text("utf-8")
     bench = read_json(trained / "bench.json", "bench")
-    assert {"singlib-ddpg", "td3+bc", "bc"} <= set(bench["seconds_per_step"])
+    assert {"singlib-ddpg", *RUNS} <= set(bench["seconds_per_step"])
     assert bench["ratio_to_singlib_ddpg"]["singlib-ddpg"] == 1.0
 
 
@@ -196,8 +200,11 @@ class Stopped(Exception):
     """Stands for the process being killed."""
 
 
+@pytest.mark.parametrize("algorithm", ["td3+bc", "cql"])
 def test_a_run_stopped_after_epoch_1_and_resumed_equals_an_uninterrupted_one(run_folder, trained, tmp_path,
-                                                                            monkeypatch, capsys):
+                                                                            monkeypatch, capsys, algorithm):
+    """TD3+BC updates its actor and targets on every 2nd step of d3rlpy's step counter (3 steps an epoch here);
+    CQL draws actions from torch's random generator at every step."""
     write = baselines.atomic_write_json
 
     def write_then_stop_after_epoch_1(path, content, **options):
@@ -205,13 +212,13 @@ def test_a_run_stopped_after_epoch_1_and_resumed_equals_an_uninterrupted_one(run
         if path.name == "progress.json" and content["epochs_done"] == 1:
             raise Stopped
 
-    args = ["--run", str(run_folder), "--out", str(tmp_path), "--algorithms", "td3+bc", "--rewards", "sparse",
+    args = ["--run", str(run_folder), "--out", str(tmp_path), "--algorithms", algorithm, "--rewards", "sparse",
             *tiny()]
     with monkeypatch.context() as patch:
         patch.setattr(baselines, "atomic_write_json", write_then_stop_after_epoch_1)
         with pytest.raises(Stopped):
             baselines.main(args)
-    run = tmp_path / "td3+bc_sparse_seed0"
+    run, reference = tmp_path / RUNS[algorithm], trained / RUNS[algorithm]
     assert not (run / "policy_epoch002.pt").exists()
     first_policy = file_digest(run / "policy_epoch001.pt")
     capsys.readouterr()
@@ -220,15 +227,16 @@ def test_a_run_stopped_after_epoch_1_and_resumed_equals_an_uninterrupted_one(run
     assert "epoch 2/2" in printed and "epoch 1/2" not in printed        # it went on, it did not start again
     assert file_digest(run / "policy_epoch001.pt") == first_policy
     resumed = read_json(run / "result.json", "result")
-    uninterrupted = read_json(trained / "td3+bc_sparse_seed0" / "result.json", "result")
+    uninterrupted = read_json(reference / "result.json", "result")
     assert resumed["validation"] == uninterrupted["validation"]
+    assert read_json(run / "progress.json", "progress")["validation"] == uninterrupted["validation"]
     for which in ("best", "last"):
         assert resumed["evaluation"][which]["records"] == uninterrupted["evaluation"][which]["records"]
     _, _, per_state = reward_buffer(run_folder)
     observations = torch.from_numpy(per_state)
     with torch.no_grad():
         actions = [torch.jit.load(str(folder / "policy_epoch002.pt"))(observations).numpy()
-                   for folder in (run, trained / "td3+bc_sparse_seed0")]
+                   for folder in (run, reference)]
     np.testing.assert_array_equal(*actions)
 
 
@@ -248,8 +256,9 @@ def visited_states(n=3):
     return states
 
 
-@pytest.mark.parametrize("run, algorithm", [("td3+bc_sparse_seed0", "td3+bc"), ("bc_es_seed0", "bc")])
-def test_policy_adapter_acts_as_d3rlpy_predicts(run_folder, trained, run, algorithm):
+@pytest.mark.parametrize("algorithm", RUNS)
+def test_policy_adapter_acts_as_d3rlpy_predicts(run_folder, trained, algorithm):
+    run = RUNS[algorithm]
     actor_input = ActorInput(run_folder / "autoencoder.pt")
     policy = baselines.D3rlpyPolicy(trained / run / "policy_epoch002.pt", actor_input, algorithm)
     again = baselines.D3rlpyPolicy(trained / run / "policy_epoch002.pt", actor_input, algorithm)
@@ -323,8 +332,9 @@ def test_a_corrupt_progress_file_is_one_line(run_folder, trained, tmp_path, caps
     assert str(progress) in err
 
 
-@pytest.mark.parametrize("option", ["--epochs", "--batch-size", "--episodes"])
-def test_a_count_below_one_is_refused(tmp_path, capsys, option):
+@pytest.mark.parametrize("option, value", [("--epochs", "0"), ("--batch-size", "0"), ("--episodes", "0"),
+                                           ("--validation-scenes", "-1"), ("--bench-steps", "-1")])
+def test_a_count_out_of_range_is_refused(tmp_path, capsys, option, value):
     with pytest.raises(SystemExit) as stopped:
-        baselines.main(["--run", str(tmp_path), "--out", str(tmp_path / "out"), option, "0"])
+        baselines.main(["--run", str(tmp_path), "--out", str(tmp_path / "out"), option, value])
     assert stopped.value.code == 2 and option in capsys.readouterr().err
