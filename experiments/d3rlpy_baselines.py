@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from singlib.actor_input import HEURISTIC_INDEX, ActorInput, actor_inputs_per_state, heuristic_actions_per_state
+from singlib.actor_input import ActorInput, actor_inputs_per_state, heuristic_actions
 from singlib.agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS
 from singlib.config import DDPGConfig, Range, ReproductionConfig
 from singlib.dataset import load_dataset
@@ -136,15 +136,14 @@ def check_same_transitions(buffer, dataset, per_state: np.ndarray, scheme: str) 
 
 
 def heuristic_labels(dataset, policy: str, cache_dir: Path, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """(states, actions): every state a push starts from and the ES or LES action there, float32 (S, 2).
+    """(states, actions): the state each push of the dataset starts from, int (N,), and the ES or LES action
+    there, float32 (N, 2).
 
     The dataset stores only the heuristics' directions; the full actions (direction and distance) are singlib's
-    ``actor_input.heuristic_actions_per_state``, the labels of singlib's own behaviour cloning, cached beside the
-    dataset (``cache_dir``) with its digest.
+    ``actor_input.heuristic_actions``, the labels of singlib's own behaviour cloning (one-line error where a state
+    has none), cached beside the dataset (``cache_dir``) with its digest.
     """
-    states = np.unique(dataset.state)
-    per_state = heuristic_actions_per_state(dataset, cache_dir=cache_dir, progress=progress)
-    return states, per_state[states, HEURISTIC_INDEX[policy]]
+    return dataset.state, heuristic_actions(dataset, policy, cache_dir=cache_dir, progress=progress)
 
 
 def make_buffer(rows: dict):
@@ -531,7 +530,11 @@ def main(argv=None) -> int:
     imitation_buffers = {}
     if "bc" in args.algorithms:
         for policy in args.imitate:
-            states, actions = heuristic_labels(dataset, policy, dataset_dir)
+            try:
+                states, actions = heuristic_labels(dataset, policy, dataset_dir)
+            except ValueError as error:     # a state without a target, or angles of another heuristic config
+                print(f"d3rlpy_baselines: {dataset_dir}: {error}", file=sys.stderr)
+                return 2
             imitation_buffers[policy] = imitation_buffer(per_state, states, actions)
     for scheme, buffer in reward_buffers.items():      # d3rlpy sees exactly singlib's N transitions
         check_same_transitions(buffer, dataset, per_state, scheme)

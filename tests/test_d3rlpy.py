@@ -338,3 +338,14 @@ def test_a_count_out_of_range_is_refused(tmp_path, capsys, option, value):
     with pytest.raises(SystemExit) as stopped:
         baselines.main(["--run", str(tmp_path), "--out", str(tmp_path / "out"), option, value])
     assert stopped.value.code == 2 and option in capsys.readouterr().err
+
+
+def test_labels_bc_cannot_have_are_one_line(run_folder, tmp_path, capsys, monkeypatch):
+    """singlib's heuristic_actions refuses a state without a target (or angles of another heuristic config)."""
+    def refuse(*args, **kwargs):
+        raise ValueError("the dataset has a push from a state without a visible target")
+
+    monkeypatch.setattr(baselines, "heuristic_actions", refuse)
+    err = one_line_error(capsys, ["--run", str(run_folder), "--out", str(tmp_path / "out"), "--algorithms", "bc",
+                                  "--imitate", "es", *tiny()])
+    assert str(run_folder / "dataset") in err and "without a visible target" in err
