@@ -48,7 +48,7 @@ from singlib.config import DDPGConfig, Range, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
-from singlib.evaluation import aggregate, summarize
+from singlib.evaluation import aggregate, episode_successes, summarize
 from singlib.files import (atomic_write_json, atomic_write_text, file_digest, read_json,
                            verify_digest, write_digest)
 from singlib.observation import codes_from_visual_state
@@ -401,10 +401,6 @@ def _scene_seeds(evaluation: dict) -> list[int]:
     return [record["scene_seed"] for record in evaluation["records"]]
 
 
-def _successes(evaluations: list[dict]) -> np.ndarray:
-    return np.array([rec["terminal"] == Ending.SINGULATED for e in evaluations for rec in e["records"]], bool)
-
-
 def beside_singlib(results: list[dict], agents: dict) -> dict:
     """d3rlpy's runs beside singlib's agents on the same evaluation scenes, best and last: every policy's
     ``aggregate`` (success with the pooled Wilson interval and per-seed rates) and the paired tests, seed k with seed
@@ -429,7 +425,7 @@ def beside_singlib(results: list[dict], agents: dict) -> dict:
                     raise ValueError(f"d3rlpy {key} and singlib's {reference} were evaluated on different scenes; "
                                      "give --episodes the run's number of evaluation scenes")
                 paired.append({"d3rlpy": key, "singlib": reference, "seeds": k,
-                               **paired_success_test(_successes(a), _successes(b))})
+                               **paired_success_test(episode_successes(a), episode_successes(b))})
         out[which] = {"d3rlpy": {key: aggregate(e) for key, e in theirs.items()},
                       "singlib": {policy: aggregate(e) for policy, e in ours.items()}, "paired": paired}
     return out

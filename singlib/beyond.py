@@ -32,13 +32,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS
-from .evaluation import aggregate, compare_success, evaluation_pool
+from .evaluation import aggregate, compare_success, episode_successes, evaluation_pool
 from .figures import beyond_success_figure, save_figure
 from .files import atomic_write_json, atomic_write_text, read_json, write_digest
 from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed
 from .similarity import HEURISTICS, similarity_analysis
 from .stats import paired_success_test
-from .terminal import Ending
 from .training import Member, train_many
 
 CLONING = ("bc-es", "bc-les")
@@ -156,11 +155,6 @@ def save_success_figure(results: dict, folder: Path) -> list[Path]:
     return paths
 
 
-def _successes(runs: list[dict]) -> np.ndarray:
-    """Every episode's success, seed after seed, scene after scene (the pairs of ``paired_success_test``)."""
-    return np.array([rec["terminal"] == Ending.SINGULATED for r in runs for rec in r["records"]], bool)
-
-
 def paired_tests(new: dict, reference: dict) -> list[dict]:
     """Each new policy against each reference policy on the same scenes, seed k paired with seed k: the exact
     McNemar test on the (scene, seed) pairs and the Welch test on the per-seed rates."""
@@ -173,7 +167,7 @@ def paired_tests(new: dict, reference: dict) -> list[dict]:
             a, b = runs[:k], reference[ref][:k]
             if [r["episodes"] for r in a] != [r["episodes"] for r in b]:
                 raise ValueError(f"{policy} and {ref} were evaluated on different numbers of scenes")
-            test = paired_success_test(_successes(a), _successes(b))
+            test = paired_success_test(episode_successes(a), episode_successes(b))
             welch = compare_success(aggregate(a), aggregate(b))
             rows.append({"policy": policy, "reference": ref, "seeds": k, **test, "p_seeds": welch["p_seeds"]})
     return rows

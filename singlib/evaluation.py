@@ -78,6 +78,12 @@ def aggregate(runs: list[dict]) -> dict:
             "episodes": episodes}
 
 
+def episode_successes(runs: list[dict]) -> np.ndarray:
+    """bool (episodes of all runs,): every episode's success, run after run, scene after scene (the pairs of
+    ``singlib.stats.paired_success_test`` when two policies' runs were on the same scenes, seed k with seed k)."""
+    return np.array([rec["terminal"] == Ending.SINGULATED for r in runs for rec in r["records"]], bool)
+
+
 def compare_success(a: dict, b: dict) -> dict:
     """Is policy a more successful than policy b? Both are ``aggregate`` dicts (one or more seeds each).
 

@@ -40,6 +40,7 @@ from .plotting import table_extent
 from .push import plan_push
 from .render import TARGET_RGB, height_colour, render_scene
 from .shifts import PAPER_WORLD, SHIFTS, study_worlds
+from .similarity import HEURISTICS
 
 STYLE = {
     "figure.dpi": 100,
@@ -517,7 +518,7 @@ def beyond_success_figure(results: dict):
     results: ``singlib.beyond.beyond_results``'s dict (results/beyond/results.json): its ``aggregates`` and
     ``aggregates_last``, {policy: ``singlib.evaluation.aggregate``} with success rates as fractions.
     """
-    order = ("es", "les", *LEARNED_POLICIES, *BEYOND_POLICIES)
+    order = (*HEURISTICS, *LEARNED_POLICIES, *BEYOND_POLICIES)
     with paper_style():
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.2), sharey=True)
         for ax, key, title in zip(axes, ("aggregates", "aggregates_last"), ("best checkpoint", "last epoch"),
