@@ -60,3 +60,45 @@ def test_the_cards_numbers_are_the_envs():
     assert env.action_space.shape == (2,) and np.all(env.action_space.low == -1)
     assert f"truncated after {env.config.max_steps} pushes" in sections["Episode End"]
     assert f"``metadata[\"render_fps\"] = {SingulationEnv.metadata['render_fps']:.0f}``" in sections["Rendering"]
+
+
+def _toctree_entries(index_text: str) -> list[str]:
+    """The entries of every ```{toctree}``` block of a MyST page: the target of `Label <target>` or the bare line."""
+    entries = []
+    for block in re.findall(r"```\{toctree\}\n(.*?)```", index_text, flags=re.S):
+        for line in block.splitlines():
+            line = line.strip()
+            if not line or line.startswith(":"):
+                continue
+            labelled = re.fullmatch(r".*<(.+)>", line)
+            entries.append(labelled.group(1) if labelled else line)
+    return entries
+
+
+def _in_toctree(page: str, entries: list[str]) -> bool:
+    """Whether a page (repository-relative, no suffix) is named by an entry of docs/index.md's toctrees, whose
+    entries are relative to docs/ and may be globs (a `*` stays within one folder, as in Sphinx)."""
+    import posixpath
+    from fnmatch import fnmatchcase
+
+    parts = page.split("/")
+    for entry in entries:
+        pattern = posixpath.normpath(posixpath.join("docs", entry)).split("/")
+        if len(pattern) == len(parts) and all(fnmatchcase(p, q) for p, q in zip(parts, pattern)):
+            return True
+    return False
+
+
+def test_every_recorded_results_page_is_in_the_sites_table_of_contents():
+    # Sphinx (-W in CI) fails on a page that no toctree includes: a new results/NAME/*.md needs its line in
+    # docs/index.md's "Recorded results".
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    entries = _toctree_entries((repo / "docs" / "index.md").read_text(encoding="utf-8"))
+    assert _in_toctree("results/paper/results", entries) and _in_toctree("docs/shift", entries)
+    assert not _in_toctree("results/paper/elsewhere", entries) and not _in_toctree("docs/api/x", entries)
+    pages = sorted(path.relative_to(repo).with_suffix("").as_posix() for path in repo.glob("results/*/*.md"))
+    assert pages, "no results pages found"
+    missing = [page for page in pages if not _in_toctree(page, entries)]
+    assert not missing, f"results pages in no toctree of docs/index.md: {missing}"
