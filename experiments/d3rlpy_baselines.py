@@ -363,7 +363,8 @@ def summarize_runs(results: list[dict]) -> dict:
 
 
 def summary_markdown(table: dict, episodes: int) -> str:
-    lines = [f"Success on {episodes} evaluation scenes, %: the mean over seeds, then each seed's rate (d3rlpy; "
+    lines = ["# d3rlpy's offline-RL algorithms on singlib's dataset", "",
+             f"Success on {episodes} evaluation scenes, %: the mean over seeds, then each seed's rate (d3rlpy; "
              "experiments/d3rlpy_baselines.py)", "",
              "| algorithm / target | seeds | best of validation | last epoch | training h | validation h |",
              "|---|---|---|---|---|---|"]
