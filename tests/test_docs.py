@@ -1,8 +1,12 @@
-"""The examples in the docs run, and the env card (the class docstring, as Gymnasium's cards) is complete."""
+"""The examples in the docs run, the env card (the class docstring, as Gymnasium's cards) is complete, and every
+recorded results page is in the site's table of contents."""
 
 import doctest
 import inspect
+import posixpath
 import re
+from fnmatch import fnmatchcase
+from pathlib import Path
 
 import numpy as np
 
@@ -78,13 +82,10 @@ def _toctree_entries(index_text: str) -> list[str]:
 def _in_toctree(page: str, entries: list[str]) -> bool:
     """Whether a page (repository-relative, no suffix) is named by an entry of docs/index.md's toctrees, whose
     entries are relative to docs/ and may be globs (a `*` stays within one folder, as in Sphinx)."""
-    import posixpath
-    from fnmatch import fnmatchcase
-
     parts = page.split("/")
     for entry in entries:
         pattern = posixpath.normpath(posixpath.join("docs", entry)).split("/")
-        if len(pattern) == len(parts) and all(fnmatchcase(p, q) for p, q in zip(parts, pattern)):
+        if len(pattern) == len(parts) and all(fnmatchcase(p, q) for p, q in zip(parts, pattern, strict=True)):
             return True
     return False
 
@@ -92,8 +93,6 @@ def _in_toctree(page: str, entries: list[str]) -> bool:
 def test_every_recorded_results_page_is_in_the_sites_table_of_contents():
     # Sphinx (-W in CI) fails on a page that no toctree includes: a new results/NAME/*.md needs its line in
     # docs/index.md's "Recorded results".
-    from pathlib import Path
-
     repo = Path(__file__).resolve().parents[1]
     entries = _toctree_entries((repo / "docs" / "index.md").read_text(encoding="utf-8"))
     assert _in_toctree("results/paper/results", entries) and _in_toctree("docs/shift", entries)
