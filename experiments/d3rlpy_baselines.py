@@ -55,7 +55,7 @@ from singlib.observation import codes_from_visual_state
 from singlib.policies import Policy
 from singlib.reproduce import load_evaluations
 from singlib.rollout import run_episode, scene_seeds
-from singlib.stats import paired_success_test
+from singlib.stats import p_value_text, paired_success_test
 from singlib.terminal import Ending
 
 ALGORITHMS = ("td3+bc", "iql", "cql", "bc")
@@ -446,7 +446,10 @@ def beside_markdown(beside: dict) -> str:
              "| policy | best of validation | last epoch | fell % (best) |", "|---|---|---|---|"]
     best, last = beside["best"], beside["last"]
     for library in ("singlib", "d3rlpy"):
-        for policy, agg in best[library].items():
+        # a fixed order, so that the table read back from summary.json (whose keys are sorted) is the same table
+        order = [*LEARNED_POLICIES, *BEYOND_POLICIES] if library == "singlib" else sorted(best[library])
+        for policy in (p for p in order if p in best[library]):
+            agg = best[library][policy]
             name = POLICY_LABELS[policy] if library == "singlib" else policy
             lines.append(f"| {library} {name} | {_success_cell(agg)} | {_success_cell(last[library][policy])} | "
                          f"{100 * agg['fell_rate']:.1f} |")
@@ -457,8 +460,16 @@ def beside_markdown(beside: dict) -> str:
                   "|---|---|---|---|---|---|"]
         for r in beside[which]["paired"]:
             lines.append(f"| {r['d3rlpy']} | {POLICY_LABELS[r['singlib']]} | {100 * r['difference']:+.1f} "
-                         f"| {r['only_a']} | {r['only_b']} | {r['p']:.3f} |")
+                         f"| {r['only_a']} | {r['only_b']} | {p_value_text(r['p'])} |")
     return "\n".join(lines) + "\n"
+
+
+def summary_text(summary: dict) -> str:
+    """summary.md from summary.json's dict: d3rlpy's runs, then (where the run had them) singlib's agents beside."""
+    text = summary_markdown(summary["runs"], summary["episodes"])
+    if "beside_singlib" in summary:
+        text += beside_markdown(summary["beside_singlib"])
+    return text
 
 
 def quiet_d3rlpy() -> None:
@@ -562,14 +573,13 @@ def main(argv=None) -> int:
     table = summarize_runs(results)
     summary = {"runs": table, "episodes": args.episodes, "gradient_steps": args.epochs * steps_per_epoch,
                "transitions": len(dataset)}
-    text = summary_markdown(table, args.episodes)
     trouble = None
     if args.run is not None and (Path(args.run) / "evaluations").is_dir():
         try:
             summary["beside_singlib"] = beside_singlib(results, singlib_agents(Path(args.run)))
-            text += beside_markdown(summary["beside_singlib"])
         except (FileNotFoundError, ValueError) as error:       # d3rlpy's own summary is still written
             trouble = f"d3rlpy_baselines: not set beside singlib's agents: {error}"
+    text = summary_text(summary)
     atomic_write_json(out / "summary.json", summary, digest=True)
     atomic_write_text(out / "summary.md", text, digest=True)
     print(text)

@@ -35,7 +35,7 @@ import numpy as np
 from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, TRAINED_POLICIES, parse_run_name, shipped_model
 from singlib.config import ReproductionConfig
 from singlib.evaluation import evaluate, evaluation_pool
-from singlib.stats import mcnemar_test, paired_success_test, scene_test, wilson_interval
+from singlib.stats import mcnemar_test, p_value_text, paired_success_test, scene_test, wilson_interval
 from singlib.figures import save_figure, shift_figure, shift_grid_figure
 from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, write_digest
 from singlib.shifts import PAPER_WORLD, SHIFTS, shift_label, shifted_config, study_worlds
@@ -206,10 +206,6 @@ def paired_rows(cells: list[dict]) -> list[dict]:
     return rows
 
 
-def p_text(p: float) -> str:
-    return "p < 0.001" if p < 0.001 else f"p {p:.3f}"
-
-
 def results_markdown(rows: list[dict], command: str, pairs: list[dict] = ()) -> str:
     """The tables: success % [95 % CI] with a line per world and a column per policy; then, for each heuristic,
     its paired lead over each learned policy in each world."""
@@ -247,7 +243,7 @@ def results_markdown(rows: list[dict], command: str, pairs: list[dict] = ()) -> 
                   "| world | " + " | ".join(f"{heuristic.upper()} − {p.upper()}" for p in opponents) + " |",
                   "|---|" + "---|" * len(opponents)]
         for world in [w for w in world_order if any((w, heuristic, p) in paired for p in opponents)]:
-            cells = [f"{100 * q['difference']:+.1f} ({p_text(q['p_scenes'])})"
+            cells = [f"{100 * q['difference']:+.1f} (p {p_value_text(q['p_scenes'])})"
                      if (q := paired.get((world, heuristic, p))) else "–" for p in opponents]
             lines.append(f"| {world} | " + " | ".join(cells) + " |")
     models = {}

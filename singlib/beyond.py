@@ -37,7 +37,7 @@ from .figures import beyond_success_figure, save_figure
 from .files import atomic_write_json, atomic_write_text, read_json, write_digest
 from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed
 from .similarity import HEURISTICS, similarity_analysis
-from .stats import paired_success_test
+from .stats import p_value_text, paired_success_test
 from .training import Member, train_many
 
 CLONING = ("bc-es", "bc-les")
@@ -215,7 +215,8 @@ def _paired(rows: list[dict]) -> list[str]:
     for r in rows:
         welch = f"{r['p_seeds']:.2f}" if math.isfinite(r["p_seeds"]) else "n/a"
         lines.append(f"| {POLICY_LABELS[r['policy']]} | {POLICY_LABELS[r['reference']]} | "
-                     f"{100 * r['difference']:+.1f} | {r['only_a']} | {r['only_b']} | {r['p']:.3f} | {welch} |")
+                     f"{100 * r['difference']:+.1f} | {r['only_a']} | {r['only_b']} | {p_value_text(r['p'])} "
+                     f"| {welch} |")
     return lines
 
 

@@ -313,10 +313,10 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
     lines += [f"| {k} | {settings.timings[k] / 60:.1f} |" for k in sorted(settings.timings, key=stage_number)]
     lines += [f"| total | {sum(settings.timings.values()) / 60:.1f} |", "",
               "## Deviations from the paper and the authors' code", "",
-              "See `environment.md` (the world, the heuristics, the evaluation) and the README's learning section; "
-              "the most important: a 2D pymunk world instead of PyBullet; p2 = target centre + d u (the code); one "
-              "push-distance range 0.02-0.10 m; the conventional polyak direction; success over all episodes; model "
-              f"selection on validation scenes; {schedule} (the paper's: 32 and 50)."]
+              "See `environment.md` (the world, the heuristics, the evaluation, and its Learning section: the dataset, "
+              "the autoencoder, DDPG); the most important: a 2D pymunk world instead of PyBullet; p2 = target centre "
+              "+ d u (the code); one push-distance range 0.02-0.10 m; the conventional polyak direction; success over "
+              f"all episodes; model selection on validation scenes; {schedule} (the paper's: 32 and 50)."]
     path = settings.out / "results.md"
     atomic_write_text(path, "\n".join(lines) + "\n", digest=True)
     return path

@@ -12,7 +12,9 @@ intervals, seeds of one policy, one policy against another), ``similarity`` (dec
 * ``standard_error`` -- of a mean;
 * ``detectable_difference`` -- the smallest true difference of two means a test detects with a given power;
 * ``bootstrap_difference`` -- a percentile bootstrap interval of a difference of means, resampling whole groups
-  (the pushes of one episode) when given them.
+  (the pushes of one episode) when given them;
+* ``p_value_text`` -- a p-value as the tables print it: three decimals, or "< 0.001" where three decimals would
+  read 0.000.
 """
 
 from __future__ import annotations
@@ -24,6 +26,17 @@ from scipy.stats import binomtest, mannwhitneyu, norm, t, ttest_1samp, ttest_ind
 
 Z95 = 1.959964
 """The standard normal quantile of a two-sided 95 % interval, z_{0.975}."""
+
+
+P_VALUE_FLOOR = 0.001
+"""Below this a p-value is printed as "< 0.001": three decimals would show 0.000, which reads as impossible."""
+
+
+def p_value_text(p: float) -> str:
+    """A p-value for a table or a sentence: '0.012', '< 0.001', or 'n/a' for a NaN (a test with nothing to test)."""
+    if not math.isfinite(p):
+        return "n/a"
+    return f"< {P_VALUE_FLOOR}" if p < P_VALUE_FLOOR else f"{p:.3f}"
 
 
 def wilson_interval(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:

@@ -33,7 +33,7 @@ from singlib.ensemble import train_ensemble
 from singlib.files import atomic_torch_save, verify_digest
 from singlib.heuristics import decide_both
 from singlib.observation import visual_state_from_codes
-from singlib.stats import paired_success_test
+from singlib.stats import p_value_text, paired_success_test
 from singlib.training import Member
 
 from conftest import singlib_cli
@@ -229,6 +229,27 @@ def test_paired_success_test_counts_the_discordant_scenes():
     assert paired_success_test(a, a)["p"] == 1.0
     with pytest.raises(ValueError, match="one length"):
         paired_success_test(a, b[:3])
+
+
+def test_p_values_print_with_three_decimals_and_never_as_zero():
+    assert p_value_text(0.0123) == "0.012"
+    assert p_value_text(0.001) == "0.001"
+    assert p_value_text(0.000999) == "< 0.001" and p_value_text(0.0) == "< 0.001"
+    assert p_value_text(float("nan")) == "n/a"
+
+
+def test_the_committed_beyond_results_md_is_the_one_its_results_json_gives():
+    """results/beyond/results.md is written from the dict saved beside it as results.json; reading that back gives
+    the same page (so the two cannot disagree), with the tiny McNemar p-values printed as "< 0.001"."""
+    from pathlib import Path
+
+    from singlib.beyond import results_markdown
+    from singlib.files import read_json
+
+    folder = Path(__file__).resolve().parents[1] / "results" / "beyond"
+    text = (folder / "results.md").read_text(encoding="utf-8")
+    assert results_markdown(read_json(folder / "results.json", "beyond results", "singlib reproduce --beyond")) == text
+    assert "| 0.000 |" not in text and "| < 0.001 |" in text
 
 
 # --- the CLI and the files ----------------------------------------------------------------------------------

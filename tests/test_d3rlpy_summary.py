@@ -1,5 +1,7 @@
 """The d3rlpy experiment's comparison with singlib's own agents (experiments/d3rlpy_baselines.py). It needs no
 d3rlpy: the comparison reads only evaluation records, so it runs in the project's venv and in CI."""
+from pathlib import Path
+
 import pytest
 
 from conftest import load_experiment
@@ -58,3 +60,17 @@ def test_runs_evaluated_on_other_scenes_are_not_compared(baselines):
     agents = {which: {"rl": [evaluation("ssss")]} for which in ("best", "last")}
     with pytest.raises(ValueError, match="different scenes"):
         baselines.beside_singlib(results, agents)
+
+
+def test_the_committed_summary_md_is_the_one_its_summary_json_gives(baselines):
+    """results/d3rlpy/summary.md is written from the dict saved as summary.json: reading the JSON back (its keys
+    sorted) gives the same table, rows in the same order, and no p-value printed as an impossible 0.000."""
+    from singlib.files import read_json
+
+    folder = Path(__file__).resolve().parents[1] / "results" / "d3rlpy"
+    summary = read_json(folder / "summary.json", "d3rlpy summary", "see experiments/README.md")
+    text = (folder / "summary.md").read_text(encoding="utf-8")
+    assert baselines.summary_text(summary) == text
+    assert "| 0.000 |" not in text and "| < 0.001 |" in text
+    singlib_rows = [line.split("|")[1].strip() for line in text.splitlines() if line.startswith("| singlib ")]
+    assert singlib_rows[:3] == ["singlib RL", "singlib RL-ES", "singlib RL-LES"]
