@@ -48,14 +48,14 @@ from singlib.config import DDPGConfig, Range, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
-from singlib.evaluation import aggregate, episode_successes, summarize
+from singlib.evaluation import aggregate, paired_runs, summarize
 from singlib.files import (atomic_write_json, atomic_write_text, file_digest, read_json,
                            verify_digest, write_digest)
 from singlib.observation import codes_from_visual_state
 from singlib.policies import Policy
 from singlib.reproduce import load_evaluations
 from singlib.rollout import run_episode, scene_seeds
-from singlib.stats import p_value_text, paired_success_test
+from singlib.stats import p_value_text
 from singlib.terminal import Ending
 
 ALGORITHMS = ("td3+bc", "iql", "cql", "bc")
@@ -398,15 +398,11 @@ def singlib_agents(run: Path) -> dict:
     return agents
 
 
-def _scene_seeds(evaluation: dict) -> list[int]:
-    return [record["scene_seed"] for record in evaluation["records"]]
-
-
 def beside_singlib(results: list[dict], agents: dict) -> dict:
     """d3rlpy's runs beside singlib's agents on the same evaluation scenes, best and last: every policy's
     ``aggregate`` (success with the pooled Wilson interval and per-seed rates) and the paired tests, seed k with seed
-    k, scene by scene (``paired_success_test``), of each d3rlpy run against singlib's RL and, for BC, singlib's BC of
-    the same heuristic. ValueError when the two were evaluated on different scenes."""
+    k, scene by scene (``singlib.evaluation.paired_runs``), of each d3rlpy run against singlib's RL and, for BC,
+    singlib's BC of the same heuristic. ValueError when the two were evaluated on different scenes."""
     groups = {}
     for r in results:
         groups.setdefault(f"{r['settings']['algorithm']}/{r['settings']['target']}", []).append(r)
@@ -420,13 +416,9 @@ def beside_singlib(results: list[dict], agents: dict) -> dict:
             for reference in ("rl", COUNTERPARTS.get(key)):
                 if reference not in ours:
                     continue
-                k = min(len(evaluations), len(ours[reference]))
-                a, b = evaluations[:k], ours[reference][:k]
-                if [_scene_seeds(e) for e in a] != [_scene_seeds(e) for e in b]:
-                    raise ValueError(f"d3rlpy {key} and singlib's {reference} were evaluated on different scenes; "
-                                     "give --episodes the run's number of evaluation scenes")
-                paired.append({"d3rlpy": key, "singlib": reference, "seeds": k,
-                               **paired_success_test(episode_successes(a), episode_successes(b))})
+                paired.append({"d3rlpy": key, "singlib": reference,
+                               **paired_runs(evaluations, ours[reference], f"d3rlpy {key}", f"singlib's {reference}",
+                                             hint="give --episodes the run's number of evaluation scenes")})
         out[which] = {"d3rlpy": {key: aggregate(e) for key, e in theirs.items()},
                       "singlib": {policy: aggregate(e) for policy, e in ours.items()}, "paired": paired}
     return out

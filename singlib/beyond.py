@@ -32,12 +32,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS
-from .evaluation import aggregate, compare_success, episode_successes, evaluation_pool
+from .evaluation import aggregate, compare_success, evaluation_pool, paired_runs
 from .figures import beyond_success_figure, save_figure
 from .files import atomic_write_json, atomic_write_text, read_json, write_digest
 from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed
 from .similarity import HEURISTICS, similarity_analysis
-from .stats import p_value_text, paired_success_test
+from .stats import p_value_text
 from .training import Member, train_many
 
 CLONING = ("bc-es", "bc-les")
@@ -163,13 +163,10 @@ def paired_tests(new: dict, reference: dict) -> list[dict]:
         for ref in REFERENCES:
             if ref not in reference:
                 continue
-            k = min(len(runs), len(reference[ref]))
-            a, b = runs[:k], reference[ref][:k]
-            if [r["episodes"] for r in a] != [r["episodes"] for r in b]:
-                raise ValueError(f"{policy} and {ref} were evaluated on different numbers of scenes")
-            test = paired_success_test(episode_successes(a), episode_successes(b))
-            welch = compare_success(aggregate(a), aggregate(b))
-            rows.append({"policy": policy, "reference": ref, "seeds": k, **test, "p_seeds": welch["p_seeds"]})
+            test = paired_runs(runs, reference[ref], policy, ref)
+            k = test["seeds"]
+            welch = compare_success(aggregate(runs[:k]), aggregate(reference[ref][:k]))
+            rows.append({"policy": policy, "reference": ref, **test, "p_seeds": welch["p_seeds"]})
     return rows
 
 

@@ -9,7 +9,8 @@
   denominator); fell rate; mean and standard deviation of the number of pushes
   over successful episodes.
 * **Seeds and comparisons**: ``aggregate`` summarises the evaluations of one policy's seeds, ``compare_success``
-  tests one policy against another. The statistics themselves live in ``singlib.stats``.
+  tests one policy against another from their rates, ``paired_runs`` scene by scene. The statistics themselves
+  live in ``singlib.stats``.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from .env import SingulationEnv
 from .files import atomic_write_text, read_json
 from .processes import cap_workers, worker_pool
 from .rollout import DEFAULT_EVALUATION_SEED, run_episode, scene_seeds
-from .stats import standard_error, t_interval, two_proportion_test, welch_test, wilson_interval
+from .stats import paired_success_test, standard_error, t_interval, two_proportion_test, welch_test, wilson_interval
 from .terminal import Ending
 
 
@@ -82,6 +83,21 @@ def episode_successes(runs: list[dict]) -> np.ndarray:
     """bool (episodes of all runs,): every episode's success, run after run, scene after scene (the pairs of
     ``singlib.stats.paired_success_test`` when two policies' runs were on the same scenes, seed k with seed k)."""
     return np.array([rec["terminal"] == Ending.SINGULATED for r in runs for rec in r["records"]], bool)
+
+
+def paired_runs(runs_a: list[dict], runs_b: list[dict], name_a: str, name_b: str, hint: str = "") -> dict:
+    """Two policies' evaluations compared scene by scene, seed k with seed k: the first k = min(len(runs_a),
+    len(runs_b)) runs of each, whose scene seeds must agree run for run and episode for episode.
+
+    Returns ``singlib.stats.paired_success_test``'s dict (difference a - b, only_a, only_b, pairs, McNemar p) with
+    ``seeds`` = k. ValueError naming both policies (and ``hint``, what to do) when they met different scenes: a
+    paired test of unpaired outcomes would be silently wrong."""
+    k = min(len(runs_a), len(runs_b))
+    a, b = runs_a[:k], runs_b[:k]
+    if [[rec["scene_seed"] for rec in r["records"]] for r in a] != [[rec["scene_seed"] for rec in r["records"]]
+                                                                   for r in b]:
+        raise ValueError(f"{name_a} and {name_b} were evaluated on different scenes" + (f"; {hint}" if hint else ""))
+    return {"seeds": k, **paired_success_test(episode_successes(a), episode_successes(b))}
 
 
 def compare_success(a: dict, b: dict) -> dict:

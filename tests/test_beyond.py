@@ -30,6 +30,7 @@ from singlib.ddpg import (
     train_ddpg,
 )
 from singlib.ensemble import train_ensemble
+from singlib.evaluation import paired_runs
 from singlib.files import atomic_torch_save, verify_digest
 from singlib.heuristics import decide_both
 from singlib.observation import visual_state_from_codes
@@ -229,6 +230,26 @@ def test_paired_success_test_counts_the_discordant_scenes():
     assert paired_success_test(a, a)["p"] == 1.0
     with pytest.raises(ValueError, match="one length"):
         paired_success_test(a, b[:3])
+
+
+def _evaluation(outcomes: str, scenes=None) -> dict:
+    """The part of an evaluation a paired test reads: its records, from a string of outcomes (s singulated)."""
+    scenes = scenes if scenes is not None else range(100, 100 + len(outcomes))
+    return {"records": [{"scene_seed": seed, "terminal": "singulated" if o == "s" else "fell"}
+                        for seed, o in zip(scenes, outcomes, strict=True)]}
+
+
+def test_paired_runs_pairs_seed_k_with_seed_k_and_refuses_other_scenes():
+    new = [_evaluation("ssfs"), _evaluation("ssss")]
+    reference = [_evaluation("sfff"), _evaluation("sfss"), _evaluation("ffff")]    # its third seed has no partner
+    test = paired_runs(new, reference, "bc-es", "rl")
+    assert (test["seeds"], test["pairs"], test["only_a"], test["only_b"]) == (2, 8, 3, 0)
+    assert test["difference"] == pytest.approx(3 / 8)
+    shuffled = [_evaluation("sfff", scenes=[101, 100, 102, 103]), _evaluation("sfss")]
+    with pytest.raises(ValueError, match="bc-es and rl were evaluated on different scenes; rerun them"):
+        paired_runs(new, shuffled, "bc-es", "rl", hint="rerun them")
+    with pytest.raises(ValueError, match="different scenes"):                      # the same count is not enough
+        paired_runs(new, [_evaluation("sfff", scenes=range(200, 204)), _evaluation("sfss")], "bc-es", "rl")
 
 
 def test_p_values_print_with_three_decimals_and_never_as_zero():
