@@ -392,3 +392,21 @@ def test_the_paired_rows_pool_a_policys_seeds_scene_by_scene():
           "model": {"source": "none"}} for c in cells[:3]]), "cmd", [row])
     assert "| LES − RL |" in table and f"| paper | +25.0 (p {row['p_scenes']:.3f}) |" in table
     assert "RL (2 seeds)" in table
+
+
+def test_the_committed_random_policy_plays_the_paper_worlds_episodes_in_every_sensing_world():
+    """A sensing shift corrupts only what a policy observes. The random policy observes nothing, so in every
+    sensing world of results/shift it must end exactly the episodes it ends in the paper's world, record for record
+    (and a scene shift, which changes the physics, must change some)."""
+    cells = Path(__file__).resolve().parents[1] / "results" / "shift" / "evaluations" / "random"
+    def records(world):
+        return json.loads((cells / f"{world}.json").read_text(encoding="utf-8"))["records"]
+
+    paper = records("paper")
+    by_kind = {"sensing": [], "scene": []}
+    for path in sorted(cells.glob("*=*.json")):
+        world = path.stem
+        by_kind[SHIFTS[world.partition("=")[0]].kind].append(world)
+    assert len(by_kind["sensing"]) >= 6 and len(by_kind["scene"]) >= 6
+    assert [w for w in by_kind["sensing"] if records(w) != paper] == []
+    assert all(records(w) != paper for w in by_kind["scene"])
