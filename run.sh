@@ -24,9 +24,9 @@ install_torch() {
   elif "$venv/bin/pip" install --progress-bar on --no-index --no-deps "$spec" 2>/dev/null; then
     # A wheel of torch in pip's --find-links folders (a wheelhouse, or this machine's CPU build): torch from there,
     # then what it needs from the index (torch itself is then satisfied and kept).
+    "$venv/bin/pip" install --progress-bar on "$spec"
     echo "[run.sh] 3/4 PyTorch's CPU index is not reachable; installed PyTorch from pip's local wheels:" \
          "$("$venv/bin/python" -c 'import torch; print(torch.__version__)')"
-    "$venv/bin/pip" install --progress-bar on "$spec"
   else
     echo "[run.sh] 3/4 PyTorch's CPU index is not reachable: installing PyTorch from the default index" \
          "(on Linux a CUDA build, several GB; macOS and Windows get CPU builds)"
