@@ -410,3 +410,23 @@ def test_the_committed_random_policy_plays_the_paper_worlds_episodes_in_every_se
     assert len(by_kind["sensing"]) >= 6 and len(by_kind["scene"]) >= 6
     assert [w for w in by_kind["sensing"] if records(w) != paper] == []
     assert all(records(w) != paper for w in by_kind["scene"])
+
+
+def test_the_committed_paper_world_cells_of_a_runs_agents_are_that_runs_evaluations():
+    """A shift-study cell of the paper's world is an evaluation on the run's own evaluation scenes. For an agent
+    whose actor came from a run (not the float16 shipped copy), it must end every episode as that run's evaluation
+    of the same actor does, scene for scene: results/beyond/evaluations/<policy>_<k>.json for the agents beyond the
+    paper. This ties the cells to the agents the beyond table reports."""
+    root = Path(__file__).resolve().parents[1] / "results"
+    checked = 0
+    for path in sorted((root / "shift" / "evaluations").glob("*_seed*/paper.json")):
+        cell = json.loads(path.read_text(encoding="utf-8"))
+        if cell["model"]["source"] != "agents" or "/beyond/" not in cell["model"]["file"]:
+            continue
+        evaluation = root / "beyond" / "evaluations" / f"{cell['policy']}_{cell['model']['seed']}.json"
+        reported = json.loads(evaluation.read_text(encoding="utf-8"))
+        assert reported["model"] == cell["model"]["file"], path
+        assert [(r["scene_seed"], r["pushes"], r["terminal"]) for r in reported["records"]] == \
+            [(r["scene_seed"], r["pushes"], r["terminal"]) for r in cell["records"]], path
+        checked += 1
+    assert checked >= 2, "results/shift should hold the paper-world cells of the agents beyond the paper"
