@@ -15,7 +15,16 @@ from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).resolve().parent
 BUNDLED = {"notebooks": "bundled/notebooks", "results": "bundled/results"}   # checkout folder -> inside the package
-SKIPPED = shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__", "*.pyc")
+SKIPPED_NAMES = shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__", "*.pyc")
+NOT_BUNDLED = {"results/shift/evaluations"}
+"""Checkout folders the wheel leaves out: the shift study's per-cell files (7 MB), which only the study itself reads
+to resume; the course reads the study's results.json."""
+
+
+def skipped(folder, names):
+    """``copytree``'s ignore: the build's litter, and the folders of NOT_BUNDLED."""
+    relative = Path(folder).resolve().relative_to(HERE).as_posix()
+    return set(SKIPPED_NAMES(folder, names)) | {n for n in names if f"{relative}/{n}" in NOT_BUNDLED}
 
 
 class BuildWithCourse(build_py):
@@ -30,7 +39,7 @@ class BuildWithCourse(build_py):
                 raise SystemExit(f"setup.py: {HERE / source} is missing: build from a checkout or a full sdist")
             destination = Path(self.build_lib) / "singlib" / target
             shutil.rmtree(destination, ignore_errors=True)
-            shutil.copytree(HERE / source, destination, ignore=SKIPPED)
+            shutil.copytree(HERE / source, destination, ignore=skipped)
 
 
 setup(cmdclass={"build_py": BuildWithCourse})

@@ -104,8 +104,10 @@ def test_the_wheel_carries_the_course_the_results_and_the_licence(installed_whee
     bundled = site / "singlib" / "bundled"
     assert sorted(p.name for p in (bundled / "notebooks").glob("*.ipynb")) == \
         sorted(p.name for p in course_root().glob("*.ipynb"))
-    for name in ("paper/evaluations/es.json", "paper/timings.json", "cpu-budget/evaluations", "ablations"):
+    for name in ("paper/evaluations/es.json", "paper/timings.json", "cpu-budget/evaluations", "ablations",
+                 "shift/results.json", "beyond/results.json"):
         assert (bundled / "results" / name).exists(), name
+    assert not (bundled / "results" / "shift" / "evaluations").exists()    # the study's cells stay in the checkout
     assert list(site.glob("singlib-*.dist-info/licenses/LICENSE"))
     megabytes = wheel.stat().st_size / 1e6
     print(f"wheel: {megabytes:.1f} MB")
