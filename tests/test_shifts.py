@@ -12,9 +12,10 @@ from conftest import load_experiment
 
 from singlib import stats
 from singlib.cli import main as cli_main
-from singlib.config import SingulationConfig
+from singlib.config import ReproductionConfig, SingulationConfig
 from singlib.env import SingulationEnv
-from singlib.files import atomic_write_json, verify_digest
+from singlib.files import atomic_write_json, read_json, verify_digest
+from singlib.reproduce import evaluation_file
 from singlib.scene import draw_scene, draw_target
 from singlib.shifts import SHIFTS, Sensor, parse_shift, shift_image, shifted_config
 
@@ -417,16 +418,18 @@ def test_the_committed_paper_world_cells_of_a_runs_agents_are_that_runs_evaluati
     whose actor came from a run (not the float16 shipped copy), it must end every episode as that run's evaluation
     of the same actor does, scene for scene: results/beyond/evaluations/<policy>_<k>.json for the agents beyond the
     paper. This ties the cells to the agents the beyond table reports."""
-    root = Path(__file__).resolve().parents[1] / "results"
+    kept = load_study().RECORD_KEYS          # what a cell keeps of every episode
+    root = ROOT / "results"
+    seeds = list(ReproductionConfig().seeds)
     checked = 0
     for path in sorted((root / "shift" / "evaluations").glob("*_seed*/paper.json")):
-        cell = json.loads(path.read_text(encoding="utf-8"))
+        cell = read_json(path, "shift-study cell")
         if cell["model"]["source"] != "agents" or "/beyond/" not in cell["model"]["file"]:
             continue
-        evaluation = root / "beyond" / "evaluations" / f"{cell['policy']}_{cell['model']['seed']}.json"
-        reported = json.loads(evaluation.read_text(encoding="utf-8"))
+        evaluation = evaluation_file(root / "beyond" / "evaluations", cell["policy"],
+                                     seeds.index(cell["model"]["seed"]))
+        reported = read_json(evaluation, "beyond evaluation")
         assert reported["model"] == cell["model"]["file"], path
-        assert [(r["scene_seed"], r["pushes"], r["terminal"]) for r in reported["records"]] == \
-            [(r["scene_seed"], r["pushes"], r["terminal"]) for r in cell["records"]], path
+        assert [{k: r[k] for k in kept} for r in reported["records"]] == cell["records"], path
         checked += 1
     assert checked >= 2, "results/shift should hold the paper-world cells of the agents beyond the paper"
