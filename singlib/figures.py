@@ -470,15 +470,24 @@ def shift_figure(rows: list[dict]):
             ax.set_title(f"{name} ({shift.kind})")
             ax.set_xlabel(shift.unit)
             ax.set_ylim(0, 102)
-        for ax in axes.flat[len(names):]:
+        spare = list(axes.flat[len(names):])
+        for ax in spare:
             ax.axis("off")
         for ax in axes[:, 0]:
             ax.set_ylabel("success (%)")
         handles, labels = axes.flat[0].get_legend_handles_labels()
-        legend_lines = math.ceil(len(policies) / 6)
-        fig.legend(handles, labels, loc="lower center", ncol=math.ceil(len(policies) / legend_lines),
-                   frameon=False, bbox_to_anchor=(0.5, -0.02))
-        fig.tight_layout(rect=(0, 0.05 * legend_lines, 1, 1))
+        if spare:                     # the legend fills the empty panels of the last line
+            fig.tight_layout()
+            boxes = [ax.get_position() for ax in spare]
+            centre = ((min(b.x0 for b in boxes) + max(b.x1 for b in boxes)) / 2,
+                      (min(b.y0 for b in boxes) + max(b.y1 for b in boxes)) / 2)
+            fig.legend(handles, labels, loc="center", ncol=min(len(policies), 2 * len(spare)), frameon=False,
+                       bbox_to_anchor=centre, title="policy")
+        else:                         # under the panels
+            legend_lines = math.ceil(len(policies) / 6)
+            fig.legend(handles, labels, loc="lower center", ncol=math.ceil(len(policies) / legend_lines),
+                       frameon=False, bbox_to_anchor=(0.5, -0.02))
+            fig.tight_layout(rect=(0, 0.05 * legend_lines, 1, 1))
     return fig
 
 

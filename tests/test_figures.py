@@ -262,6 +262,24 @@ def test_every_policy_has_its_own_colour_and_the_shift_figure_draws_the_agents_b
     plt.close(fig)
 
 
+def test_the_shift_figures_legend_fills_the_empty_panels_of_its_last_line():
+    from singlib.shifts import SHIFTS
+
+    names = list(SHIFTS)[:6]                              # 4 panels on the first line, 2 on the second
+    rows = [{"policy": "es", "shift": None, "level": None, "success_rate": 0.9, "success_ci": [0.85, 0.94]}]
+    rows += [{"policy": "es", "shift": name, "level": SHIFTS[name].identity, "success_rate": 0.8,
+              "success_ci": [0.75, 0.85]} for name in names]
+    fig = figures.shift_figure(rows)
+    fig.canvas.draw()
+    hidden = [ax for ax in fig.axes if not ax.axison]
+    assert len(hidden) == 2
+    box = fig.legends[0].get_window_extent().transformed(fig.transFigure.inverted())
+    left = min(ax.get_position().x0 for ax in hidden)
+    bottom = max(ax.get_position().y1 for ax in hidden)
+    assert box.x0 >= left and box.y1 <= bottom                   # inside the two empty slots, not over a panel
+    plt.close(fig)
+
+
 def test_the_beyond_figure_draws_each_policys_mean_interval_and_seeds_and_shades_only_the_new_agents():
     def agg(rate, seeds):
         return {"success_rate": rate, "success_ci": [rate - 0.05, min(rate + 0.03, 1.0)], "seeds": len(seeds),
