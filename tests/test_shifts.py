@@ -417,18 +417,20 @@ def test_the_committed_paper_world_cells_of_a_runs_agents_are_that_runs_evaluati
     """A shift-study cell of the paper's world is an evaluation on the run's own evaluation scenes. For an agent
     whose actor came from a run (not the float16 shipped copy), it must end every episode as that run's evaluation
     of the same actor does, scene for scene: results/beyond/evaluations/<policy>_<k>.json for the agents beyond the
-    paper. This ties the cells to the agents the beyond table reports."""
+    paper, results/paper/evaluations/<policy>_<k>.json for the paper's. This ties the cells to the agents the
+    tables report."""
     kept = load_study().RECORD_KEYS          # what a cell keeps of every episode
     root = ROOT / "results"
     seeds = list(ReproductionConfig().seeds)
     checked = 0
     for path in sorted((root / "shift" / "evaluations").glob("*_seed*/paper.json")):
         cell = read_json(path, "shift-study cell")
-        if cell["model"]["source"] != "agents" or "/beyond/" not in cell["model"]["file"]:
+        if cell["model"]["source"] != "agents":
             continue
-        evaluation = evaluation_file(root / "beyond" / "evaluations", cell["policy"],
+        run_part = "beyond" if "/beyond/" in cell["model"]["file"] else "paper"
+        evaluation = evaluation_file(root / run_part / "evaluations", cell["policy"],
                                      seeds.index(cell["model"]["seed"]))
-        reported = read_json(evaluation, "beyond evaluation")
+        reported = read_json(evaluation, f"{run_part} evaluation")
         assert reported["model"] == cell["model"]["file"], path
         assert [{k: r[k] for k in kept} for r in reported["records"]] == cell["records"], path
         checked += 1
