@@ -8,7 +8,8 @@ seed, so within a world every policy meets the same scenes and, under a sensing 
 worlds are the paper's and each shift at each of its study levels (``Shift.levels``). A cell is written to
 ``<out>/evaluations/<agent>/<world>.json`` with its digest as soon as it is done, and a cell already there is
 skipped, so an interrupted study resumes with the same command. Once every cell asked for is there (or with
-``--report``), the tables ``results.md`` and ``results.json`` and the figures ``shift.png`` (success against each
+``--report``), the tables ``results.md`` and ``results.json`` (success with intervals, the heuristics' paired
+leads, each learned policy's drop seed by seed) and the figures ``shift.png`` (success against each
 shift's level) and ``shift-grid.png`` (every policy in every world), each with its PDF, are written from all the
 cells in the folder.
 
@@ -153,6 +154,29 @@ def summary_rows(cells: list[dict]) -> list[dict]:
     return list(rows.values())
 
 
+def seed_drops(rows: list[dict]) -> list[dict]:
+    """Each learned policy's loss of success from the paper's world to each shifted world, seed by seed.
+
+    A seed's drop is its own success rate in the paper's world minus its rate in the shifted world (fractions;
+    > 0: it lost). ``drop`` is the mean over the seeds, ``low`` and ``high`` the smallest and largest seed's: with
+    several seeds their spread is the training-seed noise that a pooled Wilson interval leaves out. rows:
+    ``summary_rows``'s; a policy without a paper-world row, or a seed not measured there, is left out."""
+    in_paper = {r["policy"]: {a["agent"]: a["success_rate"] for a in r["per_agent"]}
+                for r in rows if r["world"] == PAPER_WORLD}
+    drops = []
+    for row in rows:
+        if row["world"] == PAPER_WORLD or row["policy"] not in TRAINED_POLICIES or row["policy"] not in in_paper:
+            continue
+        paper = in_paper[row["policy"]]
+        per_agent = [{"agent": a["agent"], "drop": paper[a["agent"]] - a["success_rate"]}
+                     for a in row["per_agent"] if a["agent"] in paper]
+        if per_agent:
+            values = [a["drop"] for a in per_agent]
+            drops.append({"policy": row["policy"], "world": row["world"], "drop": float(np.mean(values)),
+                          "low": min(values), "high": max(values), "per_agent": per_agent})
+    return drops
+
+
 HEURISTICS = ("es", "les")
 
 
@@ -206,9 +230,10 @@ def paired_rows(cells: list[dict]) -> list[dict]:
     return rows
 
 
-def results_markdown(rows: list[dict], command: str, pairs: list[dict] = ()) -> str:
+def results_markdown(rows: list[dict], command: str, pairs: list[dict] = (), drops: list[dict] = ()) -> str:
     """The tables: success % [95 % CI] with a line per world and a column per policy; then, for each heuristic,
-    its paired lead over each learned policy in each world."""
+    its paired lead over each learned policy in each world; then each learned policy's drop from the paper's world
+    over its seeds (``seed_drops``)."""
     policies = [p for p in POLICY_NAMES if any(r["policy"] == p for r in rows)]
     world_order = study_worlds()
     seen = {r["world"] for r in rows}
@@ -246,6 +271,24 @@ def results_markdown(rows: list[dict], command: str, pairs: list[dict] = ()) -> 
             cells = [f"{100 * q['difference']:+.1f} (p {p_value_text(q['p_scenes'])})"
                      if (q := paired.get((world, heuristic, p))) else "–" for p in opponents]
             lines.append(f"| {world} | " + " | ".join(cells) + " |")
+    by_drop = {(d["world"], d["policy"]): d for d in drops}
+    dropping = [p for p in policies if any(k[1] == p for k in by_drop)]
+    if dropping:
+        lines += ["", "Each learned policy's drop from its success in the paper's world, in points (> 0: it lost "
+                  "success): with several seeds, the mean of each seed's own drop [the smallest, the largest], the "
+                  "spread the training seeds give (a scene shift's drop also compares two sets of scenes).", "",
+                  "| world | " + " | ".join(p.upper() for p in dropping) + " |", "|---|" + "---|" * len(dropping)]
+        for world in [w for w in world_order if any((w, p) in by_drop for p in dropping)]:
+            cells = []
+            for policy in dropping:
+                d = by_drop.get((world, policy))
+                if d is None:
+                    cells.append("–")
+                elif len(d["per_agent"]) > 1:
+                    cells.append(f"{100 * d['drop']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}]")
+                else:
+                    cells.append(f"{100 * d['drop']:+.1f}")
+            lines.append(f"| {world} | " + " | ".join(cells) + " |")
     models = {}
     for row in rows:
         for model in row["models"]:
@@ -266,13 +309,15 @@ def write_report(out: Path, command: str) -> Path:
     rows, pairs = summary_rows(cells), paired_rows(cells)
     if not rows:
         raise SystemExit(f"shift_study: no cells in {out / 'evaluations'} yet")
-    atomic_write_json(out / "results.json", {"rows": rows, "pairs": pairs, "command": command}, digest=True)
+    drops = seed_drops(rows)
+    atomic_write_json(out / "results.json", {"rows": rows, "pairs": pairs, "drops": drops, "command": command},
+                      digest=True)
     if any(row["shift"] for row in rows):
         figures = save_figure(shift_figure(rows), "shift", out)
         figures += save_figure(shift_grid_figure(rows), "shift-grid", out)
         for path in figures:
             write_digest(path)
-    return atomic_write_text(out / "results.md", results_markdown(rows, command, pairs), digest=True)
+    return atomic_write_text(out / "results.md", results_markdown(rows, command, pairs, drops), digest=True)
 
 
 def main(argv=None) -> int:

@@ -395,6 +395,32 @@ def test_the_paired_rows_pool_a_policys_seeds_scene_by_scene():
     assert "RL (2 seeds)" in table
 
 
+def test_the_seed_drops_compare_each_seed_with_its_own_paper_world_score():
+    """BC-ES's seeds start at 0.9 and 0.8 in the paper's world and fall to 0.6 and 0.7 under flips: drops of 0.3 and
+    0.1, not the pooled rates' difference applied to each; a heuristic, a world without the seed's paper-world cell
+    and the paper's world itself get no drop."""
+    study = load_study()
+
+    def row(policy, world, rates):
+        return {"policy": policy, "world": world, "per_agent": [{"agent": f"{policy}_seed{k}", "success_rate": r}
+                                                               for k, r in enumerate(rates)]}
+
+    rows = [row("bc-es", "paper", [0.9, 0.8]), row("bc-es", "flips=0.01", [0.6, 0.7]),
+            row("rl", "paper", [0.9]), row("rl", "flips=0.01", [0.95]), row("es", "paper", [0.99]),
+            row("es", "flips=0.01", [0.9]), row("rl-es", "flips=0.01", [0.5])]
+    drops = study.seed_drops(rows)
+    assert [(d["policy"], d["world"]) for d in drops] == [("bc-es", "flips=0.01"), ("rl", "flips=0.01")]
+    bc, rl = drops
+    assert [a["drop"] for a in bc["per_agent"]] == [pytest.approx(0.3), pytest.approx(0.1)]
+    assert (bc["drop"], bc["low"], bc["high"]) == (pytest.approx(0.2), pytest.approx(0.1), pytest.approx(0.3))
+    assert rl["drop"] == pytest.approx(-0.05)                      # a gain is a negative drop
+    summary = [{**r, "success_ci": [0, 1], "success_rate": 0.5, "agents": [a["agent"] for a in r["per_agent"]],
+                "models": [], "episodes": 200 * len(r["per_agent"])} for r in rows]
+    table = study.results_markdown(summary, "cmd", [], drops)
+    assert "| world | RL | BC-ES |" in table
+    assert "| flips=0.01 | -5.0 | +20.0 [+10.0, +30.0] |" in table
+
+
 def test_the_committed_random_policy_plays_the_paper_worlds_episodes_in_every_sensing_world():
     """A sensing shift corrupts only what a policy observes. The random policy observes nothing, so in every
     sensing world of results/shift it must end exactly the episodes it ends in the paper's world, record for record
