@@ -33,7 +33,8 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")        # before numpy and torch start their thread pools
 
 import numpy as np
-from singlib.agents import LEARNED_POLICIES, POLICY_NAMES, TRAINED_POLICIES, parse_run_name, shipped_model
+from singlib.agents import (LEARNED_POLICIES, POLICY_LABELS, POLICY_NAMES, TRAINED_POLICIES, parse_run_name,
+                            shipped_model)
 from singlib.config import ReproductionConfig
 from singlib.evaluation import evaluate, evaluation_pool
 from singlib.stats import mcnemar_test, p_value_text, paired_success_test, scene_test, wilson_interval
@@ -243,7 +244,7 @@ def results_markdown(rows: list[dict], command: str, pairs: list[dict] = (), dro
              "Success % [95 % Wilson interval] on the same evaluation scenes for every policy in a world "
              "(a learned policy's seeds pooled: its column heading gives how many); `singlib config` and "
              "environment.md, \"Shifted worlds\", define each shift. A missing cell was not run.", "",
-             "| world | " + " | ".join(p.upper() + (f" ({seeds[p]} seeds)" if seeds[p] > 1 else "")
+             "| world | " + " | ".join(POLICY_LABELS[p] + (f" ({seeds[p]} seeds)" if seeds[p] > 1 else "")
                                       for p in policies) + " |",
              "|---|" + "---|" * len(policies)]
     for world in [w for w in world_order if w in seen]:
@@ -261,11 +262,12 @@ def results_markdown(rows: list[dict], command: str, pairs: list[dict] = (), dro
         opponents = [p for p in policies if any(k[1:] == (heuristic, p) for k in paired)]
         if not opponents:
             continue
-        lines += ["", f"{heuristic.upper()} − learned policy on the same scenes (paired, the policy's seeds pooled): "
-                  "the difference of success rates in points and p, a paired t-test over the scenes of the "
+        lines += ["", f"{POLICY_LABELS[heuristic]} − learned policy on the same scenes (paired, the policy's seeds "
+                  "pooled): the difference of success rates in points and p, a paired t-test over the scenes of the "
                   "heuristic's success minus the policy's mean success over its seeds (with one seed, close to "
                   "McNemar's test; results.json also has McNemar's exact p of the pooled (scene, seed) pairs).", "",
-                  "| world | " + " | ".join(f"{heuristic.upper()} − {p.upper()}" for p in opponents) + " |",
+                  "| world | " + " | ".join(f"{POLICY_LABELS[heuristic]} − {POLICY_LABELS[p]}" for p in opponents)
+                  + " |",
                   "|---|" + "---|" * len(opponents)]
         for world in [w for w in world_order if any((w, heuristic, p) in paired for p in opponents)]:
             cells = [f"{100 * q['difference']:+.1f} (p {p_value_text(q['p_scenes'])})"
@@ -277,7 +279,8 @@ def results_markdown(rows: list[dict], command: str, pairs: list[dict] = (), dro
         lines += ["", "Each learned policy's drop from its success in the paper's world, in points (> 0: it lost "
                   "success): with several seeds, the mean of each seed's own drop [the smallest, the largest], the "
                   "spread the training seeds give (a scene shift's drop also compares two sets of scenes).", "",
-                  "| world | " + " | ".join(p.upper() for p in dropping) + " |", "|---|" + "---|" * len(dropping)]
+                  "| world | " + " | ".join(POLICY_LABELS[p] for p in dropping) + " |",
+                  "|---|" + "---|" * len(dropping)]
         for world in [w for w in world_order if any((w, p) in by_drop for p in dropping)]:
             cells = []
             for policy in dropping:
