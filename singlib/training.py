@@ -200,11 +200,15 @@ def finish_agent(out_dir, scheme: str, seed: int, config: DDPGConfig, history: d
               "folder": out_dir.name,
               # Training time over every (resumed) invocation, from the per-epoch log; this call's own time apart.
               "seconds": float(np.nansum(history["seconds"])), "call_seconds": call_seconds}
-    save_actor(out_dir / "actor.pt", best, extra=report)
+    # The actors leave this call's own time out: exported again by a resumed call, a finished agent's actor keeps
+    # its bytes, so its digest (and every evaluation recorded with it) stays current.
+    provenance = {key: value for key, value in report.items() if key != "call_seconds"}
+    save_actor(out_dir / "actor.pt", best, extra=provenance)
     checkpoint = load_torch_file(out_dir / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint")
     last = DDPGAgent(DDPGConfig.from_dict(checkpoint["config"]))
     last.load_state_dict(checkpoint["networks"])
-    save_actor(out_dir / "actor_last.pt", last, extra={**report, "checkpoint": "last", "epoch": checkpoint["epoch"]})
+    save_actor(out_dir / "actor_last.pt", last,
+               extra={**provenance, "checkpoint": "last", "epoch": checkpoint["epoch"]})
     atomic_write_text(out_dir / "report.json", json.dumps(report, indent=1), digest=True)
     return report
 

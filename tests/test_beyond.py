@@ -31,7 +31,7 @@ from singlib.ddpg import (
 )
 from singlib.ensemble import train_ensemble
 from singlib.evaluation import paired_runs
-from singlib.files import atomic_torch_save, verify_digest
+from singlib.files import atomic_torch_save, file_digest, verify_digest
 from singlib.heuristics import decide_both
 from singlib.observation import visual_state_from_codes
 from singlib.stats import p_value_text, paired_success_test
@@ -378,9 +378,12 @@ def test_the_beyond_stage_resumes_without_training_again(tiny_reproduction):
     folder = path.parent
     actors = sorted(folder.glob("agents/*/last.pt"))
     before = {p: p.stat().st_mtime_ns for p in actors}
+    exported = {p: file_digest(p) for p in folder.glob("agents/*/actor*.pt")}
     timings = json.loads((folder / "timings.json").read_text(encoding="utf-8"))
     run_beyond(run)
     assert {p: p.stat().st_mtime_ns for p in actors} == before          # nothing trained again
+    # an actor exported again has the same bytes (not this call's time): cells made with it stay current
+    assert {p: file_digest(p) for p in exported} == exported
     again = json.loads((folder / "timings.json").read_text(encoding="utf-8"))
     assert set(again) == set(timings) and again["evaluate"] - timings["evaluate"] < 30
 
