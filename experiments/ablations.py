@@ -31,11 +31,12 @@ import numpy as np
 
 from singlib.agents import LEARNED_POLICIES, parse_run_name
 from singlib.dataset import load_dataset, outcomes_by_agreement
-from singlib.ddpg import CHECKPOINT_FORMAT, REGENERATE_CHECKPOINT, DDPGAgent, DDPGConfig, read_log, save_actor
+from singlib.ddpg import REGENERATE_CHECKPOINT, read_log
 from singlib.evaluation import aggregate, compare_success, evaluate, load_results, save_results
 from singlib.figures import ablation_figure, save_figure
-from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, load_torch_file, write_digest
+from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, write_digest
 from singlib.reproduce import CHECKPOINTS, PAPER
+from singlib.training import save_last_actor
 
 
 def policy_and_seed(run: Path) -> tuple[str, int]:
@@ -57,11 +58,8 @@ def last_actor(run: Path) -> Path:
     """Write run/actor_last.pt from last.pt (the final epoch's weights) once; returns its path."""
     path = run / "actor_last.pt"
     if not path.exists():
-        checkpoint = load_torch_file(run / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint", REGENERATE_CHECKPOINT)
-        agent = DDPGAgent(DDPGConfig.from_dict(checkpoint["config"]))
-        agent.load_state_dict(checkpoint["networks"])
         report = json.loads((run / "report.json").read_text(encoding="utf-8"))
-        save_actor(path, agent, extra={**report, "checkpoint": "last", "epoch": checkpoint["epoch"]})
+        save_last_actor(run, report, regenerate=REGENERATE_CHECKPOINT)
     return path
 
 

@@ -200,17 +200,30 @@ def finish_agent(out_dir, scheme: str, seed: int, config: DDPGConfig, history: d
               "folder": out_dir.name,
               # Training time over every (resumed) invocation, from the per-epoch log; this call's own time apart.
               "seconds": float(np.nansum(history["seconds"])), "call_seconds": call_seconds}
-    # The actors leave this call's own time out: exported again by a resumed call, a finished agent's actor keeps
-    # its bytes, so its digest (and every evaluation recorded with it) stays current.
-    provenance = {key: value for key, value in report.items() if key != "call_seconds"}
-    save_actor(out_dir / "actor.pt", best, extra=provenance)
-    checkpoint = load_torch_file(out_dir / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint")
-    last = DDPGAgent(DDPGConfig.from_dict(checkpoint["config"]))
-    last.load_state_dict(checkpoint["networks"])
-    save_actor(out_dir / "actor_last.pt", last,
-               extra={**provenance, "checkpoint": "last", "epoch": checkpoint["epoch"]})
+    save_actor(out_dir / "actor.pt", best, extra=actor_provenance(report))
+    save_last_actor(out_dir, report)
     atomic_write_text(out_dir / "report.json", json.dumps(report, indent=1), digest=True)
     return report
+
+
+def actor_provenance(report: dict) -> dict:
+    """What an exported actor records of its agent's report: all but the call's own time (``call_seconds``), so an
+    actor exported again by a resumed call keeps its bytes, and its digest (and every evaluation recorded with it)
+    stays current."""
+    return {key: value for key, value in report.items() if key != "call_seconds"}
+
+
+def save_last_actor(out_dir, report: dict, regenerate: str | None = None) -> Path:
+    """out_dir/actor_last.pt: the actor of out_dir/last.pt (the last epoch's weights) with the report's provenance,
+    the checkpoint and its epoch; returns its path. ``regenerate`` says in an error how to make last.pt again."""
+    out_dir = Path(out_dir)
+    hint = {} if regenerate is None else {"regenerate": regenerate}
+    checkpoint = load_torch_file(out_dir / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint", **hint)
+    last = DDPGAgent(DDPGConfig.from_dict(checkpoint["config"]))
+    last.load_state_dict(checkpoint["networks"])
+    path = out_dir / "actor_last.pt"
+    save_actor(path, last, extra={**actor_provenance(report), "checkpoint": "last", "epoch": checkpoint["epoch"]})
+    return path
 
 
 def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int = 0, ddpg_overrides: dict | None = None,
