@@ -11,6 +11,7 @@ import pytest
 from conftest import load_experiment
 
 from singlib import stats
+from singlib.agents import POLICY_LABELS
 from singlib.cli import main as cli_main
 from singlib.config import ReproductionConfig, SingulationConfig
 from singlib.env import SingulationEnv
@@ -461,3 +462,28 @@ def test_the_committed_paper_world_cells_of_a_runs_agents_are_that_runs_evaluati
         assert [{k: r[k] for k in kept} for r in reported["records"]] == cell["records"], path
         checked += 1
     assert checked >= 2, "results/shift should hold the paper-world cells of the agents beyond the paper"
+
+
+def test_the_shift_pages_table_is_the_committed_results():
+    """docs/shift.md copies a few rows of results/shift/results.md into its table by hand; every number there must
+    be the committed success % of that policy (seeds pooled) in that world, so a study run again cannot leave the
+    page behind."""
+    page = (ROOT / "docs" / "shift.md").read_text(encoding="utf-8").splitlines()
+    results = read_json(ROOT / "results" / "shift" / "results.json", "shift-study results")
+    success = {(row["world"], row["policy"]): f"{100 * row['success_rate']:.1f}" for row in results["rows"]}
+    policy_of_label = {label: policy for policy, label in POLICY_LABELS.items()}
+    start = page.index(next(line for line in page if line.startswith("| world | random |")))
+    header = [cell.strip() for cell in page[start].strip("|").split("|")]
+    policies = [policy_of_label[label] for label in header[1:]]
+    compared = 0
+    for line in page[start + 2:]:
+        if not line.startswith("|"):
+            break
+        world, *numbers = [cell.strip().strip("`") for cell in line.strip("|").split("|")]
+        world = "paper" if world == "the paper's" else world
+        assert len(numbers) == len(policies), line
+        for policy, number in zip(policies, numbers, strict=True):
+            assert number == success[world, policy], f"docs/shift.md: {policy} in {world} is {number}, " \
+                                                     f"results.json has {success[world, policy]}"
+            compared += 1
+    assert compared >= 5 * len(set(policies)) and len(set(policies)) == len(policies) >= 10
