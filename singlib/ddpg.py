@@ -38,6 +38,7 @@ import copy
 import csv
 import hashlib
 import math
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -51,7 +52,8 @@ from tqdm.auto import tqdm
 
 from .config import DDPGConfig
 from .device import flushed_denormals, resolve_device, to_cpu
-from .files import atomic_torch_save, atomic_write_csv, atomic_write_json, load_torch_file, plain, verify_digest
+from .files import (atomic_torch_save, atomic_write_csv, atomic_write_json, digest_path, load_torch_file, plain,
+                    replace_pair, verify_digest)
 
 REGENERATE_CHECKPOINT = "delete it to train this agent from scratch"
 REGENERATE_AGENT = "train the agent again into a new folder (`singlib train --out NEW ...`)"
@@ -522,7 +524,8 @@ def checkpoint_epochs(folder) -> int:
     """Epochs the run in ``folder`` has finished, from its last.pt (0 without a folder or a last.pt)."""
     if folder is None or not (Path(folder) / "last.pt").exists():
         return 0
-    return int(load_torch_file(Path(folder) / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint").get("epoch", 0))
+    return int(load_torch_file(Path(folder) / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint",
+                               REGENERATE_CHECKPOINT).get("epoch", 0))
 
 
 def write_run_config(folder: Path, config: DDPGConfig, rows: int, fingerprint: str) -> None:
@@ -532,13 +535,22 @@ def write_run_config(folder: Path, config: DDPGConfig, rows: int, fingerprint: s
         "data_rows": rows, "data_fingerprint": fingerprint, "torch_version": str(torch.__version__)}, digest=True)
 
 
-def write_epoch_files(folder: Path, agent: DDPGAgent, actor_optimizer: dict, critic_optimizer: dict, history: dict,
-                      epoch: int, best_score: float, best_epoch: int, fingerprint: str, improved: bool) -> None:
-    """After an epoch: best.pt (if ``improved``), last.pt and log.csv, each written atomically.
+PENDING_CHECKPOINT = "last.pt.new"
+"""An epoch's last.pt while the other members of its group still write theirs (``write_epoch_checkpoint``)."""
+
+
+def write_epoch_checkpoint(folder: Path, agent: DDPGAgent, actor_optimizer: dict, critic_optimizer: dict,
+                           history: dict, epoch: int, best_score: float, best_epoch: int, fingerprint: str,
+                           improved: bool) -> None:
+    """After an epoch, the first of its two steps: best.pt (if ``improved``) and the epoch's checkpoint as
+    ``PENDING_CHECKPOINT``, each written atomically; ``commit_epoch`` makes it last.pt once every member of the
+    group has written its own.
 
     actor_optimizer, critic_optimizer: the optimisers' state dicts (``torch.optim.Adam.state_dict()`` of the
-    agent's own parameters). best.pt goes before last.pt: if we crash between the two, the resumed run redoes
-    this epoch (deterministically) and rewrites both.
+    agent's own parameters). A member's weights depend on the group it trains in, so a group's members must
+    resume from one epoch: a run stopped between two members' files must not leave one at epoch e and another at
+    e - 1 (the one behind would redo epoch e alone, and come out slightly different). best.pt goes first: if we
+    crash before the commit, the resumed run redoes this epoch (deterministically) and rewrites it.
     """
     if improved:
         save_agent(folder / "best.pt", agent, {"epoch": epoch, "validation": history["validation"][-1]})
@@ -547,9 +559,74 @@ def write_epoch_files(folder: Path, agent: DDPGAgent, actor_optimizer: dict, cri
         "networks": agent.state_dict(), "actor_optimizer": to_cpu(actor_optimizer),
         "critic_optimizer": to_cpu(critic_optimizer), "history": history,
         "best_score": best_score, "best_epoch": best_epoch, "data_fingerprint": fingerprint,
-    }, folder / "last.pt")
+    }, folder / PENDING_CHECKPOINT)
+
+
+def commit_epoch(folder: Path, history: dict) -> None:
+    """The second step, once every member of the group has its pending checkpoint: it becomes last.pt, then
+    log.csv is written (atomically) from ``history``."""
+    replace_pair(folder / PENDING_CHECKPOINT, folder / "last.pt")
+    write_log(folder, history)
+
+
+def write_log(folder: Path, history: dict) -> None:
+    """folder/log.csv: one row per epoch of ``history``, columns LOG_COLUMNS, with its digest."""
     atomic_write_csv(folder / "log.csv", LOG_COLUMNS, zip(*(history[k] for k in LOG_COLUMNS), strict=True),
                      digest=True)
+
+
+def settle_checkpoints(folders) -> None:
+    """Before a group resumes: finish or undo the commit of an epoch that a stopped run left half done.
+
+    Pending checkpoints of epoch e are made last.pt where the commit had begun: some member already has epoch e
+    in last.pt (the group's pending files were all written before the first commit) and every member still at
+    e - 1 has its pending file; or where the folders are one member's. Any other pending file is deleted (its
+    epoch is redone). A sidecar left waiting by a kill inside ``replace_pair`` is moved beside its file. Then a
+    log.csv with fewer or more rows than last.pt's epochs is written again from last.pt's history."""
+    folders = [Path(f) for f in folders if f is not None]
+    for folder in folders:
+        waiting = digest_path(folder / PENDING_CHECKPOINT)
+        if waiting.exists() and not (folder / PENDING_CHECKPOINT).exists():
+            os.replace(waiting, digest_path(folder / "last.pt"))
+    committed = {folder: checkpoint_epochs(folder) for folder in folders}
+    pending = {folder: _pending_epoch(folder) for folder in folders}
+    for epoch in sorted({e for e in pending.values() if e is not None}):
+        behind = [f for f in folders if committed[f] == epoch - 1]
+        ready = [f for f in behind if pending[f] == epoch]
+        begun = len(folders) == 1 or any(committed[f] == epoch for f in folders) or len(ready) == len(folders)
+        if ready and begun and len(ready) == len(behind):
+            for folder in ready:
+                replace_pair(folder / PENDING_CHECKPOINT, folder / "last.pt")
+                committed[folder], pending[folder] = epoch, None
+    for folder in folders:
+        if pending[folder] is not None:
+            for path in (folder / PENDING_CHECKPOINT, digest_path(folder / PENDING_CHECKPOINT)):
+                path.unlink(missing_ok=True)
+        if committed[folder] and _log_rows(folder) != committed[folder]:
+            history = load_torch_file(folder / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint",
+                                      REGENERATE_CHECKPOINT)["history"]
+            for key in LOG_COLUMNS:     # a column added after the checkpoint was written: NaN for its epochs
+                history.setdefault(key, [math.nan] * len(history["epoch"]))
+            write_log(folder, history)
+
+
+def _pending_epoch(folder: Path) -> int | None:
+    """The epoch of folder's pending checkpoint, None without one, -1 for one that does not read back."""
+    if not (folder / PENDING_CHECKPOINT).exists():
+        return None
+    try:
+        return int(load_torch_file(folder / PENDING_CHECKPOINT, CHECKPOINT_FORMAT, "DDPG checkpoint")["epoch"])
+    except (ValueError, KeyError, TypeError):
+        return -1
+
+
+def _log_rows(folder: Path) -> int:
+    """Rows (epochs) of folder/log.csv, 0 without one."""
+    try:
+        with open(folder / "log.csv", encoding="utf-8", newline="") as f:
+            return max(0, sum(1 for _ in csv.reader(f)) - 1)
+    except FileNotFoundError:
+        return 0
 
 
 class DivergedError(ValueError):
@@ -608,8 +685,9 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
     ``singlib.ensemble.EnsembleLearner``), all at the same epoch, trained up to epoch ``until``.
 
     configs, validates, folders, fingerprints: one per member (validate, folder and fingerprint may be None).
-    A member with a folder resumes from its last.pt (all must resume, or none) and gets, after every epoch, the
-    files of ``write_epoch_files``; config.json is (re)written first. Member k's epoch e visits its transitions in
+    A member with a folder resumes from its last.pt (all must resume, or none; ``settle_checkpoints`` first) and
+    gets, after every epoch, the files of ``write_epoch_checkpoint`` and, once every member has them,
+    ``commit_epoch``'s; config.json is (re)written first. Member k's epoch e visits its transitions in
     ``epoch_order(configs[k], n, e)``, in batches of batch_size. A NaN or infinite loss stops the run with a
     ``DivergedError`` before that epoch's files are written. Returns the members' histories (LOG_COLUMNS).
     """
@@ -617,6 +695,7 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
     histories = [empty_history() for _ in range(k_members)]
     best = [(-math.inf, 0) for _ in range(k_members)]
     start_epoch, resumed = 0, []
+    settle_checkpoints(folders)
     for k, folder in enumerate(folders):
         if folder is None:
             continue
@@ -664,8 +743,11 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
                 if improved:
                     best[k] = (score if validates[k] is not None else -math.inf, epoch)
                 if folders[k] is not None:
-                    write_epoch_files(Path(folders[k]), agent, *learner.optimizer_states(k), histories[k], epoch,
-                                      best[k][0], best[k][1], fingerprints[k], improved)
+                    write_epoch_checkpoint(Path(folders[k]), agent, *learner.optimizer_states(k), histories[k],
+                                           epoch, best[k][0], best[k][1], fingerprints[k], improved)
+            for k, folder in enumerate(folders):     # every member's checkpoint is written: commit the epoch
+                if folder is not None:
+                    commit_epoch(Path(folder), histories[k])
             bar.set_postfix(epoch=epoch, critic=f"{np.mean([m[0] for m in means]):.4f}",
                             validation=f"{histories[0]['validation'][-1]:.3f}")
     bar.close()
@@ -682,7 +764,8 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
     validate: optional ``validate(agent, epoch) -> float`` called after every epoch, e.g. the
     success rate on validation scenes (not the evaluation scenes); higher is better.
     checkpoint_dir: optional folder. After every epoch it gets (all written atomically)
-      last.pt   -- everything to resume: networks, optimiser states, history, best score;
+      last.pt   -- everything to resume: networks, optimiser states, history, best score (written as
+                   last.pt.new first, then renamed: ``commit_epoch``);
       best.pt   -- the agent of the best validation score so far (earliest on ties), or of the last
                    epoch without a validate callback; load with load_agent or load_actor;
       log.csv   -- one row per epoch, columns LOG_COLUMNS;

@@ -15,8 +15,9 @@ For member k with config k:
   targets exact copies;
 * data order: ``epoch_order(config_k, n, epoch)``, batches of ``batch_size`` in that order;
 * after every epoch: its own ``validate(agent, epoch)``, best (earliest on ties) / last checkpoints, log.csv and
-  config.json in its own folder, in the single trainer's file formats (``write_epoch_files``), so that either
-  trainer resumes the other's run, and ``singlib.agents`` / evaluation read the agents unchanged.
+  config.json in its own folder, in the single trainer's file formats (``write_epoch_checkpoint``,
+  ``commit_epoch``), so that either trainer resumes the other's run, and ``singlib.agents`` / evaluation read the
+  agents unchanged.
 
 The weights agree with K separate ``train_ddpg`` runs to float rounding, not bit for bit: a batched matrix
 multiply adds its products in another order than ``addmm`` (tests/test_ensemble.py measures the difference), and
@@ -55,6 +56,7 @@ from .ddpg import (
     ddpg_step,
     empty_history,
     read_checkpoint,
+    settle_checkpoints,
     to_tensors,
     train_epochs,
 )
@@ -362,9 +364,12 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
     heuristic, per-member (N, 2) actions of theirs (default: train_data['heuristic_action'] for all, if it holds
     one). configs: equal except ``seed``, ``imitation`` and ``imitation_weight`` (``check_compatible``).
     validates, checkpoint_dirs: optional, one per member (None entries allowed). Each folder gets the single
-    trainer's files after every epoch and resumes from its last.pt. If the members' folders hold different
-    epochs (a run stopped between two members' files), the members behind train first, among themselves, up to
-    the others, then all continue together. until: optional, per member, the epoch to stop at (default
+    trainer's files after every epoch and resumes from its last.pt; an epoch is committed for the whole group at
+    once (``settle_checkpoints``), so a run stopped between two members' files resumes them from one epoch, bit
+    for bit as an uninterrupted run. If the members' folders hold different epochs all the same (agents trained
+    apart, brought together), the members behind train first, among themselves, up to the others, then all
+    continue together (the weights then differ slightly from a run that trained them together throughout).
+    until: optional, per member, the epoch to stop at (default
     ``configs[k].epochs``; a later call with the full schedule continues from there).
     device: 'cpu', 'cuda' or 'auto'. fused: fused Adam (default True).
 
@@ -404,6 +409,7 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
     if any(folder is None for folder in folders) and any(checkpoint_epochs(folder) for folder in folders):
         raise ValueError("members without a checkpoint folder cannot train beside members that resume theirs")
 
+    settle_checkpoints(folders)
     results: list = [None] * k_members
     while True:
         finished = [checkpoint_epochs(folder) for folder in folders]          # epochs in each member's last.pt

@@ -330,6 +330,17 @@ def remove_stale_temp_files(folder, recursive: bool = False, target: str | None 
     return removed
 
 
+def replace_pair(source, target) -> Path:
+    """Move ``source`` and its sidecar onto ``target`` and its sidecar (``os.replace``), with Ctrl-C held back and
+    under the target pair's lock. A kill between the two renames (SIGKILL cannot be held back) leaves ``target``
+    new beside ``source``'s sidecar still waiting, which ``singlib.ddpg.settle_checkpoints`` completes."""
+    source, target = Path(source), Path(target)
+    with deferred_signals(), _pair_lock(target):
+        os.replace(source, target)
+        os.replace(digest_path(source), digest_path(target))
+    return target
+
+
 def atomic_write_bytes(path, data: bytes, digest: bool = False) -> Path:
     """Write a binary file atomically (``digest``: and its sidecar)."""
     with atomic_open(path, "wb", digest=digest) as f:

@@ -179,3 +179,77 @@ def test_a_diverging_member_stops_the_group_naming_that_member(tmp_path):
         train_ensemble(data, CONFIGS, rewards=[data["reward"], huge, data["reward"]], checkpoint_dirs=dirs,
                        progress=False)
     assert not any((d / "last.pt").exists() for d in dirs)
+
+
+class Stop(BaseException):
+    """The run stopped here (a kill): raised by a patched step of the epoch's file writing."""
+
+
+def stop_at(monkeypatch, name: str, epoch: int, member: int, partial=None):
+    """Patch singlib.ddpg's ``name`` (write_epoch_checkpoint, commit_epoch or replace_pair) to stop the run at its
+    call for ``member`` in ``epoch``; ``partial(args)`` does part of that call first."""
+    import singlib.ddpg as ddpg
+    real, calls = getattr(ddpg, name), []
+
+    def patched(*args, **kwargs):
+        calls.append(args)
+        if len(calls) == (epoch - 1) * len(CONFIGS) + member + 1:
+            if partial:
+                partial(args)
+            raise Stop
+        return real(*args, **kwargs)
+    monkeypatch.setattr(ddpg, name, patched)
+
+
+def move_the_file_only(args):
+    """replace_pair's first rename without its second: the kill lands between the file and its sidecar."""
+    import os
+    os.replace(args[0], args[1])
+
+
+@pytest.mark.parametrize("name, partial", [("write_epoch_checkpoint", None), ("commit_epoch", None),
+                                           ("replace_pair", move_the_file_only)],
+                         ids=["before-the-last-members-file", "between-two-commits", "inside-a-commit"])
+def test_a_run_stopped_between_two_members_files_resumes_bit_for_bit(tmp_path, monkeypatch, name, partial):
+    """A member's weights depend on its group, so a group must resume from one epoch: stopped in epoch 2 after
+    members 0 and 1 wrote their files and before member 2 did, the run goes on to the very bits of an uninterrupted
+    one (member 2 redoing epoch 2 alone comes out ~1e-8 apart, and 50 epochs of the paper's nets make that another
+    agent)."""
+    data = random_transitions(N)
+    rewards = member_rewards(data)
+    configs = [replace(c, epochs=3) for c in CONFIGS]
+    whole = train_ensemble(data, configs, rewards=rewards, checkpoint_dirs=[tmp_path / "a" / str(k) for k in range(3)],
+                           progress=False)
+    dirs = [tmp_path / "b" / str(k) for k in range(3)]
+    with monkeypatch.context() as patch:
+        stop_at(patch, name, epoch=2, member=2, partial=partial)
+        with pytest.raises(Stop):
+            train_ensemble(data, configs, rewards=rewards, checkpoint_dirs=dirs, progress=False)
+    resumed = train_ensemble(data, configs, rewards=rewards, checkpoint_dirs=dirs, progress=False)
+    for k, ((a, history_a), (b, history_b)) in enumerate(zip(whole, resumed, strict=True)):
+        assert max_difference(a, b) == 0.0, f"member {k}"
+        assert history_a["critic_loss"] == history_b["critic_loss"] and history_b["epoch"] == [1, 2, 3]
+        with open(dirs[k] / "log.csv", encoding="utf-8") as f:
+            assert [row[0] for row in csv.reader(f)][1:] == ["1", "2", "3"]
+        assert sorted(p.name for p in dirs[k].iterdir()) == sorted(p.name for p in (tmp_path / "a" / str(k)).iterdir())
+
+
+def test_a_single_agent_stopped_before_its_commit_resumes_bit_for_bit(tmp_path, monkeypatch):
+    data = random_transitions(N)
+    config = replace(CONFIGS[0], epochs=2)
+    whole, _ = train_ddpg(data, config, checkpoint_dir=tmp_path / "a", progress=False)
+    import singlib.ddpg as ddpg
+    real = ddpg.commit_epoch
+
+    def stop_at_the_last(folder, history):
+        if len(history["epoch"]) == 2:
+            raise Stop
+        real(folder, history)
+    with monkeypatch.context() as patch:
+        patch.setattr(ddpg, "commit_epoch", stop_at_the_last)
+        with pytest.raises(Stop):
+            train_ddpg(data, config, checkpoint_dir=tmp_path / "b", progress=False)
+    assert (tmp_path / "b" / ddpg.PENDING_CHECKPOINT).exists()
+    resumed, history = train_ddpg(data, config, checkpoint_dir=tmp_path / "b", progress=False)
+    assert max_difference(whole, resumed) == 0.0 and history["epoch"] == [1, 2]
+    assert not (tmp_path / "b" / ddpg.PENDING_CHECKPOINT).exists()
