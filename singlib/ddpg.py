@@ -38,7 +38,6 @@ import copy
 import csv
 import hashlib
 import math
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -53,7 +52,7 @@ from tqdm.auto import tqdm
 from .config import DDPGConfig
 from .device import flushed_denormals, resolve_device, to_cpu
 from .files import (atomic_torch_save, atomic_write_csv, atomic_write_json, digest_path, load_torch_file, plain,
-                    replace_pair, verify_digest)
+                    recorded_digest, replace_pair, verify_digest, write_digest)
 
 REGENERATE_CHECKPOINT = "delete it to train this agent from scratch"
 REGENERATE_AGENT = "train the agent again into a new folder (`singlib train --out NEW ...`)"
@@ -587,7 +586,8 @@ def settle_checkpoints(folders) -> None:
     for folder in folders:
         waiting = digest_path(folder / PENDING_CHECKPOINT)
         if waiting.exists() and not (folder / PENDING_CHECKPOINT).exists():
-            os.replace(waiting, digest_path(folder / "last.pt"))
+            write_digest(folder / "last.pt", recorded_digest(folder / PENDING_CHECKPOINT))
+            waiting.unlink()
     committed = {folder: checkpoint_epochs(folder) for folder in folders}
     pending = {folder: _pending_epoch(folder) for folder in folders}
     for epoch in sorted({e for e in pending.values() if e is not None}):

@@ -331,13 +331,17 @@ def remove_stale_temp_files(folder, recursive: bool = False, target: str | None 
 
 
 def replace_pair(source, target) -> Path:
-    """Move ``source`` and its sidecar onto ``target`` and its sidecar (``os.replace``), with Ctrl-C held back and
-    under the target pair's lock. A kill between the two renames (SIGKILL cannot be held back) leaves ``target``
-    new beside ``source``'s sidecar still waiting, which ``singlib.ddpg.settle_checkpoints`` completes."""
+    """Move ``source`` onto ``target`` (``os.replace``) and give it ``source``'s digest in ``target``'s sidecar, with
+    Ctrl-C held back and under the target pair's lock. A kill between the two (SIGKILL cannot be held back) leaves
+    ``target`` new beside ``source``'s sidecar still waiting, which ``singlib.ddpg.settle_checkpoints`` completes."""
     source, target = Path(source), Path(target)
+    digest = recorded_digest(source)
+    if digest is None:
+        raise ValueError(f"{source}: no digest beside it ({digest_path(source).name}) to move with it")
     with deferred_signals(), _pair_lock(target):
         os.replace(source, target)
-        os.replace(digest_path(source), digest_path(target))
+        write_digest(target, digest)            # the sidecar names its file: written anew, not renamed
+        digest_path(source).unlink()
     return target
 
 

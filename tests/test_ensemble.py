@@ -20,6 +20,7 @@ from singlib.ddpg import (
     update,
 )
 from singlib.ensemble import EnsembleNetworks, StackedData, train_ensemble
+from singlib.files import verify_digest
 
 from test_ddpg import TINY, random_transitions
 
@@ -232,6 +233,8 @@ def test_a_run_stopped_between_two_members_files_resumes_bit_for_bit(tmp_path, m
         with open(dirs[k] / "log.csv", encoding="utf-8") as f:
             assert [row[0] for row in csv.reader(f)][1:] == ["1", "2", "3"]
         assert sorted(p.name for p in dirs[k].iterdir()) == sorted(p.name for p in (tmp_path / "a" / str(k)).iterdir())
+        verify_digest(dirs[k] / "last.pt", "DDPG checkpoint")
+        assert (dirs[k] / "last.pt.sha256").read_text(encoding="utf-8").endswith("  last.pt\n")   # names its file
 
 
 def test_a_single_agent_stopped_before_its_commit_resumes_bit_for_bit(tmp_path, monkeypatch):
