@@ -52,7 +52,7 @@ from tqdm.auto import tqdm
 from .config import DDPGConfig
 from .device import flushed_denormals, resolve_device, to_cpu
 from .files import (atomic_torch_save, atomic_write_csv, atomic_write_json, digest_path, load_torch_file, plain,
-                    recorded_digest, replace_pair, verify_digest, write_digest)
+                    recorded_digest, replace_pair, sha256_file, verify_digest, write_digest)
 
 REGENERATE_CHECKPOINT = "delete it to train this agent from scratch"
 REGENERATE_AGENT = "train the agent again into a new folder (`singlib train --out NEW ...`)"
@@ -577,23 +577,26 @@ def write_log(folder: Path, history: dict) -> None:
 def settle_checkpoints(folders) -> None:
     """Before a group resumes: finish or undo the commit of an epoch that a stopped run left half done.
 
-    Pending checkpoints of epoch e are made last.pt where the commit had begun: some member already has epoch e
-    in last.pt (the group's pending files were all written before the first commit) and every member still at
-    e - 1 has its pending file; or where the folders are one member's. Any other pending file is deleted (its
-    epoch is redone). A sidecar left waiting by a kill inside ``replace_pair`` is moved beside its file. Then a
-    log.csv with fewer or more rows than last.pt's epochs is written again from last.pt's history."""
+    Pending checkpoints of epoch e are made last.pt where every member still at e - 1 has its pending file and
+    the commit had begun (some member already has epoch e in last.pt: the group's pending files were all written
+    before the first commit) or every member of the group is pending. Any other pending file is deleted (its
+    epoch is redone). A sidecar left waiting by a kill inside ``replace_pair`` becomes last.pt's if it is last.pt's
+    digest. Then a log.csv with fewer or more rows than last.pt's epochs is written again from last.pt's history.
+    The trainers call this once before a group resumes (``train_ddpg``, ``singlib.ensemble.train_ensemble``)."""
     folders = [Path(f) for f in folders if f is not None]
     for folder in folders:
         waiting = digest_path(folder / PENDING_CHECKPOINT)
         if waiting.exists() and not (folder / PENDING_CHECKPOINT).exists():
-            write_digest(folder / "last.pt", recorded_digest(folder / PENDING_CHECKPOINT))
+            digest = recorded_digest(folder / PENDING_CHECKPOINT)
+            if (folder / "last.pt").exists() and digest == sha256_file(folder / "last.pt"):
+                write_digest(folder / "last.pt", digest)
             waiting.unlink()
     committed = {folder: checkpoint_epochs(folder) for folder in folders}
     pending = {folder: _pending_epoch(folder) for folder in folders}
     for epoch in sorted({e for e in pending.values() if e is not None}):
         behind = [f for f in folders if committed[f] == epoch - 1]
         ready = [f for f in behind if pending[f] == epoch]
-        begun = len(folders) == 1 or any(committed[f] == epoch for f in folders) or len(ready) == len(folders)
+        begun = any(committed[f] == epoch for f in folders) or len(ready) == len(folders)
         if ready and begun and len(ready) == len(behind):
             for folder in ready:
                 replace_pair(folder / PENDING_CHECKPOINT, folder / "last.pt")
@@ -685,7 +688,7 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
     ``singlib.ensemble.EnsembleLearner``), all at the same epoch, trained up to epoch ``until``.
 
     configs, validates, folders, fingerprints: one per member (validate, folder and fingerprint may be None).
-    A member with a folder resumes from its last.pt (all must resume, or none; ``settle_checkpoints`` first) and
+    A member with a folder resumes from its last.pt (all must resume, or none; the caller settles them first) and
     gets, after every epoch, the files of ``write_epoch_checkpoint`` and, once every member has them,
     ``commit_epoch``'s; config.json is (re)written first. Member k's epoch e visits its transitions in
     ``epoch_order(configs[k], n, e)``, in batches of batch_size. A NaN or infinite loss stops the run with a
@@ -695,7 +698,6 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
     histories = [empty_history() for _ in range(k_members)]
     best = [(-math.inf, 0) for _ in range(k_members)]
     start_epoch, resumed = 0, []
-    settle_checkpoints(folders)
     for k, folder in enumerate(folders):
         if folder is None:
             continue
@@ -789,6 +791,7 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
     learner = AgentLearner(config, train_data, device)
     folder = Path(checkpoint_dir) if checkpoint_dir is not None else None
     fingerprint = data_fingerprint(train_data) if folder is not None else None
+    settle_checkpoints([folder])
     [history] = train_epochs(learner, [config], n, config.epochs, validates=[validate], folders=[folder],
                              fingerprints=[fingerprint], progress=progress)
     return learner.member(0), history
