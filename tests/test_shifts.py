@@ -11,7 +11,7 @@ import pytest
 from conftest import load_experiment
 
 from singlib import stats
-from singlib.agents import POLICY_LABELS
+from singlib.agents import POLICY_LABELS, TRAINED_POLICIES
 from singlib.cli import main as cli_main
 from singlib.config import ReproductionConfig, SingulationConfig
 from singlib.env import SingulationEnv
@@ -461,7 +461,27 @@ def test_the_committed_paper_world_cells_of_a_runs_agents_are_that_runs_evaluati
         assert reported["model"] == cell["model"]["file"], path
         assert [{k: r[k] for k in kept} for r in reported["records"]] == cell["records"], path
         checked += 1
-    assert checked >= 2, "results/shift should hold the paper-world cells of the agents beyond the paper"
+    assert checked == len(TRAINED_POLICIES) * len(seeds), "results/shift should hold every run agent's paper cell"
+
+
+def test_the_committed_study_has_every_seed_of_every_learned_policy_in_every_world():
+    """docs/shift.md and notebook 11 read the study as three seeds of every learned policy, each a run's own
+    float32 actor: every (trained policy, seed, world) must have its cell, from a run's agents, not the shipped
+    seed-0 copy (and every cell's digest verifies)."""
+    from singlib.shifts import study_worlds
+
+    seeds = set(ReproductionConfig().seeds)
+    found = {}
+    for path in sorted((ROOT / "results" / "shift" / "evaluations").glob("*/*.json")):
+        cell = read_json(path, "shift-study cell")     # checked against its digest
+        assert cell["world"] == path.stem, path
+        if cell["policy"] in TRAINED_POLICIES:
+            assert cell["model"]["source"] == "agents", f"{path}: {cell['model']}"
+            found.setdefault((cell["policy"], cell["world"]), set()).add(cell["model"]["seed"])
+    worlds = study_worlds()
+    missing = [(policy, world, sorted(seeds - found.get((policy, world), set())))
+               for policy in TRAINED_POLICIES for world in worlds if found.get((policy, world)) != seeds]
+    assert missing == [], f"cells missing (policy, world, seeds): {missing[:5]}"
 
 
 def test_the_shift_pages_table_is_the_committed_results():
