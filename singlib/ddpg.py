@@ -462,6 +462,14 @@ def empty_history() -> dict:
     return {k: [] for k in LOG_COLUMNS}
 
 
+def with_every_log_column(history: dict) -> dict:
+    """``history`` (a checkpoint's) completed in place with every LOG_COLUMNS key: a column added after the
+    checkpoint was written is NaN for each of its epochs."""
+    for key in LOG_COLUMNS:
+        history.setdefault(key, [math.nan] * len(history["epoch"]))
+    return history
+
+
 def _comparable(config_dict: dict) -> dict:
     # epochs may grow on resume ("train 10 more"); everything else must match. Fields added to the config
     # later take their defaults in a checkpoint that predates them.
@@ -608,9 +616,7 @@ def settle_checkpoints(folders) -> None:
         if committed[folder] and _log_rows(folder) != committed[folder]:
             history = load_torch_file(folder / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint",
                                       REGENERATE_CHECKPOINT)["history"]
-            for key in LOG_COLUMNS:     # a column added after the checkpoint was written: NaN for its epochs
-                history.setdefault(key, [math.nan] * len(history["epoch"]))
-            write_log(folder, history)
+            write_log(folder, with_every_log_column(history))
 
 
 def _pending_epoch(folder: Path) -> int | None:
@@ -705,9 +711,7 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
         if last.exists():
             checkpoint = read_checkpoint(last, configs[k], fingerprints[k])
             learner.load_member(k, checkpoint)
-            histories[k], start_epoch = checkpoint.history, checkpoint.epoch
-            for key in LOG_COLUMNS:     # a column added after the checkpoint was written: NaN for its epochs
-                histories[k].setdefault(key, [math.nan] * len(histories[k]["epoch"]))
+            histories[k], start_epoch = with_every_log_column(checkpoint.history), checkpoint.epoch
             best[k] = (checkpoint.best_score, checkpoint.best_epoch)
             resumed.append(k)
         write_run_config(Path(folder), configs[k], n, fingerprints[k])

@@ -18,7 +18,7 @@ from singlib.env import SingulationEnv
 from singlib.files import atomic_write_json, read_json, verify_digest
 from singlib.reproduce import evaluation_file
 from singlib.scene import draw_scene, draw_target
-from singlib.shifts import SHIFTS, Sensor, parse_shift, shift_image, shifted_config
+from singlib.shifts import SHIFTS, Sensor, parse_shift, shift_image, shifted_config, study_worlds
 
 ROOT = Path(__file__).resolve().parents[1]
 PUSHES = ([0.25, 0.0], [-0.6, 0.5], [0.9, -0.3])
@@ -468,8 +468,6 @@ def test_the_committed_study_has_every_seed_of_every_learned_policy_in_every_wor
     """docs/shift.md and notebook 11 read the study as three seeds of every learned policy, each a run's own
     float32 actor: every (trained policy, seed, world) must have its cell, from a run's agents, not the shipped
     seed-0 copy (and every cell's digest verifies)."""
-    from singlib.shifts import study_worlds
-
     seeds = set(ReproductionConfig().seeds)
     found = {}
     for path in sorted((ROOT / "results" / "shift" / "evaluations").glob("*/*.json")):
