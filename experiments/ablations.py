@@ -2,6 +2,7 @@
 
     OMP_NUM_THREADS=1 python experiments/ablations.py --group baseline=DIR --group authors-target=DIR ... \
         [--episodes 200] [--workers 2] [--out results/ablations]
+    python experiments/ablations.py --rederive [--out results/ablations]   # the tables again from the counts
 
 Each DIR holds training runs named ``<policy>_seed<k>`` (rl, rl-es, rl-les), as written by
 ``singlib train`` / ``singlib reproduce``. A run counts once its report.json exists (training
@@ -34,8 +35,9 @@ from singlib.dataset import load_dataset, outcomes_by_agreement
 from singlib.ddpg import REGENERATE_CHECKPOINT, read_log
 from singlib.evaluation import aggregate, compare_success, evaluate, load_results, save_results
 from singlib.figures import ablation_figure, save_figure
-from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, write_digest
+from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, read_json, write_digest
 from singlib.reproduce import CHECKPOINTS, PAPER
+from singlib.stats import p_value_text, two_level_bootstrap
 from singlib.training import save_last_actor
 
 
@@ -104,11 +106,34 @@ def analyse_group(folder: Path, episodes: int, workers: int, copy_logs_to: Path 
                 (copy_logs_to / r.name).mkdir(parents=True, exist_ok=True)
                 atomic_copy(r / "log.csv", copy_logs_to / r.name / "log.csv")
                 atomic_copy(r / "config.json", copy_logs_to / r.name / "config.json")
-    for shaped in ("rl-es", "rl-les"):
-        if shaped in out and "rl" in out:
-            for checkpoint in CHECKPOINTS:
-                out[shaped][checkpoint]["versus_rl"] = compare_success(out[shaped][checkpoint], out["rl"][checkpoint])
+    add_versus_rl(out)
     return out
+
+
+def add_versus_rl(group: dict) -> None:
+    """The shaped agents' ``versus_rl``: ``compare_success`` over training seeds, each checkpoint."""
+    for shaped in ("rl-es", "rl-les"):
+        if shaped in group and "rl" in group:
+            for checkpoint in CHECKPOINTS:
+                group[shaped][checkpoint]["versus_rl"] = compare_success(group[shaped][checkpoint],
+                                                                         group["rl"][checkpoint])
+
+
+def rederive(path: Path) -> dict:
+    """ablations.json's statistics computed again from its own counts (after a statistic changed): each seed's
+    successes are success rate x scenes, and the two-level bootstrap and the tests over seeds need no more (the
+    order of a seed's scenes does not enter them). The evaluations themselves are not needed."""
+    record = read_json(path, "ablations record")
+    for group in record["groups"].values():
+        for entry in group.values():
+            for checkpoint in CHECKPOINTS:
+                a = entry[checkpoint]
+                scenes = a["episodes"] // a["seeds"]
+                outcomes = [np.arange(scenes) < round(rate * scenes) for rate in a["success_per_seed"]]
+                a["success_seed_ci"] = list(two_level_bootstrap(outcomes))
+                a.pop("versus_rl", None)
+        add_versus_rl(group)
+    return record
 
 
 def _pct(x) -> str:
@@ -119,12 +144,13 @@ def markdown(groups: dict, descriptions: dict) -> str:
     lines = ["# Ablations: why shaping does not help our agents", "",
              "Success on the 200 evaluation scenes (%). `best` = the checkpoint of best validation success "
              "(50 validation scenes, disjoint from the evaluation ones); `last` = the final epoch's weights. "
-             "Δ vs RL: difference in points, with the pooled two-proportion z-test p and the Welch t-test p "
-             "over seeds.", ""]
+             "Δ vs RL: difference in points, with Welch's t-test and the exact permutation test over training "
+             "seeds (the unit of a method comparison, docs/evidence.md; with 3 seeds a side the permutation test "
+             "cannot go below p = 0.1).", ""]
     for name, group in groups.items():
         lines += [f"## {name}", "", descriptions.get(name, ""), "",
                   "| agent | checkpoint | seeds | per seed | mean | pooled 95 % CI | pushes "
-                  "| Δ vs RL | p pooled | p seeds |",
+                  "| Δ vs RL | Welch p (seeds) | permutation p (seeds) |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for policy, entry in group.items():
             for checkpoint in CHECKPOINTS:
@@ -132,8 +158,8 @@ def markdown(groups: dict, descriptions: dict) -> str:
                 vs = a.get("versus_rl")
                 lo, hi = a["success_ci"]
                 per_seed = " / ".join(_pct(r) for r in a["success_per_seed"])
-                delta = (f"{100 * vs['difference']:+.1f} | {vs['p_pooled']:.2f} | "
-                         + ("–" if math.isnan(vs["p_seeds"]) else f"{vs['p_seeds']:.2f}")) if vs else "– | – | –"
+                delta = (f"{100 * vs['difference']:+.1f} | {p_value_text(vs['p_seeds'])} | "
+                         f"{p_value_text(vs['p_permutation'])}") if vs else "– | – | –"
                 lines.append(f"| {policy.upper()} | {checkpoint} | {a['seeds']} | {per_seed} "
                              f"| {_pct(a['success_rate'])} | [{_pct(lo)}, {_pct(hi)}] "
                              f"| {a['mean_pushes']:.2f} ± {a['std_pushes']:.2f} | {delta} |")
@@ -186,7 +212,9 @@ DESCRIPTIONS = {
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--group", action="append", required=True, metavar="NAME=DIR")
+    parser.add_argument("--group", action="append", metavar="NAME=DIR")
+    parser.add_argument("--rederive", action="store_true",
+                        help="write --out's ablations.json and ablations.md again from its own counts (no evaluation)")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--dataset", help="the training dataset: adds what its random pushes led to, by agreement "
@@ -194,6 +222,15 @@ def main(argv=None):
     parser.add_argument("--out", default="results/ablations")
     args = parser.parse_args(argv)
     out = Path(args.out)
+    if args.rederive:
+        record = rederive(out / "ablations.json")
+        atomic_write_json(out / "ablations.json", record, indent=1, sort_keys=False, digest=True)
+        atomic_write_text(out / "ablations.md", markdown(record["groups"], DESCRIPTIONS)
+                          + agreement_markdown(record["agreement"]), digest=True)
+        print(f"rewrote {out / 'ablations.json'} and ablations.md from their counts")
+        return
+    if not args.group:
+        parser.error("--group NAME=DIR is required (or --rederive)")
     out.mkdir(parents=True, exist_ok=True)
     groups = {}
     for spec in args.group:

@@ -4,7 +4,7 @@
 
 Each run is a ``singlib reproduce`` folder (its ``evaluations/`` and ``timings.json``). For every policy and
 checkpoint (best, last) the table gives both runs' success (mean over seeds, with the per-seed rates), their
-difference, the per-seed Welch test and the pooled two-proportion test (``singlib.evaluation.compare_success``).
+difference, Welch's t-test and the exact permutation test over training seeds (``singlib.evaluation.compare_success``).
 
 "Within seed noise" is judged, for every learned policy and checkpoint, by two rules that must both hold:
 the per-seed Welch test does not reject equality (p >= 0.05), and the difference of the means is at most twice the
@@ -76,12 +76,13 @@ def markdown(rows: list[dict], first: Path, second: Path, agree: bool, sd: float
              "both runs. A heuristic must give the same episodes in both. "
              "(`python experiments/compare_runs.py FIRST SECOND`)", "",
              "| policy | checkpoint | first: success % (seeds) | second | second − first (points) | 2 SE of a "
-             "difference | Welch p | pooled p | verdict |", "|---|---|---|---|---|---|---|---|---|"]
+             "difference | Welch p (seeds) | permutation p (seeds) | verdict |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         bound = "–" if math.isnan(r["bound"]) else f"{100 * r['bound']:.1f}"
         welch = "–" if math.isnan(r["p_seeds"]) else f"{r['p_seeds']:.2f}"
         lines.append(f"| {r['policy'].upper()} | {r['checkpoint']} | {rate(r['first'])} | {rate(r['second'])} | "
-                     f"{100 * r['difference']:+.1f} | {bound} | {welch} | {r['p_pooled']:.2f} | {r['verdict']} |")
+                     f"{100 * r['difference']:+.1f} | {bound} | {welch} | {r['p_permutation']:.2f} | {r['verdict']} |")
     lines += ["", f"Per-seed standard deviation pooled over every learned policy and checkpoint: {100 * sd:.1f} "
               "points.",
               "", f"**{'The runs agree within seed noise.' if agree else 'The runs do not agree within seed noise.'}**",

@@ -48,7 +48,7 @@ from singlib.config import DDPGConfig, Range, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
-from singlib.evaluation import aggregate, paired_runs, summarize
+from singlib.evaluation import aggregate, compare_methods, paired_runs, summarize
 from singlib.files import (atomic_write_json, atomic_write_text, file_digest, read_json,
                            verify_digest, write_digest)
 from singlib.observation import codes_from_visual_state
@@ -385,14 +385,15 @@ COUNTERPARTS = {"bc/es": "bc-es", "bc/les": "bc-les"}
 implementations. Every d3rlpy run is also set beside singlib's RL (DDPG on the sparse reward)."""
 
 
-def singlib_agents(run: Path) -> dict:
+def singlib_agents(run: Path, beyond: Path | None = None) -> dict:
     """singlib's trained agents of a ``singlib reproduce`` run: {"best"|"last": {policy: [evaluation per seed]}},
     RL, RL-ES and RL-LES from RUN/evaluations and, where the run has them, the --beyond agents from
-    RUN/beyond/evaluations (each file checked against its digest)."""
+    ``beyond`` (default RUN/beyond; results/beyond for the committed records), each file checked against its
+    digest."""
     agents = {}
+    beyond = (Path(beyond) if beyond is not None else run / "beyond") / "evaluations"
     for which in ("best", "last"):
         agents[which] = load_evaluations(run / "evaluations", which, LEARNED_POLICIES)
-        beyond = run / "beyond" / "evaluations"
         if beyond.is_dir():
             agents[which].update(load_evaluations(beyond, which, BEYOND_POLICIES))
     return agents
@@ -400,9 +401,11 @@ def singlib_agents(run: Path) -> dict:
 
 def beside_singlib(results: list[dict], agents: dict) -> dict:
     """d3rlpy's runs beside singlib's agents on the same evaluation scenes, best and last: every policy's
-    ``aggregate`` (success with the pooled Wilson interval and per-seed rates) and the paired tests, seed k with seed
-    k, scene by scene (``singlib.evaluation.paired_runs``), of each d3rlpy run against singlib's RL and, for BC,
-    singlib's BC of the same heuristic. ValueError when the two were evaluated on different scenes."""
+    ``aggregate`` (success with the pooled Wilson interval and per-seed rates) and, for each d3rlpy method against
+    singlib's RL and (for BC) singlib's BC of the same heuristic, the comparison over training seeds
+    (``singlib.evaluation.compare_methods``, seed k with seed k for the first k of each) with McNemar's test on the
+    (scene, seed) pairs as detail about these very agents (``scene_pairs``). ValueError when the two were evaluated
+    on different scenes."""
     groups = {}
     for r in results:
         groups.setdefault(f"{r['settings']['algorithm']}/{r['settings']['target']}", []).append(r)
@@ -416,9 +419,11 @@ def beside_singlib(results: list[dict], agents: dict) -> dict:
             for reference in ("rl", COUNTERPARTS.get(key)):
                 if reference not in ours:
                     continue
-                paired.append({"d3rlpy": key, "singlib": reference,
-                               **paired_runs(evaluations, ours[reference], f"d3rlpy {key}", f"singlib's {reference}",
-                                             hint="give --episodes the run's number of evaluation scenes")})
+                pairs = paired_runs(evaluations, ours[reference], f"d3rlpy {key}", f"singlib's {reference}",
+                                    hint="give --episodes the run's number of evaluation scenes")
+                k = pairs.pop("seeds")
+                paired.append({"d3rlpy": key, "singlib": reference, "seeds": k,
+                               **compare_methods(evaluations[:k], ours[reference][:k]), "scene_pairs": pairs})
         out[which] = {"d3rlpy": {key: aggregate(e) for key, e in theirs.items()},
                       "singlib": {policy: aggregate(e) for policy, e in ours.items()}, "paired": paired}
     return out
@@ -446,13 +451,17 @@ def beside_markdown(beside: dict) -> str:
             lines.append(f"| {library} {name} | {_success_cell(agg)} | {_success_cell(last[library][policy])} | "
                          f"{100 * agg['fell_rate']:.1f} |")
     for which in ("best", "last"):
-        lines += ["", f"Paired, {'best of validation' if which == 'best' else 'last epoch'} (seed k with seed k, "
-                  "scene by scene; the exact McNemar test on the discordant pairs):", "",
-                  "| d3rlpy | singlib | difference (points) | only d3rlpy | only singlib | McNemar p |",
-                  "|---|---|---|---|---|---|"]
+        lines += ["", f"d3rlpy minus singlib, {'best of validation' if which == 'best' else 'last epoch'}: the "
+                  "training seed is the unit (docs/evidence.md): the difference of the means over seeds with its 95 % "
+                  "two-level bootstrap interval (seeds, then scenes) and Welch's t-test over seeds; McNemar's test on "
+                  "the (scene, seed) pairs, seed k with seed k, is about these very agents only:", "",
+                  "| d3rlpy | singlib | seeds a side | difference (points) [95 % CI] | Welch p (seeds) "
+                  "| McNemar p ((scene, seed) pairs) |", "|---|---|---|---|---|---|"]
         for r in beside[which]["paired"]:
-            lines.append(f"| {r['d3rlpy']} | {POLICY_LABELS[r['singlib']]} | {100 * r['difference']:+.1f} "
-                         f"| {r['only_a']} | {r['only_b']} | {p_value_text(r['p'])} |")
+            lo, hi = r["ci"]
+            lines.append(f"| {r['d3rlpy']} | {POLICY_LABELS[r['singlib']]} | {r['seeds']} | "
+                         f"{100 * r['difference']:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] | "
+                         f"{p_value_text(r['p_seeds'])} | {p_value_text(r['scene_pairs']['p'])} |")
     return "\n".join(lines) + "\n"
 
 
@@ -472,6 +481,19 @@ def quiet_d3rlpy() -> None:
     import structlog  # d3rlpy's logger, only in the d3rlpy venv
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.ERROR))
+
+
+def rederive(out: Path, paper: Path, beyond: Path) -> int:
+    """summary.json and summary.md written again from ``out``'s runs (``*/result.json``, in folder order: seed k
+    is the k-th of its group) and singlib's records: after a statistic changed or singlib's agents gained seeds."""
+    summary = read_json(out / "summary.json", "d3rlpy summary")
+    results = [read_json(path, "d3rlpy run result") for path in sorted(out.glob("*/result.json"))]
+    summary["runs"] = summarize_runs(results)
+    summary["beside_singlib"] = beside_singlib(results, singlib_agents(paper, beyond))
+    atomic_write_json(out / "summary.json", summary, digest=True)
+    atomic_write_text(out / "summary.md", summary_text(summary), digest=True)
+    print(f"rewrote {out / 'summary.json'} and summary.md")
+    return 0
 
 
 # --- the command ---------------------------------------------------------------------------------------------------
@@ -502,7 +524,13 @@ def main(argv=None) -> int:
                         help="gradient steps timed per algorithm for bench.json; 0: no benchmark (default: "
                              "%(default)s)")
     parser.add_argument("--bench-only", action="store_true", help="write bench.json and stop")
+    parser.add_argument("--rederive", nargs=2, metavar=("PAPER", "BEYOND"), default=None,
+                        help="write --out's summary.json and summary.md again from its runs' result.json and "
+                             "singlib's records (e.g. results/paper results/beyond), training and evaluating nothing; "
+                             "runs in the project's venv")
     args = parser.parse_args(argv)
+    if args.rederive:
+        return rederive(Path(args.out), *map(Path, args.rederive))
     if args.run is None and (args.dataset is None or args.autoencoder is None):
         parser.error("give --run, or both --dataset and --autoencoder")
     for flag, value, valid in (("--epochs", args.epochs, DDPGConfig.field_range("epochs")),

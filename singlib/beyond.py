@@ -32,10 +32,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS
-from .evaluation import aggregate, compare_success, evaluation_pool, paired_runs
+from .evaluation import aggregate, compare_methods, evaluation_pool, paired_runs
 from .figures import beyond_success_figure, save_figure
 from .files import atomic_write_json, atomic_write_text, read_json, write_digest
-from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed
+from .reproduce import ReproductionRun, evaluate_cached, evaluation_file, load_evaluations, timed, trained_seeds
 from .similarity import HEURISTICS, similarity_analysis
 from .stats import p_value_text
 from .training import Member, train_many
@@ -145,6 +145,33 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
     return path
 
 
+def write_beyond_records(folder: Path, paper: Path, command: str = "singlib reproduce --beyond") -> Path:
+    """A finished ``--beyond`` stage's results.json, results.md and success figure written again from its
+    evaluations, sweep.json and the agents' report.json alone (no training, no episodes): after seeds were added
+    (``experiments/more_seeds.py``) or a statistic changed. ``folder``: the stage's folder (``<run>/beyond``,
+    ``results/beyond``); ``paper``: the run whose agents it is compared with (``<run>``, ``results/paper``).
+    Returns the path of results.md."""
+    folder, out = Path(folder), Path(paper)
+    sweep = read_json(folder / "sweep.json", "lambda sweep")
+    best = load_evaluations(folder / "evaluations", "best", BEYOND_POLICIES)
+    last = load_evaluations(folder / "evaluations", "last", BEYOND_POLICIES)
+    reports = {}
+    for policy, runs in best.items():
+        weight = sweep["chosen"].get(policy)
+        members = [Member(policy, seed, weight) for seed in trained_seeds(runs)]
+        reports[policy] = [read_json(folder / "agents" / m.folder_name() / "report.json", "agent report")
+                           for m in members]
+    results = beyond_results(best, last, load_evaluations(out / "evaluations", "best"),
+                             load_evaluations(out / "evaluations", "last", LEARNED_POLICIES), reports,
+                             sweep["chosen"], sweep)
+    results["command"] = command
+    atomic_write_json(folder / "results.json", results, digest=True)
+    path = folder / "results.md"
+    atomic_write_text(path, results_markdown(results), digest=True)
+    save_success_figure(results, folder)
+    return path
+
+
 def save_success_figure(results: dict, folder: Path) -> list[Path]:
     """folder/success.png and .pdf (``figures.beyond_success_figure`` of ``beyond_results``'s dict), with digests."""
     figure = beyond_success_figure(results)
@@ -156,17 +183,20 @@ def save_success_figure(results: dict, folder: Path) -> list[Path]:
 
 
 def paired_tests(new: dict, reference: dict) -> list[dict]:
-    """Each new policy against each reference policy on the same scenes, seed k paired with seed k: the exact
-    McNemar test on the (scene, seed) pairs and the Welch test on the per-seed rates."""
+    """Each new policy against each reference policy, seed k of one with seed k of the other (the first
+    k = min(seeds) of each): the seed-level comparison of the methods (``compare_methods``: difference with its
+    two-level bootstrap interval, Welch's and the permutation test over seeds, the probability of improvement;
+    the answer to "does this method train better agents?") and, as detail about these very agents, McNemar's test
+    on the (scene, seed) pairs (``scene_pairs``)."""
     rows = []
     for policy, runs in new.items():
         for ref in REFERENCES:
             if ref not in reference:
                 continue
-            test = paired_runs(runs, reference[ref], policy, ref)
-            k = test["seeds"]
-            welch = compare_success(aggregate(runs[:k]), aggregate(reference[ref][:k]))
-            rows.append({"policy": policy, "reference": ref, **test, "p_seeds": welch["p_seeds"]})
+            pairs = paired_runs(runs, reference[ref], policy, ref)
+            k = pairs.pop("seeds")
+            rows.append({"policy": policy, "reference": ref, "seeds": k,
+                         **compare_methods(runs[:k], reference[ref][:k]), "scene_pairs": pairs})
     return rows
 
 
@@ -207,13 +237,14 @@ def _table(aggregates: dict) -> list[str]:
 
 
 def _paired(rows: list[dict]) -> list[str]:
-    lines = ["| new agent | against | difference (points) | only the new agent | only the other | McNemar p "
-             "| per-seed Welch p |", "|---|---|---|---|---|---|---|"]
+    lines = ["| new agent | against | seeds a side | difference (points) [95 % CI over seeds] | Welch p over seeds "
+             "| P(improvement) | McNemar p over (scene, seed) pairs: these agents only |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
-        welch = f"{r['p_seeds']:.2f}" if math.isfinite(r["p_seeds"]) else "n/a"
-        lines.append(f"| {POLICY_LABELS[r['policy']]} | {POLICY_LABELS[r['reference']]} | "
-                     f"{100 * r['difference']:+.1f} | {r['only_a']} | {r['only_b']} | {p_value_text(r['p'])} "
-                     f"| {welch} |")
+        lo, hi = r["ci"]
+        lines.append(f"| {POLICY_LABELS[r['policy']]} | {POLICY_LABELS[r['reference']]} | {r['seeds']} | "
+                     f"{100 * r['difference']:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] | {p_value_text(r['p_seeds'])} "
+                     f"| {r['probability_of_improvement']:.2f} | {p_value_text(r['scene_pairs']['p'])} |")
     return lines
 
 
@@ -233,7 +264,12 @@ def results_markdown(results: dict) -> str:
         mark = " (chosen)" if results["chosen_weights"][r["policy"]] == r["imitation_weight"] else ""
         lines.append(f"| {POLICY_LABELS[r['policy']]} | {r['imitation_weight']:g}{mark} | "
                      f"{100 * r['best_validation']:.1f} | {r['best_epoch']} | {100 * r['last_validation']:.1f} |")
-    lines += ["", "## Paired against the paper's agents (same scenes, seed k with seed k)", "",
+    lines += ["", "## Against the paper's agents: does the method train better agents?", "",
+              "The training seed is the unit (docs/evidence.md): the difference of the mean success over seeds with "
+              "its 95 % interval from a two-level bootstrap (seeds, then scenes), Welch's t-test on the per-seed "
+              "rates, and the probability that a seed of the new method beats a seed of the other (Agarwal et al. "
+              "2021). McNemar's test on the (scene, seed) pairs, last column, is about these very agents: it "
+              "ignores how far another training seed would move them, so it is not an answer about the method.", "",
               "Best checkpoints:", "", *_paired(results["paired_best"]), "", "Last epochs:", "",
               *_paired(results["paired_last"]), "",
               "## Decision similarity to the heuristics (every push of the best checkpoints)", "",

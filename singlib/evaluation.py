@@ -8,15 +8,15 @@
   95 % interval; the released code's rate (invalid endings left out of the
   denominator); fell rate; mean and standard deviation of the number of pushes
   over successful episodes.
-* **Seeds and comparisons**: ``aggregate`` summarises the evaluations of one policy's seeds, ``compare_success``
-  tests one policy against another from their rates, ``paired_runs`` scene by scene. The statistics themselves
+* **Seeds and comparisons**: ``aggregate`` summarises the evaluations of one policy's seeds; ``compare_success``
+  and ``compare_methods`` test one training method against another over training seeds (the unit of evidence for
+  a method, docs/evidence.md); ``paired_runs`` compares fixed agents scene by scene. The statistics themselves
   live in ``singlib.stats``.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import time
 from pathlib import Path
@@ -27,10 +27,20 @@ from tqdm.auto import tqdm
 from .agents import make_policy
 from .config import ReproductionConfig, SingulationConfig, __version__
 from .env import SingulationEnv
-from .files import atomic_write_text, read_json
+from .files import atomic_write_text, json_text, read_json
 from .processes import cap_workers, worker_pool
 from .rollout import DEFAULT_EVALUATION_SEED, run_episode, scene_seeds
-from .stats import paired_success_test, standard_error, t_interval, two_proportion_test, welch_test, wilson_interval
+from .stats import (
+    paired_success_test,
+    permutation_test,
+    probability_of_improvement,
+    seed_level_comparison,
+    smallest_permutation_p,
+    standard_error,
+    two_level_bootstrap,
+    welch_test,
+    wilson_interval,
+)
 from .terminal import Ending
 
 
@@ -64,14 +74,16 @@ def summarize(records: list[dict]) -> dict:
 
 
 def aggregate(runs: list[dict]) -> dict:
-    """Seeds of one policy (a list of ``evaluate`` results): success mean with a t interval over seeds, the pooled
-    Wilson interval over all episodes, the fell rate and the pushes of the successful episodes."""
+    """Seeds of one policy (a list of ``evaluate`` results): the success mean over seeds with its interval over
+    seeds (``success_seed_ci``: the two-level bootstrap of ``singlib.stats.two_level_bootstrap``, seeds then scenes,
+    within [0, 1]), the pooled Wilson interval over all episodes (``success_ci``: the scenes' noise only, for these
+    very agents), the fell rate and the pushes of the successful episodes."""
     rates = np.array([r["success_rate"] for r in runs])
     successes = sum(r["terminal_counts"][Ending.SINGULATED] for r in runs)
     episodes = sum(r["episodes"] for r in runs)
     pushes = [rec["pushes"] for r in runs for rec in r["records"] if rec["terminal"] == Ending.SINGULATED]
     return {"policy": runs[0]["policy"], "seeds": len(runs), "success_rate": float(rates.mean()),
-            "success_seed_ci": list(t_interval(rates)),
+            "success_seed_ci": list(two_level_bootstrap(seed_outcomes(runs))),
             "success_per_seed": rates.tolist(), "success_ci": list(wilson_interval(successes, episodes)),
             "fell_rate": float(np.mean([r["fell_rate"] for r in runs])),
             "mean_pushes": float(np.mean(pushes)) if pushes else math.nan,
@@ -100,16 +112,33 @@ def paired_runs(runs_a: list[dict], runs_b: list[dict], name_a: str, name_b: str
     return {"seeds": k, **paired_success_test(episode_successes(a), episode_successes(b))}
 
 
-def compare_success(a: dict, b: dict) -> dict:
-    """Is policy a more successful than policy b? Both are ``aggregate`` dicts (one or more seeds each).
+def seed_outcomes(runs: list[dict]) -> list[np.ndarray]:
+    """One bool array (scenes,) of successes per run (training seed), in run order."""
+    return [np.array([rec["terminal"] == Ending.SINGULATED for rec in r["records"]], bool) for r in runs]
 
-    Returns difference (a - b, success fraction), p_pooled (two-sided two-proportion z-test on all
-    episodes pooled, which ignores seed-to-seed variation) and p_seeds (two-sided Welch t-test on the
-    per-seed rates; NaN with fewer than 2 seeds a side -- with 3 a side it is only a rough guide).
+
+def compare_success(a: dict, b: dict) -> dict:
+    """Does method a train more successful agents than method b? Both are ``aggregate`` dicts; the training seeds
+    are the samples (docs/evidence.md).
+
+    Returns difference (a - b, success fraction, means over seeds), p_seeds (two-sided Welch t-test on the
+    per-seed rates; NaN with fewer than 2 seeds a side), p_permutation (exact, over seeds) with
+    p_permutation_floor (the smallest p that many seeds can give), probability_of_improvement (of a over b) and
+    seeds_a, seeds_b. ``compare_methods`` adds the two-level bootstrap interval of the difference from the runs.
     """
-    pa, pb = a["success_rate"], b["success_rate"]
-    return {"difference": float(pa - pb), "p_pooled": two_proportion_test(pa, a["episodes"], pb, b["episodes"]),
-            "p_seeds": welch_test(a["success_per_seed"], b["success_per_seed"])}
+    rates_a, rates_b = a["success_per_seed"], b["success_per_seed"]
+    return {"difference": float(a["success_rate"] - b["success_rate"]), "p_seeds": welch_test(rates_a, rates_b),
+            "p_permutation": permutation_test(rates_a, rates_b),
+            "p_permutation_floor": smallest_permutation_p(len(rates_a), len(rates_b)),
+            "probability_of_improvement": probability_of_improvement(rates_a, rates_b),
+            "seeds_a": len(rates_a), "seeds_b": len(rates_b)}
+
+
+def compare_methods(runs_a: list[dict], runs_b: list[dict]) -> dict:
+    """``compare_success`` of two policies' evaluations (one per training seed each) with ``ci``, the 95 % two-level
+    bootstrap interval of the difference (``singlib.stats.seed_level_comparison``: seeds, then scenes)."""
+    test = seed_level_comparison(seed_outcomes(runs_a), seed_outcomes(runs_b))
+    return {**compare_success(aggregate(runs_a), aggregate(runs_b)), "ci": test["ci"]}
 
 
 # --- running many episodes ------------------------------------------------------------------
@@ -220,7 +249,7 @@ REGENERATE_RESULTS = "run `singlib evaluate` again to make it"
 
 def save_results(results: dict, path: str | Path) -> Path:
     """Write results as JSON atomically (a temporary file, then a rename), with its digest beside it."""
-    return atomic_write_text(path, json.dumps(results, indent=1, allow_nan=True), digest=True)
+    return atomic_write_text(path, json_text(results, indent=1), digest=True)
 
 
 def load_results(path: str | Path) -> dict:

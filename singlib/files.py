@@ -32,7 +32,8 @@
 * ``digest_of_json``: a short digest of a JSON-able value (a config), to key caches and record provenance.
 * ``check_writable``: fail *before* hours of work if the output location cannot be written;
   ``describe_os_error``: any ``OSError`` as one line naming the path.
-* ``plain``: metadata as plain JSON-able Python values.
+* ``plain``: metadata as plain JSON-able Python values; ``json_text``: strict JSON (a NaN becomes ``null`` with
+  ``<key>_null_reason`` beside it, which ``read_json`` turns back into NaN).
 * ``sha256_file`` / ``file_digest``: digests of a file's bytes.
 * ``load_torch_file``: digest check, then ``torch.load(weights_only=True)`` with a format check and a one-line
   error (``weights_only=True``: a torch file can never run code when it is loaded).
@@ -50,6 +51,7 @@ import csv
 import hashlib
 import io
 import json
+import math
 import os
 import re
 import signal
@@ -126,6 +128,78 @@ def plain(value):
             raise TypeError("metadata dict keys must be strings")
         return {k: plain(v) for k, v in value.items()}
     raise TypeError(f"metadata must be plain values (str, numbers, lists, dicts), got {type(value).__name__}")
+
+
+NULL_REASON_SUFFIX = "_null_reason"
+"""The key beside a value that could not be computed: ``{"p_seeds": null, "p_seeds_null_reason": "..."}``."""
+
+NULL_REASONS = {
+    "mean_pushes": "no successful episode",
+    "std_pushes": "fewer than two successful episodes",
+    "sem_pushes": "fewer than two successful episodes",
+    "p_seeds": "fewer than two seeds a side, or no seed-to-seed variation: no seed-level test",
+    "p_pooled": "no episode to compare",
+    "success_seed_ci": "fewer than two seeds: no interval over seeds",
+    "difference": "no pair to compare",
+}
+"""Why a value of that name can be undefined (JSON has no NaN); other names get ``DEFAULT_NULL_REASON``."""
+DEFAULT_NULL_REASON = "not a finite number: undefined for these data"
+
+
+def _is_missing(value) -> bool:
+    return isinstance(value, float) and not math.isfinite(value)
+
+
+def strict_json_value(value):
+    """``plain(value)`` with every NaN or infinity turned into ``None`` and explained: a dict entry whose value is
+    (or is a list holding) a non-finite number gets ``<key>_null_reason`` beside it (``NULL_REASONS``).
+    ``restore_missing`` turns it back. Strict JSON (RFC 8259) has no NaN: browsers and strict parsers refuse it."""
+    value = plain(value)
+
+    def convert(v):
+        if _is_missing(v):
+            return None, True
+        if isinstance(v, list):
+            items = [convert(x) for x in v]
+            return [x for x, _ in items], any(m for _, m in items)
+        if isinstance(v, dict):
+            out = {}
+            for key, item in v.items():
+                item, missing = convert(item)
+                out[key] = item
+                if missing and not isinstance(item, dict):
+                    out[key + NULL_REASON_SUFFIX] = NULL_REASONS.get(key, DEFAULT_NULL_REASON)
+            return out, False
+        return v, False
+
+    return convert(value)[0]
+
+
+def restore_missing(value):
+    """The inverse of ``strict_json_value`` on parsed JSON: the ``None``s of an entry with a ``_null_reason``
+    beside it become NaN again (the in-memory convention), and the reason is dropped."""
+    if isinstance(value, list):
+        return [restore_missing(v) for v in value]
+    if not isinstance(value, dict):
+        return value
+    out = {}
+    for key, item in value.items():
+        if key.endswith(NULL_REASON_SUFFIX) and key[:-len(NULL_REASON_SUFFIX)] in value:
+            continue
+        out[key] = _nan_for_none(item) if key + NULL_REASON_SUFFIX in value else restore_missing(item)
+    return out
+
+
+def _nan_for_none(value):
+    """None -> NaN, in a value or (recursively) in a list of them."""
+    if value is None:
+        return math.nan
+    return [_nan_for_none(v) for v in value] if isinstance(value, list) else value
+
+
+def json_text(value, indent: int | None = 2, sort_keys: bool = False) -> str:
+    """Strict JSON text of ``value`` (``strict_json_value``): what every JSON file singlib writes holds."""
+    return json.dumps(strict_json_value(value), indent=indent, sort_keys=sort_keys, allow_nan=False)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -369,8 +443,8 @@ def atomic_write_csv(path, header, rows, digest: bool = False) -> Path:
 
 
 def atomic_write_json(path, obj, indent: int = 2, sort_keys: bool = True, digest: bool = False) -> Path:
-    """Write JSON atomically (indented; sorted keys by default); values pass through ``plain``."""
-    return atomic_write_text(path, json.dumps(plain(obj), indent=indent, sort_keys=sort_keys) + "\n", digest=digest)
+    """Write strict JSON atomically (indented; sorted keys by default): ``json_text`` of ``obj``."""
+    return atomic_write_text(path, json_text(obj, indent=indent, sort_keys=sort_keys) + "\n", digest=digest)
 
 
 def atomic_copy(source, target) -> Path:
@@ -404,7 +478,7 @@ def read_json(path, kind: str, regenerate: str = DEFAULT_REGENERATE, digest: boo
     if digest:
         verify_digest(path, kind, regenerate)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return restore_missing(json.loads(path.read_text(encoding="utf-8")))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise ValueError(f"{path}: not a readable {kind} ({short_error(error)}); {regenerate}") from None
 

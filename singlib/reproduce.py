@@ -17,8 +17,7 @@ Every stage says when it starts and ends, and the long ones show a progress bar 
 
 from __future__ import annotations
 
-import json
-import math
+import re
 import threading
 import time
 from dataclasses import dataclass, field
@@ -31,12 +30,13 @@ from . import figures
 from .agents import LEARNED_POLICIES, make_policy, run_name, shipped_model
 from .ddpg import load_actor
 from .autoencoder import load_autoencoder
-from .config import AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig, __version__
+from .config import PRESETS, AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig, __version__
 from .dataset import collect
 from .env import SingulationEnv
-from .evaluation import aggregate, compare_success, evaluate, evaluation_pool, load_results, save_results
-from .files import atomic_write_text, check_writable, read_json
+from .evaluation import aggregate, compare_methods, evaluate, evaluation_pool, load_results, save_results
+from .files import atomic_write_text, check_writable, json_text, read_json, results_root
 from .similarity import HEURISTICS, similarity_analysis
+from .stats import p_value_text
 from .training import train_autoencoder_on_dataset, train_many
 
 PAPER = {"es": (97.9, None, None), "les": (98.8, None, None), "rl": (89.1, 2.67, 1.31),
@@ -156,7 +156,7 @@ def stage_number(key: str) -> int:
 
 def _save_timings(settings: ReproductionRun):
     ordered = {key: settings.timings[key] for key in sorted(settings.timings, key=stage_number)}
-    atomic_write_text(settings.out / "timings.json", json.dumps(ordered, indent=1), digest=True)
+    atomic_write_text(settings.out / "timings.json", json_text(ordered, indent=1), digest=True)
 
 
 def _load_timings(settings: ReproductionRun):
@@ -243,17 +243,48 @@ def paper_table(aggregates: dict) -> str:
     return "\n".join(lines)
 
 
-def shaping_lines(aggregates: dict, checkpoint: str) -> list[str]:
-    """RL-ES - RL and RL-LES - RL in success points, with the pooled and the per-seed test: Markdown bullets,
-    ``checkpoint`` ('best' or 'last') naming which weights ``aggregates`` are of."""
+SHAPED = ("rl-es", "rl-les")
+"""The shaped rewards' policies, each compared with RL (the sparse reward)."""
+
+
+def shaping_answer(runs: dict, checkpoint: str) -> list[str]:
+    """Does shaping train better agents? RL-ES - RL and RL-LES - RL over training seeds (``compare_methods``):
+    Markdown bullets, ``checkpoint`` ('best' or 'last') naming which weights the evaluations ``runs``
+    ({policy: [results per seed]}) are of. Empty when a side has fewer than two seeds: one agent a side is no
+    evidence about a training method (docs/evidence.md)."""
     lines = []
-    for shaped in ("rl-es", "rl-les"):
-        if shaped in aggregates and "rl" in aggregates:
-            c = compare_success(aggregates[shaped], aggregates["rl"])
-            lines.append(f"* {checkpoint}: {shaped.upper()} − RL = {100 * c['difference']:+.1f} points (pooled "
-                         f"two-proportion test p = {c['p_pooled']:.2f}; per-seed Welch t-test "
-                         + (f"p = {c['p_seeds']:.2f})" if math.isfinite(c["p_seeds"]) else "n/a: one seed a side)"))
+    for shaped in SHAPED:
+        if shaped not in runs or "rl" not in runs or min(len(runs[shaped]), len(runs["rl"])) < 2:
+            continue
+        c = compare_methods(runs[shaped], runs["rl"])
+        lines.append(f"* {checkpoint}: {shaped.upper()} − RL = {100 * c['difference']:+.1f} points, 95 % CI "
+                     f"[{100 * c['ci'][0]:+.1f}, {100 * c['ci'][1]:+.1f}] (two-level bootstrap: seeds, then scenes); "
+                     f"Welch's t-test over training seeds ({c['seeds_a']} vs {c['seeds_b']}) p = "
+                     f"{p_value_text(c['p_seeds'])}; probability of improvement {c['probability_of_improvement']:.2f}")
     return lines
+
+
+def smoke_check_lines(aggregates: dict) -> list[str]:
+    """The quick run's own differences, one shipped agent a side, stated as a smoke check with no test."""
+    rate = {p: aggregates[p]["success_rate"] for p in ("rl", *SHAPED) if p in aggregates}
+    parts = [f"{shaped.upper()} − RL = {100 * (rate[shaped] - rate['rl']):+.1f}" for shaped in SHAPED
+             if shaped in rate and "rl" in rate]
+    return [f"On these scenes: {', '.join(parts)} points. One shipped agent a side: these differences show that the "
+            "pipeline runs and the agents push; they are not evidence about shaping (another training seed moves an "
+            "agent by several points), so no p-value is given."] if parts else []
+
+
+def full_run_answer(records: Path | None = None) -> list[str]:
+    """The committed full run's answer to "does shaping help?" (results/paper's evaluations, every seed), for the
+    quick run to show beside its smoke check. Empty, with a line saying so, where the records are missing."""
+    evaluations = (records or results_root() / "paper") / "evaluations"
+    try:
+        best, last = (load_evaluations(evaluations, c, LEARNED_POLICIES) for c in ("best", "last"))
+    except (FileNotFoundError, ValueError) as error:
+        return [f"(The full run's records could not be read: {error}.)"]
+    seeds = len(best["rl"])
+    return [f"The committed full run (`results/paper`, {seeds} training seeds a reward, 200 scenes):", "",
+            *shaping_answer(best, "best"), *shaping_answer(last, "last")]
 
 
 def _training_text(settings: ReproductionRun) -> tuple[str, str]:
@@ -269,11 +300,15 @@ def _training_text(settings: ReproductionRun) -> tuple[str, str]:
             "scenes")
 
 
-def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: dict, command: str,
-                     last_aggregates: dict | None = None) -> Path:
-    """results.md: the paper's table beside ours (best checkpoints, then last epochs), the shaping effect, the
-    similarity result, the deviations and the timings."""
-    lines = [f"# singlib reproduction of Kiatos et al. — {'quick run' if settings.quick else 'full run'}", "",
+def write_results_md(settings: ReproductionRun, runs: dict, similarity: dict, command: str,
+                     last_runs: dict | None = None) -> Path:
+    """results.md from the evaluations ({policy: [results per seed]}, best checkpoints, then ``last_runs``): the
+    paper's table beside ours, the shaping answer over training seeds (the quick run: its own numbers as a smoke
+    check beside the committed full run's answer), the similarity result, the deviations and the timings."""
+    aggregates = {p: aggregate(r) for p, r in runs.items()}
+    last_aggregates = {p: aggregate(r) for p, r in (last_runs or {}).items()}
+    title = "quick run (a smoke check of the shipped agents)" if settings.quick else "full run"
+    lines = [f"# singlib reproduction of Kiatos et al. — {title}", "",
              f"Command: `{command}` · singlib {__version__}", "",
              f"{settings.episodes} evaluation scenes (seed {settings.config.evaluation_seed}), T_max = 15. "
              "Learned policies: "
@@ -286,15 +321,14 @@ def write_results_md(settings: ReproductionRun, aggregates: dict, similarity: di
               f"policies: {selection} (disjoint from the evaluation scenes), trained with {schedule}.", ""]
     if last_aggregates:
         lines += ["### The last epoch's weights (no checkpoint selection)", "", paper_table(last_aggregates), ""]
-    shaping = shaping_lines(aggregates, "best") + shaping_lines(last_aggregates or {}, "last")
-    if shaping:
-        lines += ["## Does shaping help?", "", *shaping, "", "Paper: RL-ES − RL = +5.7, RL-LES − RL = +3.2 points.",
-                  ""]
-        if all(aggregates[p]["seeds"] == 1 for p in LEARNED_POLICIES if p in aggregates):
-            lines += ["One agent a side: the pooled test counts only the noise of the scenes, not how far another "
-                      "training seed would move each agent (a standard deviation of about 2 points in the full "
-                      "runs), so its p-value is optimistic. The answer needs several seeds a reward: the README's "
-                      "full runs.", ""]
+    paper_claim = "Paper: RL-ES − RL = +5.7, RL-LES − RL = +3.2 points (one agent a side)."
+    if settings.quick:
+        lines += ["## Smoke check (not an answer)", "", *smoke_check_lines(aggregates), "",
+                  "## Does shaping help? The full run's answer", "", *full_run_answer(), "", paper_claim, ""]
+    else:
+        shaping = shaping_answer(runs, "best") + shaping_answer(last_runs or {}, "last")
+        if shaping:
+            lines += ["## Does shaping help?", "", *shaping, "", paper_claim, ""]
     tests = similarity.get("tests", {})
     if "rl_les_minus_rl_es" in tests:
         d = tests["rl_les_minus_rl_es"]
@@ -351,6 +385,51 @@ def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, 
             figures.save_figure(fig, name, out)
         plt.close(fig)
     return list(makers)
+
+
+def trained_seeds(runs: list[dict]) -> list[int]:
+    """The training seed of each evaluation of one policy, read from its model's folder name (``..._seed3/``)."""
+    seeds = []
+    for r in runs:
+        found = re.search(r"_seed(\d+)", str(r.get("model") or ""))
+        if not found:
+            raise ValueError(f"the evaluation of {r['policy']} names no agent folder with its seed: {r.get('model')}")
+        seeds.append(int(found.group(1)))
+    return seeds
+
+
+def write_run_records(out: Path, command: str) -> Path:
+    """A finished full run's records written again from its evaluations alone (no training, no episodes):
+    aggregates.json, aggregates_last.json, similarity.json and results.md; the figures are left as they are.
+
+    For a run whose evaluations changed after it ended: seeds added by ``experiments/more_seeds.py``, or a new
+    statistic. The seeds are read from the evaluations' model paths. Returns the path of results.md."""
+    out = Path(out)
+    best = load_evaluations(out / "evaluations", "best")
+    try:
+        last = load_evaluations(out / "evaluations", "last", LEARNED_POLICIES)
+    except FileNotFoundError:                       # a run evaluated at its best checkpoints only
+        last = {}
+    seeds = trained_seeds(best["rl"])
+    agent = out / "agents" / run_name("rl", seeds[0])
+    trained = read_json(agent / "config.json", "agent config")["config"]
+    validation_scenes = read_json(agent / "report.json", "agent report")["validation_scenes"]
+    schedule = {k: trained[k] for k in ("epochs", "batch_size")}
+    defaults = DDPGConfig().to_dict()
+    preset = next((name for name, changes in PRESETS.items()
+                   if all({**defaults, **changes}[k] == v for k, v in schedule.items())), "paper")
+    settings = ReproductionRun(out=out, progress=False, config=ReproductionConfig(
+        seeds=tuple(seeds), preset=preset, validation_scenes=validation_scenes),
+                               ddpg_overrides=schedule)
+    _load_timings(settings)
+    similarity, _ = similarity_analysis(best)
+    atomic_write_text(out / "similarity.json", json_text(similarity, indent=1), digest=True)
+    atomic_write_text(out / "aggregates.json", json_text({p: aggregate(r) for p, r in best.items()}, indent=1),
+                      digest=True)
+    if last:
+        atomic_write_text(out / "aggregates_last.json", json_text({p: aggregate(r) for p, r in last.items()},
+                                                                   indent=1), digest=True)
+    return write_results_md(settings, best, similarity, command, last)
 
 
 def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> Path:
@@ -416,10 +495,10 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     aggregates = {p: aggregate(runs) for p, runs in results.items()}
     last_aggregates = {p: aggregate(runs) for p, runs in last_results.items()}
     similarity, errors = _stage(settings, "similarity", lambda: similarity_analysis(results), "decision similarity")
-    atomic_write_text(out / "similarity.json", json.dumps(similarity, indent=1), digest=True)
-    atomic_write_text(out / "aggregates.json", json.dumps(aggregates, indent=1), digest=True)
+    atomic_write_text(out / "similarity.json", json_text(similarity, indent=1), digest=True)
+    atomic_write_text(out / "aggregates.json", json_text(aggregates, indent=1), digest=True)
     if last_aggregates:
-        atomic_write_text(out / "aggregates_last.json", json.dumps(last_aggregates, indent=1), digest=True)
+        atomic_write_text(out / "aggregates_last.json", json_text(last_aggregates, indent=1), digest=True)
     transitions = {"es": make_policy("es"), "les": make_policy("les")}
     for policy in LEARNED_POLICIES:
         transitions[policy] = make_policy(policy, model=str(models[policy][0]))
@@ -428,4 +507,4 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
                                 training_logs=training_logs, validation_scenes=settings.config.validation_scenes),
            "every figure of the paper")
     return _stage(settings, "results.md",
-                  lambda: write_results_md(settings, aggregates, similarity, command, last_aggregates), "results.md")
+                  lambda: write_results_md(settings, results, similarity, command, last_results), "results.md")

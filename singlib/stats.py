@@ -7,22 +7,31 @@ intervals, seeds of one policy, one policy against another), ``similarity`` (dec
   not collapse at 0 % or 100 % as the normal approximation p +- z sqrt(p (1 - p) / n) does;
 * ``two_proportion_test`` -- the pooled two-proportion z-test of two success rates (all episodes of a side pooled);
 * ``mcnemar_test`` -- McNemar's exact test of two policies played on the same scenes (paired outcomes);
-* ``t_interval`` and ``welch_test`` -- over seeds: the Student t interval of a mean of a few per-seed values and
-  Welch's unequal-variance t-test of two such sets;
+* ``welch_test`` -- over seeds: Welch's unequal-variance t-test of two sets of per-seed values;
 * ``standard_error`` -- of a mean;
 * ``detectable_difference`` -- the smallest true difference of two means a test detects with a given power;
 * ``bootstrap_difference`` -- a percentile bootstrap interval of a difference of means, resampling whole groups
   (the pushes of one episode) when given them;
 * ``p_value_text`` -- a p-value as the tables print it: three decimals, or "< 0.001" where three decimals would
   read 0.000.
+
+**The unit of evidence** (docs/evidence.md). Whether one *training method* trains better agents than another is a
+question about training seeds: ``seed_level_comparison`` treats each seed's success rate as one sample (Welch's
+t-test and the exact permutation test over seeds), with the interval of the difference from a two-level bootstrap
+(seeds, then scenes within a seed: ``two_level_bootstrap``) and the probability of improvement of Agarwal et al.
+2021 (``probability_of_improvement``, the definition of their ``rliable`` package). The scene-paired tests
+(``mcnemar_test``, ``scene_test``, ``paired_success_test``) measure how sure we are about *fixed* policies: ES
+against LES, a heuristic against one trained agent, or one seed's agent against another's.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+import warnings
 
 import numpy as np
-from scipy.stats import binomtest, mannwhitneyu, norm, t, ttest_1samp, ttest_ind
+from scipy.stats import binomtest, mannwhitneyu, norm, ttest_1samp, ttest_ind
 
 Z95 = 1.959964
 """The standard normal quantile of a two-sided 95 % interval, z_{0.975}."""
@@ -98,15 +107,6 @@ def scene_test(differences) -> float:
     return float(ttest_1samp(d, 0.0).pvalue)
 
 
-def t_interval(values, confidence: float = 0.95) -> tuple[float, float]:
-    """The Student t interval of the mean of a few values (e.g. one rate per seed); (nan, nan) with fewer than 2."""
-    values = np.asarray(values, float)
-    if len(values) < 2:
-        return (math.nan, math.nan)
-    half = t.ppf(1 - (1 - confidence) / 2, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values))
-    return (float(values.mean() - half), float(values.mean() + half))
-
-
 def welch_test(values_a, values_b) -> float:
     """Two-sided p-value of Welch's t-test (unequal variances) of two sets of values, e.g. per-seed success rates.
 
@@ -116,7 +116,9 @@ def welch_test(values_a, values_b) -> float:
     values_a, values_b = np.asarray(values_a, float), np.asarray(values_b, float)
     if len(values_a) < 2 or len(values_b) < 2 or np.ptp(values_a) + np.ptp(values_b) == 0:
         return math.nan
-    return float(ttest_ind(values_a, values_b, equal_var=False).pvalue)
+    with warnings.catch_warnings():       # scipy's precision warning for near-equal values: the p is still right
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(ttest_ind(values_a, values_b, equal_var=False).pvalue)
 
 
 def standard_error(values) -> float:
@@ -178,3 +180,114 @@ def paired_success_test(successes_a, successes_b) -> dict:
     only_a, only_b = int(np.sum(a & ~b)), int(np.sum(b & ~a))
     return {"difference": (only_a - only_b) / len(a) if len(a) else math.nan, "only_a": only_a, "only_b": only_b,
             "p": mcnemar_test(only_a, only_b), "pairs": len(a)}
+
+
+# --- the training seed as the unit: one training method against another --------------------------------------
+BOOTSTRAP_RESAMPLES = 10_000
+"""Resamples of the bootstrap intervals over seeds (two-level and probability of improvement)."""
+
+
+def _outcome_matrix(outcomes) -> list[np.ndarray]:
+    """One float array of 0/1 (or any per-scene score) per seed, as a list (seeds may have different scene counts)."""
+    seeds = [np.asarray(o, float) for o in outcomes]
+    if not seeds or any(o.ndim != 1 or len(o) == 0 for o in seeds):
+        raise ValueError("need a non-empty list of seeds, each a non-empty 1-d array of per-scene outcomes")
+    return seeds
+
+
+def _two_level_means(seeds: list[np.ndarray], rng, resamples: int) -> np.ndarray:
+    """float (resamples,): the mean outcome of ``resamples`` two-level resamples: seeds drawn with replacement,
+    then each drawn seed's scenes drawn with replacement, the mean over the drawn seeds of their scene means."""
+    n = len(seeds)
+    picks = rng.integers(0, n, (resamples, n))
+    # A seed's resampled scene mean: the mean of len(o) draws from its outcomes (drawn for every resample and slot).
+    means = np.empty((resamples, n))
+    for slot in range(n):
+        for k, o in enumerate(seeds):
+            rows = picks[:, slot] == k
+            count = int(rows.sum())
+            if count:
+                means[rows, slot] = o[rng.integers(0, len(o), (count, len(o)))].mean(1)
+    return means.mean(1)
+
+
+def two_level_bootstrap(outcomes, confidence: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,
+                        seed: int = 0) -> tuple[float, float]:
+    """A percentile interval of a policy's mean success over training seeds, from a two-level bootstrap.
+
+    outcomes: one array (scenes,) of 0/1 successes per training seed. A resample draws the seeds with replacement,
+    then the scenes of each drawn seed: the interval covers both the seed-to-seed spread (another training run) and
+    the scene noise within a seed. Its ends are means of 0/1 outcomes, so they lie in [0, 1]. With one seed it is
+    the plain scene bootstrap of that agent. The same seed gives the same interval.
+    """
+    seeds = _outcome_matrix(outcomes)
+    means = _two_level_means(seeds, np.random.default_rng(seed), resamples)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(means, [alpha, 1 - alpha])
+    return (float(low), float(high))
+
+
+PERMUTATION_SPLITS_MAX = 200_000
+"""The most splits ``permutation_test`` enumerates (C(20, 10) = 184 756: up to 10 seeds a side)."""
+
+
+def permutation_test(values_a, values_b) -> float:
+    """Two-sided p-value of the exact permutation test of mean(values_a) - mean(values_b) (e.g. per-seed rates).
+
+    Every split of the pooled values into groups of the two sizes is equally likely under the null hypothesis (the
+    method does not matter); p is the share of splits whose |difference of means| is at least the observed one.
+    With n a side the smallest p is 2 / C(2n, n): 0.1 with 3 seeds a side, 0.0079 with 5 (``smallest_permutation_p``).
+    """
+    a, b = np.asarray(values_a, float), np.asarray(values_b, float)
+    if len(a) < 1 or len(b) < 1:
+        raise ValueError("permutation_test needs at least one value a side")
+    if math.comb(len(a) + len(b), len(a)) > PERMUTATION_SPLITS_MAX:
+        raise ValueError(f"permutation_test is exact: {len(a)} and {len(b)} values have more than "
+                         f"{PERMUTATION_SPLITS_MAX} splits; use welch_test")
+    pooled = np.concatenate([a, b])
+    observed = abs(a.mean() - b.mean())
+    total, count, as_extreme = pooled.sum(), 0, 0
+    for group in itertools.combinations(range(len(pooled)), len(a)):
+        sum_a = pooled[list(group)].sum()
+        difference = abs(sum_a / len(a) - (total - sum_a) / len(b))
+        as_extreme += difference >= observed - 1e-12          # ties count (the observed split is one of them)
+        count += 1
+    return float(as_extreme / count)
+
+
+def smallest_permutation_p(n_a: int, n_b: int) -> float:
+    """The smallest two-sided p-value the exact permutation test can give with n_a and n_b values a side."""
+    # With equal sizes the most extreme split and its mirror image are equally extreme: two of them.
+    return (2 if n_a == n_b else 1) / math.comb(n_a + n_b, n_a)
+
+
+def probability_of_improvement(values_a, values_b) -> float:
+    """P(a > b) + P(a = b) / 2 for a seed of method a and a seed of method b drawn at random (Agarwal et al. 2021,
+    "Deep RL at the Edge of the Statistical Precipice", their Eq. for one task; rliable's
+    ``probability_of_improvement``): the Mann-Whitney U statistic divided by n_a n_b. 0.5: no method ahead."""
+    a, b = np.asarray(values_a, float), np.asarray(values_b, float)
+    if len(a) < 1 or len(b) < 1:
+        raise ValueError("probability_of_improvement needs at least one value a side")
+    return float(((a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()) / (len(a) * len(b)))
+
+
+def seed_level_comparison(outcomes_a, outcomes_b, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> dict:
+    """Does training method a train better agents than method b? Training seeds are the samples.
+
+    outcomes_a, outcomes_b: per training seed of each method, an array (scenes,) of 0/1 successes. Returns
+    difference (mean over seeds of a's rates - b's, a fraction), ci (95 %, two-level bootstrap of each side,
+    seeds then scenes, drawn independently for a and b), p (Welch's t-test on the per-seed rates; NaN with fewer
+    than 2 seeds a side or no variation), p_permutation (exact, over seeds) with p_permutation_floor (the smallest
+    p it can give with these seed counts), probability_of_improvement (of a over b, over seeds) and seeds_a,
+    seeds_b.
+    """
+    a, b = _outcome_matrix(outcomes_a), _outcome_matrix(outcomes_b)
+    rates_a, rates_b = np.array([o.mean() for o in a]), np.array([o.mean() for o in b])
+    rng = np.random.default_rng(seed)
+    differences = _two_level_means(a, rng, resamples) - _two_level_means(b, rng, resamples)
+    low, high = np.quantile(differences, [0.025, 0.975])
+    return {"difference": float(rates_a.mean() - rates_b.mean()), "ci": [float(low), float(high)],
+            "p": welch_test(rates_a, rates_b), "p_permutation": permutation_test(rates_a, rates_b),
+            "p_permutation_floor": smallest_permutation_p(len(a), len(b)),
+            "probability_of_improvement": probability_of_improvement(rates_a, rates_b),
+            "seeds_a": len(a), "seeds_b": len(b)}

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
-import json
 import math
 import os
 import time
@@ -52,7 +51,7 @@ from .dataset import load_dataset
 from .ddpg import CHECKPOINT_FORMAT, DDPGAgent, DDPGConfig, load_agent, save_actor, train_ddpg
 from .ensemble import train_ensemble
 from .env import SingulationEnv
-from .files import atomic_write_text, check_writable, file_digest, load_torch_file
+from .files import atomic_write_text, check_writable, file_digest, json_text, load_torch_file
 from .observation import codes_from_visual_state
 from .policies import Policy
 from .processes import worker_pool
@@ -202,7 +201,7 @@ def finish_agent(out_dir, scheme: str, seed: int, config: DDPGConfig, history: d
               "seconds": float(np.nansum(history["seconds"])), "call_seconds": call_seconds}
     save_actor(out_dir / "actor.pt", best, extra=actor_provenance(report))
     save_last_actor(out_dir, report)
-    atomic_write_text(out_dir / "report.json", json.dumps(report, indent=1), digest=True)
+    atomic_write_text(out_dir / "report.json", json_text(report, indent=1), digest=True)
     return report
 
 

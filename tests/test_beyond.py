@@ -16,6 +16,8 @@ import torch
 
 from singlib.actor_input import HEURISTIC_INDEX, heuristic_actions, heuristic_actions_per_state
 from singlib.agents import AGENT_KINDS, BEYOND_POLICIES, make_policy, parse_run_name, policy_of, recorded_policy
+from singlib.beyond import write_beyond_records
+from singlib.reproduce import write_run_records
 from singlib.config import DDPGConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import (
@@ -361,14 +363,26 @@ def test_the_beyond_stage_trains_evaluates_and_reports_every_new_agent(tiny_repr
     assert len(results["paired_best"]) == 4 * 3
     for row in results["paired_best"]:
         a, b = results["aggregates"][row["policy"]], results["aggregates"][row["reference"]]
-        assert row["pairs"] == 6
+        assert row["scene_pairs"]["pairs"] == 6 and row["seeds"] == 2
         assert row["difference"] == pytest.approx(a["success_rate"] - b["success_rate"])
+        assert -1 <= row["ci"][0] <= row["ci"][1] <= 1 and 0 <= row["probability_of_improvement"] <= 1
     assert {f"{p}_vs_{h}" for p in BEYOND_POLICIES for h in ("es", "les")} <= set(results["similarity"])
     text = path.read_text(encoding="utf-8")
     for name in ("BC-ES", "BC-LES", "RL+BC-ES", "RL+BC-LES", "(chosen)", "McNemar", "Cost"):
         assert name in text, name
     for figure in ("success.png", "success.pdf"):
         verify_digest(folder / figure, "beyond figure")
+    # the records written again from the evaluations alone are the stage's own, byte for byte
+    before = {name: (folder / name).read_bytes() for name in ("results.json", "results.md")}
+    write_beyond_records(folder, run.out, results["command"])
+    assert {name: (folder / name).read_bytes() for name in before} == before
+    paper_records = ("aggregates.json", "aggregates_last.json", "similarity.json")
+    before = {name: (run.out / name).read_bytes() for name in paper_records}
+    shaping = [line for line in (run.out / "results.md").read_text(encoding="utf-8").splitlines() if " − RL = " in line]
+    write_run_records(run.out, "test")
+    assert {name: (run.out / name).read_bytes() for name in paper_records} == before
+    again = (run.out / "results.md").read_text(encoding="utf-8").splitlines()
+    assert shaping and [line for line in again if " − RL = " in line] == shaping
 
 
 def test_the_beyond_stage_resumes_without_training_again(tiny_reproduction):

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import shapely
 from scipy.ndimage import distance_transform_edt
-from scipy.stats import binomtest, chi2, norm
+from scipy.stats import binomtest, chi2, norm, ttest_ind
 
 from singlib.exercises import (EXERCISES, FAILED, NOT_ATTEMPTED, PASSED, RAISED, TIMED_OUT, CheckUsageError,
                                ExerciseFailed, check, framework, hint)
@@ -339,6 +339,36 @@ def mcnemar_b_minus_a(singulated_a, singulated_b):
     return (only_b - only_a) / n, float(p)
 
 
+def _mcnemar_p(a, b):
+    only_a, only_b, _ = _discordant(a, b)
+    return binomtest(only_a, only_a + only_b, 0.5).pvalue if only_a + only_b else 1.0
+
+
+def method_tests_scene_pairs_twice(successes_a, successes_b):
+    """Both answers from the pooled (scene, seed) pairs: the seeds never become the unit."""
+    a, b = np.asarray(successes_a, bool).ravel(), np.asarray(successes_b, bool).ravel()
+    p = float(_mcnemar_p(a, b))
+    return p, p
+
+
+def method_tests_student(successes_a, successes_b):
+    """Student's t-test (equal variances assumed) on the per-seed rates."""
+    a, b = np.asarray(successes_a, bool), np.asarray(successes_b, bool)
+    return float(_mcnemar_p(a.ravel(), b.ravel())), float(ttest_ind(a.mean(1), b.mean(1)).pvalue)
+
+
+def method_tests_first_seed_only(successes_a, successes_b):
+    """McNemar's test on the first seed's scenes only."""
+    a, b = np.asarray(successes_a, bool), np.asarray(successes_b, bool)
+    return float(_mcnemar_p(a[0], b[0])), float(ttest_ind(a.mean(1), b.mean(1), equal_var=False).pvalue)
+
+
+def method_tests_over_scenes(successes_a, successes_b):
+    """Welch's test over every (scene, seed) outcome instead of over the seeds' rates."""
+    a, b = np.asarray(successes_a, bool), np.asarray(successes_b, bool)
+    return float(_mcnemar_p(a.ravel(), b.ravel())), float(ttest_ind(a.ravel(), b.ravel(), equal_var=False).pvalue)
+
+
 WRONG = {
     "limits_distance_map": [ldm_of_the_released_code, ldm_square_only],
     "obstacle_distance_brute_force": [odt_to_every_obstacle_pixel, odt_city_block, odt_zero_without_obstacles],
@@ -356,6 +386,8 @@ WRONG = {
     "detectable_difference": [detectable_one_group, detectable_one_sided, detectable_without_power],
     "mcnemar_test": [mcnemar_unpaired, mcnemar_one_sided, mcnemar_over_every_scene, mcnemar_chi_square,
                      mcnemar_b_minus_a],
+    "method_tests": [method_tests_scene_pairs_twice, method_tests_student, method_tests_first_seed_only,
+                     method_tests_over_scenes],
 }
 RAISING = {wilson_without_trials_check}
 """The wrong answers that raise on a case (ZeroDivisionError) instead of returning a wrong value."""

@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt
 
 from singlib import figures
 from singlib.env import SingulationEnv
+from singlib import stats
 from singlib.evaluation import aggregate, compare_success, evaluate
 from singlib.agents import make_policy
 from singlib.similarity import angle_errors, episode_labels, similarity_analysis, summary
@@ -117,29 +118,27 @@ def _aggregate_of(rates, episodes=200):
     return {"success_rate": float(np.mean(rates)), "success_per_seed": list(rates), "episodes": episodes * len(rates)}
 
 
-def test_compare_success_against_scipy_and_by_hand():
+def test_compare_success_is_over_seeds():
     from scipy.stats import ttest_ind
 
     a, b = _aggregate_of([0.95, 0.96, 0.935]), _aggregate_of([0.925, 0.955, 0.94])
     result = compare_success(a, b)
     assert result["difference"] == pytest.approx(a["success_rate"] - b["success_rate"])
-    # the z statistic by hand: pooled proportion over 600 + 600 episodes
-    pa, pb = a["success_rate"], b["success_rate"]
-    p = (pa + pb) / 2
-    z = (pa - pb) / math.sqrt(p * (1 - p) * (2 / 600))
-    assert result["p_pooled"] == pytest.approx(math.erfc(abs(z) / math.sqrt(2)))
     assert result["p_seeds"] == pytest.approx(ttest_ind([0.95, 0.96, 0.935], [0.925, 0.955, 0.94],
                                                         equal_var=False).pvalue)
+    assert result["p_permutation"] == stats.permutation_test([0.95, 0.96, 0.935], [0.925, 0.955, 0.94])
+    assert result["p_permutation_floor"] == pytest.approx(0.1) and (result["seeds_a"], result["seeds_b"]) == (3, 3)
     big = compare_success(_aggregate_of([0.95, 0.96, 0.94]), _aggregate_of([0.85, 0.86, 0.84]))
-    assert big["p_pooled"] < 1e-6 and big["p_seeds"] < 0.01
+    assert big["p_seeds"] < 0.01 and big["probability_of_improvement"] == 1.0
+    assert big["p_permutation"] == pytest.approx(0.1), "3 seeds a side: the exact test cannot go lower"
 
 
 def test_compare_success_degenerate_cases():
     perfect = compare_success(_aggregate_of([1.0]), _aggregate_of([1.0]))
-    assert perfect == {"difference": 0.0, "p_pooled": 1.0, "p_seeds": perfect["p_seeds"]}
-    assert math.isnan(perfect["p_seeds"]), "one seed a side: no t-test"
+    assert perfect["difference"] == 0.0 and perfect["probability_of_improvement"] == 0.5
+    assert math.isnan(perfect["p_seeds"]), "one seed a side: no test over seeds"
     constant = compare_success(_aggregate_of([0.9, 0.9]), _aggregate_of([0.9, 0.9]))
-    assert math.isnan(constant["p_seeds"]) and constant["p_pooled"] == pytest.approx(1.0)
+    assert math.isnan(constant["p_seeds"]) and constant["p_permutation"] == 1.0
 
 
 def test_ablation_figure_draws_a_bar_per_group_and_policy():

@@ -193,7 +193,16 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys
         assert f"| {policy} |" in text
     assert "Decision similarity" in text and "| total |" in text
     assert "(the shipped agents)" in text, "the quick run states the shipped agents' own schedule, not the preset's"
-    assert "One agent a side" in text, "the quick run's shaping test says what it cannot see"
+    smoke = text.index("## Smoke check (not an answer)")
+    answer = text.index("## Does shaping help? The full run's answer")
+    assert smoke < answer, "the quick run's own numbers come first, labelled as a smoke check"
+    smoke_section = text[smoke:answer]
+    assert "One shipped agent a side" in smoke_section and "p =" not in smoke_section and "p-value is given" in text
+    answer_section = text[answer:text.index("## Decision similarity")]
+    assert "`results/paper`" in answer_section and "Welch's t-test over training seeds" in answer_section
+    committed = (ROOT / "results" / "paper" / "results.md").read_text(encoding="utf-8")
+    for line in (line for line in answer_section.splitlines() if line.startswith("* ")):
+        assert line in committed, f"the quick run quotes the committed full run: {line}"
     assert "p = nan" not in text
     for name in ("environment", "visual_state", "empty_space_map", "global_vs_local", "success",
                  "error_distribution", "transitions"):

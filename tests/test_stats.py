@@ -1,17 +1,18 @@
 """singlib.stats: each statistic against SciPy or the formula by hand, its edge cases, and the committed results
 recomputed bit for bit (the statistics moved into one module without changing a number)."""
 
+import itertools
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.stats import binomtest, norm, ttest_ind
-from scipy.stats import t as student_t
+from scipy.stats import binomtest, mannwhitneyu, norm, ttest_ind
 
 from singlib import stats
 from singlib.evaluation import aggregate, compare_success
+from singlib.files import read_json
 from singlib.reproduce import load_evaluations
 from singlib.similarity import similarity_analysis
 
@@ -72,12 +73,61 @@ def test_welch_test_is_scipys_and_undefined_without_two_varying_values_a_side():
     assert math.isnan(stats.welch_test([0.9, 0.9], [0.8, 0.8]))
 
 
-def test_t_interval_is_scipys():
-    values = np.array([0.91, 0.88, 0.93, 0.90])
-    expected = student_t.interval(0.95, len(values) - 1, loc=values.mean(),
-                                  scale=values.std(ddof=1) / math.sqrt(len(values)))
-    assert stats.t_interval(values) == pytest.approx(expected, abs=1e-12)
-    assert all(math.isnan(v) for v in stats.t_interval([0.9]))
+def test_two_level_bootstrap_stays_in_0_1_and_widens_with_the_seed_spread():
+    steady = [np.arange(200) < 188 for _ in range(3)]                 # three seeds at 94 %
+    spread = [np.arange(200) < k for k in (170, 188, 200)]            # 85, 94, 100 %: the same mean of 93 %
+    low, high = stats.two_level_bootstrap(steady, resamples=4000)
+    assert 0 <= low < 0.94 < high <= 1
+    wide = stats.two_level_bootstrap(spread, resamples=4000)
+    assert wide[0] >= 0 and wide[1] <= 1 and wide[1] - wide[0] > 2 * (high - low)
+    assert stats.two_level_bootstrap([np.ones(50)]) == (1.0, 1.0), "every outcome a success: the interval is [1, 1]"
+    assert stats.two_level_bootstrap(spread, resamples=500) == stats.two_level_bootstrap(spread, resamples=500)
+    with pytest.raises(ValueError, match="non-empty"):
+        stats.two_level_bootstrap([])
+
+
+def test_permutation_test_by_enumeration_and_its_floor():
+    # 3 a side: C(6, 3) = 20 splits; the observed split and its mirror are the two most extreme ones
+    assert stats.permutation_test([0.97, 0.98, 0.99], [0.90, 0.91, 0.92]) == pytest.approx(2 / 20)
+    assert stats.smallest_permutation_p(3, 3) == pytest.approx(0.1)
+    assert stats.smallest_permutation_p(5, 5) == pytest.approx(2 / 252)
+    assert stats.smallest_permutation_p(2, 3) == pytest.approx(1 / 10)
+    assert stats.permutation_test([0.9, 0.9], [0.9, 0.9]) == 1.0
+    values = [0.91, 0.95, 0.93, 0.96, 0.90]
+    others = [0.92, 0.94, 0.89, 0.93, 0.91]
+    pooled = np.array(values + others)
+    observed = abs(np.mean(values) - np.mean(others))
+    by_hand = np.mean([abs(pooled[list(g)].mean() - np.delete(pooled, list(g)).mean()) >= observed - 1e-12
+                       for g in itertools.combinations(range(10), 5)])
+    assert stats.permutation_test(values, others) == pytest.approx(by_hand)
+    with pytest.raises(ValueError, match="exact"):
+        stats.permutation_test(np.zeros(12), np.ones(12))
+
+
+def test_probability_of_improvement_is_rliables_definition():
+    # Agarwal et al. 2021 (rliable.metrics.probability_of_improvement, one task): Mann-Whitney U / (n m), ties 1/2
+    a, b = [0.95, 0.93, 0.97], [0.90, 0.93, 0.96, 0.92]
+    u = mannwhitneyu(a, b, alternative="greater").statistic
+    assert stats.probability_of_improvement(a, b) == pytest.approx(u / 12)
+    assert stats.probability_of_improvement(a, a) == 0.5
+    assert stats.probability_of_improvement([1.0], [0.0]) == 1.0
+
+
+def test_seed_level_comparison_counts_seeds_not_scenes():
+    """Three seeds a side, 200 scenes each, a 6-point gap on average but a wide seed spread: pooling the 600 scenes
+    a side calls it certain; the seeds do not."""
+    a = [np.arange(200) < k for k in (200, 196, 168)]                  # 100, 98, 84 %
+    b = [np.arange(200) < k for k in (176, 178, 174)]                  # 88, 89, 87 %
+    c = stats.seed_level_comparison(a, b, resamples=4000)
+    assert c["difference"] == pytest.approx((0.94 - 0.88), abs=1e-12)
+    assert c["p"] == pytest.approx(ttest_ind([1.0, 0.98, 0.84], [0.88, 0.89, 0.87], equal_var=False).pvalue)
+    assert c["p"] > 0.05 and c["p_permutation"] >= c["p_permutation_floor"] == pytest.approx(0.1)
+    pooled = stats.two_proportion_test(0.94, 600, 0.88, 600)
+    assert pooled < 0.001, "the pooled scenes would call it certain"
+    assert c["ci"][0] < c["difference"] < c["ci"][1] and c["ci"][0] >= -1 and c["ci"][1] <= 1
+    assert (c["seeds_a"], c["seeds_b"]) == (3, 3)
+    assert c["probability_of_improvement"] == pytest.approx(stats.probability_of_improvement(
+        [1.0, 0.98, 0.84], [0.88, 0.89, 0.87]))
 
 
 def test_standard_error():
@@ -117,11 +167,12 @@ def test_the_committed_aggregates_and_similarity_are_recomputed_bit_for_bit(run,
     evaluations = load_evaluations(folder / "evaluations", checkpoint,
                                    policies=("es", "les", "rl", "rl-es", "rl-les"))
     aggregates = {p: aggregate(r) for p, r in evaluations.items()}
-    assert json.dumps(aggregates, sort_keys=True) == json.dumps(json.loads((folder / stored).read_text(
-        encoding="utf-8")), sort_keys=True)
+    assert json.dumps(aggregates, sort_keys=True) == json.dumps(read_json(folder / stored, "aggregates"),
+                                                                sort_keys=True)
     if checkpoint == "best":
         similarity, _ = similarity_analysis(evaluations)
-        assert json.dumps(similarity, sort_keys=True) == json.dumps(json.loads(
-            (folder / "similarity.json").read_text(encoding="utf-8")), sort_keys=True)
+        assert json.dumps(similarity, sort_keys=True) == json.dumps(read_json(folder / "similarity.json",
+                                                                              "similarity"), sort_keys=True)
         c = compare_success(aggregates["rl-es"], aggregates["rl"])
         assert c["difference"] == aggregates["rl-es"]["success_rate"] - aggregates["rl"]["success_rate"]
+        assert c["seeds_a"] == c["seeds_b"] == len(evaluations["rl"])

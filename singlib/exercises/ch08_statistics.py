@@ -21,7 +21,7 @@ def _wilson_cases():
 
 
 def _two_proportion_reference(successes_a, trials_a, successes_b, trials_b):
-    """(difference a - b, stats.two_proportion_test): what evaluation.compare_success reports for one seed a side."""
+    """(difference a - b, stats.two_proportion_test): the pooled two-proportion test of two fixed agents."""
     rate_a, rate_b = successes_a / trials_a, successes_b / trials_b
     return (rate_a - rate_b, stats.two_proportion_test(rate_a, trials_a, rate_b, trials_b))
 

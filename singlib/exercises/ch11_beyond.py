@@ -1,5 +1,5 @@
-"""Notebook 11, beyond the paper: McNemar's exact test of two policies on the same scenes (``singlib.stats``; no
-torch)."""
+"""Notebook 11, beyond the paper: McNemar's exact test of two policies on the same scenes, and the two units of
+evidence of a method comparison, (scene, seed) pairs against training seeds (``singlib.stats``; no torch)."""
 
 from __future__ import annotations
 
@@ -39,6 +39,33 @@ def _mcnemar_cases():
     return cases
 
 
+def _method_tests_reference(successes_a, successes_b):
+    """(McNemar p over every (scene, seed) pair pooled, Welch p over the per-seed rates): what results/beyond's
+    ``scene_pairs`` and ``p_seeds`` hold for a new method against a paper agent."""
+    a, b = np.asarray(successes_a, bool), np.asarray(successes_b, bool)
+    pooled = stats.paired_success_test(a.ravel(), b.ravel())["p"]
+    return (pooled, stats.welch_test(a.mean(axis=1), b.mean(axis=1)))
+
+
+def _method_cases():
+    """Outcome matrices (seeds, scenes) of two methods, seed k of each on the same scenes; at least 2 seeds a side
+    and rates that vary from seed to seed (Welch's test is then defined)."""
+    rng = np.random.default_rng(35)
+    cases = [(np.array([[True, True, False, True], [True, False, False, True]]),
+              np.array([[True, False, False, False], [False, True, False, True]])),
+             ([[True, True, True], [True, True, False], [False, True, True]],           # plain lists work too
+              [[True, False, True], [False, False, True], [True, True, True]])]
+    while len(cases) < 24:
+        seeds, scenes = int(rng.integers(2, 6)), int(rng.integers(20, 201))
+        rate_a = np.clip(rng.normal(rng.uniform(0.8, 0.97), 0.04, seeds), 0, 1)
+        rate_b = np.clip(rng.normal(rng.uniform(0.8, 0.97), 0.04, seeds), 0, 1)
+        a = rng.random((seeds, scenes)) < rate_a[:, None]
+        b = rng.random((seeds, scenes)) < rate_b[:, None]
+        if np.ptp(a.mean(1)) + np.ptp(b.mean(1)) > 0:
+            cases.append((a, b))
+    return cases
+
+
 EXERCISES = [
     Exercise(
         "mcnemar_test", "11_beyond_the_paper",
@@ -50,4 +77,18 @@ EXERCISES = [
          "difference of the rates is over all the scenes.",
          "only_a = sum(a & ~b), only_b = sum(b & ~a); difference (only_a - only_b) / n; p = "
          "scipy.stats.binomtest(only_a, only_a + only_b, 0.5).pvalue, or 1.0 when only_a + only_b == 0.")),
+    Exercise(
+        "method_tests", "11_beyond_the_paper",
+        "(p_scene_pairs, p_seeds), two floats, from two methods' outcomes as (seeds, scenes) arrays (True: singulated; "
+        "seed k of each on the same scenes): McNemar's exact two-sided test over every (scene, seed) pair pooled, and "
+        "Welch's two-sided t-test on the per-seed success rates.",
+        ("successes_a", "successes_b"), _method_tests_reference, _method_cases, pairs(1e-9),
+        ("two tests of the same records. The first flattens both arrays into one long list of pairs (scene i of "
+         "seed k of a beside scene i of seed k of b) and runs McNemar's test on it. The second first turns each "
+         "row (a seed) into one number, its success rate, and compares the two sets of rates.",
+         "Welch's test does not assume the two methods' seed-to-seed spreads are equal (equal_var=False). The "
+         "exercise above (mcnemar_test) is the first test.",
+         "p_scene_pairs = the second value of mcnemar_test(a.ravel(), b.ravel()); p_seeds = "
+         "scipy.stats.ttest_ind(a.mean(axis=1), b.mean(axis=1), equal_var=False).pvalue, with a, b = "
+         "np.asarray(..., bool).")),
 ]
