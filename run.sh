@@ -87,7 +87,13 @@ case "$task" in
   lab)
     # The course: JupyterLab on notebooks/ (a browser tab opens where one can; otherwise open the URL it prints).
     # Further arguments go to JupyterLab, e.g. bash run.sh lab --no-browser --port 8890. Ctrl-C stops it.
-    "$venv/bin/python" -m jupyterlab --ServerApp.root_dir=notebooks "${@:2}"
+    lab_args=(--ServerApp.root_dir=notebooks)
+    if [ "$(id -u)" = 0 ]; then
+      # Containers, Colab-like VMs and CI run as root; Jupyter refuses root unless told.
+      echo "[run.sh] running as root: starting JupyterLab with --allow-root"
+      lab_args+=(--allow-root)
+    fi
+    "$venv/bin/python" -m jupyterlab "${lab_args[@]}" "${@:2}"
     ;;
   docs)
     if ! "$venv/bin/python" -c "import sphinx, myst_nb, sphinx_book_theme" 2>/dev/null; then

@@ -19,12 +19,18 @@ SKIPPED_NAMES = shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__", "*.p
 NOT_BUNDLED = {"results/shift/evaluations"}
 """Checkout folders the wheel leaves out: the shift study's per-cell files (7 MB), which only the study itself reads
 to resume; the course reads the study's results.json."""
+RESULT_FILES_NOT_BUNDLED = shutil.ignore_patterns("*.pt", "*.pt.sha256")
+"""The reported agents' actors (float32, a few MB each, kept beside their records in results/): the checkout's, for
+later studies; the wheel ships its own float16 actors in singlib/models."""
 
 
 def skipped(folder, names):
-    """``copytree``'s ignore: the build's litter, and the folders of NOT_BUNDLED."""
+    """``copytree``'s ignore: the build's litter, the folders of NOT_BUNDLED and the results' actors."""
     relative = Path(folder).resolve().relative_to(HERE).as_posix()
-    return set(SKIPPED_NAMES(folder, names)) | {n for n in names if f"{relative}/{n}" in NOT_BUNDLED}
+    left_out = set(SKIPPED_NAMES(folder, names)) | {n for n in names if f"{relative}/{n}" in NOT_BUNDLED}
+    if relative.startswith("results"):
+        left_out |= set(RESULT_FILES_NOT_BUNDLED(folder, names))
+    return left_out
 
 
 class BuildWithCourse(build_py):

@@ -5,14 +5,18 @@
 One long, resumable job (run it again after a stop: every step keeps what it finished). Steps, in order:
 
 1. the run's dataset and autoencoder, made again if the folder lacks them (``singlib collect`` and ``singlib
-   train-ae`` with the run's defaults), then checked against the fingerprint and digest that the committed
-   agents of ``--records`` (results/paper) were trained with, so that the new seeds learn from the same data;
+   train-ae`` with the run's defaults), then checked against the data fingerprint of the committed agents of
+   ``--records`` (results/paper), so that the new seeds learn from the same arrays, bit for bit;
 2. the agents, in the order of ``AGENTS`` (the ones the evidence needs most first): RL, then RL+BC-ES at the lambda
    the run's sweep chose, then RL-ES and RL-LES, then BC-ES; the paper's agents into ``<run>/agents``, those beyond
    the paper into ``<run>/beyond/agents``, each as ``singlib reproduce`` and ``--beyond`` name them;
 3. each new agent's evaluation right after its training (best and last checkpoint, the run's 200 evaluation scenes),
    into ``<run>/evaluations`` and ``<run>/beyond/evaluations`` under the name of its place in the seed list
-   0, 1, 2, 3, 4 (``singlib.reproduce.evaluation_file``): the committed seeds 0-2 keep their files.
+   0, 1, 2, 3, 4 (``singlib.reproduce.evaluation_file``): the committed seeds 0-2 keep their files;
+4. after each step, its agents published into the records (``publish``: config, log, report, both float32 actors
+   and the evaluations, with their digests) and every aggregate and test of results/paper and results/beyond
+   written again from the evaluations there (``write_records``). ``--publish-only`` does this alone for the steps
+   whose agents are trained and evaluated.
 
 The seeds' place in a batched ensemble changes their bits (``singlib.training.plan_work``), so the plan is fixed
 here: each step's agents train as ``train_many`` plans them on ``--workers`` cores. See docs/evidence.md.
@@ -26,12 +30,15 @@ import sys
 import time
 from pathlib import Path
 
+from singlib.actor_input import ActorInput, training_arrays
 from singlib.autoencoder import load_autoencoder
 from singlib.config import AutoencoderConfig, DatasetConfig, ReproductionConfig
-from singlib.dataset import collect
+from singlib.dataset import collect, load_dataset
+from singlib.ddpg import data_fingerprint
 from singlib.evaluation import evaluate, load_results, save_results
-from singlib.files import file_digest, read_json
-from singlib.reproduce import evaluation_file
+from singlib.beyond import write_beyond_records
+from singlib.files import atomic_copy, atomic_write_text, json_text, read_json
+from singlib.reproduce import evaluation_file, write_run_records
 from singlib.training import Member, train_autoencoder_on_dataset, train_many
 
 REPRODUCTION = ReproductionConfig()
@@ -51,13 +58,17 @@ def chosen_lambda(records: Path, policy: str) -> float | None:
 
 
 def check_same_data(run: Path, records: Path) -> None:
-    """Refuse to go on when the run's autoencoder is not the one the committed agents were trained with."""
-    report = read_json(records / "paper" / "agents" / "rl_seed0" / "report.json", "a committed agent's report")
-    digest = file_digest(run / "autoencoder.pt")
-    if digest != report["autoencoder_digest"]:
-        sys.exit(f"more_seeds: {run / 'autoencoder.pt'} has digest {digest}, the committed agents' autoencoder "
-                 f"{report['autoencoder_digest']}: the new seeds would learn from another autoencoder")
-    print(f"[more_seeds] the autoencoder is the committed agents' ({digest})", flush=True)
+    """Refuse to go on unless the run's training arrays (the dataset through the run's autoencoder, sparse reward) are
+    bit for bit those the committed agents were trained on: their ``data_fingerprint`` (``singlib.ddpg``). The
+    autoencoder file's own digest cannot show it: the file also records its training time and thread count."""
+    committed = read_json(records / "paper" / "agents" / "rl_seed0" / "config.json", "a committed agent's config")
+    data = training_arrays(load_dataset(run / "dataset"), ActorInput(run / "autoencoder.pt"), "sparse",
+                           cache_dir=run / "dataset")
+    fingerprint = data_fingerprint(data)
+    if fingerprint != committed["data_fingerprint"]:
+        sys.exit(f"more_seeds: the training arrays of {run} have fingerprint {fingerprint}, the committed agents' "
+                 f"{committed['data_fingerprint']}: the new seeds would learn from other data")
+    print(f"[more_seeds] the training arrays are the committed agents' ({fingerprint})", flush=True)
 
 
 def make_data(run: Path, workers: int) -> None:
@@ -84,6 +95,48 @@ def evaluate_agent(folder: Path, evaluations: Path, policy: str, seed_index: int
         print(f"[more_seeds] {path.name}: success {100 * results['success_rate']:.1f} %", flush=True)
 
 
+AGENT_RECORDS = ("config.json", "log.csv", "actor.pt", "actor_last.pt")
+"""What an agent's record folder keeps beside its report.json: its config, training log and its two actors (the
+chosen epoch and the last, float32), each with its digest."""
+
+
+def relative_to_here(path: str) -> str:
+    """A path the run recorded, relative to the working folder when it lies inside it (the committed records name
+    ``runs/paper/...``, not a machine's absolute path)."""
+    try:
+        return Path(path).resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return path
+
+
+def publish(base: Path, records: Path, members: list, seed_list: list[int]) -> None:
+    """Copy finished agents and their evaluations from a run (``base``: ``<run>`` or ``<run>/beyond``) into the
+    committed records (``records``: results/paper or results/beyond), then write the records' aggregates and tests
+    again from every evaluation there (seeds 0-2 untouched)."""
+    for m in members:
+        source, target = base / "agents" / m.folder_name(), records / "agents" / m.folder_name()
+        report = read_json(source / "report.json", "agent report")
+        report.update({k: relative_to_here(report[k]) for k in ("dataset", "autoencoder_path")})
+        target.mkdir(parents=True, exist_ok=True)
+        for name in AGENT_RECORDS:
+            atomic_copy(source / name, target / name)
+        atomic_write_text(target / "report.json", json_text(report, indent=1), digest=True)
+        for checkpoint in ("best", "last"):
+            path = evaluation_file(base / "evaluations", m.policy, seed_list.index(m.seed), checkpoint)
+            (records / "evaluations").mkdir(parents=True, exist_ok=True)
+            atomic_copy(path, records / "evaluations" / path.name)
+    print(f"[more_seeds] published {[m.folder_name() for m in members]} into {records}", flush=True)
+
+
+def write_records(records: Path) -> None:
+    """results/paper's and results/beyond's aggregates, tests and results.md, from their evaluations."""
+    write_run_records(records / "paper", "singlib reproduce --out runs/paper; python experiments/more_seeds.py "
+                                         "--run runs/paper")
+    write_beyond_records(records / "beyond", records / "paper", "singlib reproduce --out runs/paper --beyond; "
+                         "python experiments/more_seeds.py --run runs/paper")
+    print(f"[more_seeds] rewrote the records of {records / 'paper'} and {records / 'beyond'}", flush=True)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", type=Path, required=True, help="the run's folder (its dataset and autoencoder)")
@@ -91,8 +144,22 @@ def main(argv=None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[3, 4])
     parser.add_argument("--workers", type=int, default=REPRODUCTION.workers)
     parser.add_argument("--steps", type=int, default=len(AGENTS), help="stop after this many training steps")
+    parser.add_argument("--publish-only", action="store_true",
+                        help="publish the steps whose agents are trained and evaluated, then stop")
     args = parser.parse_args(argv)
     seed_list = [*COMMITTED_SEEDS, *args.seeds]
+    if args.publish_only:
+        done = []
+        for where, policies in AGENTS[:args.steps]:
+            base = args.run if where == "paper" else args.run / "beyond"
+            members = [Member.of((p, s, chosen_lambda(args.records, p))) for p in policies for s in args.seeds]
+            if all(evaluation_file(base / "evaluations", m.policy, seed_list.index(m.seed), c).is_file()
+                   for m in members for c in ("best", "last")):
+                publish(base, args.records / where, members, seed_list)
+                done.append(where)
+        if done:
+            write_records(args.records)
+        return
     start = time.perf_counter()
     make_data(args.run, args.workers)
     check_same_data(args.run, args.records)
@@ -106,6 +173,8 @@ def main(argv=None) -> None:
         for m in members:
             evaluate_agent(base / "agents" / m.folder_name(), base / "evaluations", m.policy,
                            seed_list.index(m.seed), args.workers)
+        publish(base, args.records / where, members, seed_list)
+        write_records(args.records)
         print(f"[more_seeds] {json.dumps([m.folder_name() for m in members])} done after "
               f"{(time.perf_counter() - start) / 60:.0f} min", flush=True)
 

@@ -17,7 +17,6 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Arc, Polygon, Rectangle
-from scipy.stats import t
 
 from .actions import action_to_push
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS, POLICY_NAMES, shipped_model
@@ -41,6 +40,8 @@ from .push import plan_push
 from .render import TARGET_RGB, height_colour, render_scene
 from .shifts import PAPER_WORLD, SHIFTS, study_worlds
 from .similarity import HEURISTICS
+from .stats import two_level_bootstrap
+from .terminal import Ending
 
 STYLE = {
     "figure.dpi": 100,
@@ -227,15 +228,27 @@ def visual_state_figure(seed: int = 7, autoencoder_path=None, config: Singulatio
     return fig
 
 
+def seed_interval(runs: list[dict]) -> tuple[float, float]:
+    """The 95 % interval of the mean success over several seeds' evaluations: the two-level bootstrap of their
+    episode records (seeds, then scenes), or the aggregates' own ``success_seed_ci`` when given aggregates."""
+    if all("records" in r for r in runs):
+        return two_level_bootstrap([[rec["terminal"] == Ending.SINGULATED for rec in r["records"]] for r in runs])
+    return tuple(runs[0]["success_seed_ci"])
+
+
 def success_figure(results: list[dict], paper: dict | None = None):
     """(a) success rate with 95 % Wilson intervals, (b) mean pushes with their standard deviation.
 
-    results: evaluation results (``singlib.evaluation.evaluate``), or per-policy aggregates with
-    the same keys; several results of one policy (training seeds) are shown as dots around their mean.
+    results: evaluation results (``singlib.evaluation.evaluate``, ``evaluate_policy``), or per-policy aggregates with
+    the same keys; several results of one policy (training seeds) are shown as dots around their mean, with the
+    two-level bootstrap interval over seeds (``singlib.stats.two_level_bootstrap``, within [0, 100] %). Any policy
+    that is not the paper's (a learner's own) comes first, in the order given, then the paper's in its order.
     paper: optional {policy: (success %, mean pushes)} drawn as black ticks.
     """
 
-    order = [p for p in ("es", "les", "rl", "rl-es", "rl-les", "random") if any(r["policy"] == p for r in results)]
+    known = ("es", "les", "rl", "rl-es", "rl-les", "random")
+    order = list(dict.fromkeys(r["policy"] for r in results if r["policy"] not in known))
+    order += [p for p in known if any(r["policy"] == p for r in results)]
     with paper_style():
         fig, (ax_s, ax_p) = plt.subplots(1, 2, figsize=(9, 3.3))
         for i, policy in enumerate(order):
@@ -245,9 +258,10 @@ def success_figure(results: list[dict], paper: dict | None = None):
             if len(runs) == 1:
                 lo, hi = (100 * v for v in runs[0]["success_ci"])
                 ax_s.bar(i, rates[0], color=colour, yerr=[[max(rates[0] - lo, 0)], [max(hi - rates[0], 0)]], capsize=4)
-            else:  # seeds: the mean, a 95 % t interval over seeds, and each seed as a dot
-                half = t.ppf(0.975, len(rates) - 1) * rates.std(ddof=1) / math.sqrt(len(rates))
-                ax_s.bar(i, rates.mean(), color=colour, yerr=half, capsize=4)
+            else:  # seeds: the mean, its 95 % interval over seeds, and each seed as a dot
+                lo, hi = (100 * v for v in seed_interval(runs))
+                mean = rates.mean()
+                ax_s.bar(i, mean, color=colour, yerr=[[max(mean - lo, 0)], [max(hi - mean, 0)]], capsize=4)
                 ax_s.scatter(np.full(len(rates), i), rates, color="black", s=10, zorder=3)
             pushes = np.array([r["mean_pushes"] for r in runs])
             spread = np.mean([r["std_pushes"] for r in runs])
@@ -257,7 +271,8 @@ def success_figure(results: list[dict], paper: dict | None = None):
                 if paper[policy][1] is not None:
                     ax_p.plot([i - 0.4, i + 0.4], [paper[policy][1]] * 2, color="black", lw=1.5)
         for ax in (ax_s, ax_p):
-            ax.set_xticks(range(len(order)), [p.upper() for p in order])
+            ax.set_xticks(range(len(order)), [POLICY_LABELS.get(p, p) for p in order],
+                          rotation=30 if any(len(p) > 7 for p in order) else 0)
         ax_s.set_ylabel("success rate (%)")
         ax_s.set_ylim(0, 105)
         ax_s.set_title("(a) success, 95 % CI" + (" (black: paper)" if paper else ""))

@@ -152,6 +152,25 @@ def test_ablation_figure_draws_a_bar_per_group_and_policy():
     plt.close(fig)
 
 
+def test_success_figure_keeps_a_learners_own_policy_and_bounds_the_seed_interval():
+    """Notebook 12 puts a learner's policy beside the paper's: it gets its own bar, first, under its name; three
+    seeds near 100 % get an interval over seeds that stays below 100 % (a t interval would not)."""
+    def run(policy, wins, n=20):
+        records = [{"terminal": "singulated" if k < wins else "fell", "pushes": 2} for k in range(n)]
+        return {"policy": policy, "success_rate": wins / n, "success_ci": list(stats.wilson_interval(wins, n)),
+                "mean_pushes": 2.0, "std_pushes": 0.5, "records": records}
+
+    results = [run("mine", 12), run("es", 19), run("rl", 20), run("rl", 19), run("rl", 14)]
+    fig = figures.success_figure(results)
+    labels = [tick.get_text() for tick in fig.axes[0].get_xticklabels()]
+    assert labels == ["mine", "ES", "RL"]
+    rl_bar = [c for c in fig.axes[0].containers if hasattr(c, "errorbar")][2]
+    (_, low), (_, top) = rl_bar.errorbar.lines[2][0].get_segments()[0]
+    mean = 100 * 53 / 60
+    assert 0 <= low < mean < top <= 100.0 and fig.axes[0].patches[2].get_height() == pytest.approx(mean)
+    plt.close(fig)
+
+
 def test_success_figure_with_a_perfect_policy():
     perfect = {"policy": "es", "success_rate": 1.0, "success_ci": [0.72, 1.0], "mean_pushes": 2.0, "std_pushes": 1.0}
     fig = figures.success_figure([perfect])
