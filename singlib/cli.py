@@ -25,6 +25,7 @@ import dataclasses
 import inspect
 import json
 import re
+import shlex
 import signal
 import sys
 from pathlib import Path
@@ -308,7 +309,7 @@ def _add_export_minari(command):
                     help="latent: the actor's input (autoencoder latent + edges); image: the env's V image + edges "
                          "(default: %(default)s)")
     em.add_argument("--autoencoder", default=None,
-                    help="a model written by `singlib train-ae` (needed for latent; default: none)")
+                    help="a model written by `singlib train-ae`, for latent (default: the shipped autoencoder)")
     em.add_argument("--id", default=None, help="the Minari dataset id (default: singlib/random-pushes-v0, with "
                     "--policy singlib/<policy>-v0)")
     em.add_argument("--root", default=None, help="Minari's datasets folder (default: $MINARI_DATASETS_PATH, else "
@@ -318,7 +319,7 @@ def _add_export_minari(command):
 def _course(args):
     copy = install_course(args.folder, force=args.force)
     print(f"singlib course: {copy.summary()}")
-    print(f"  open it with: jupyter lab {args.folder}")
+    print(f"  open it with: jupyter lab {shlex.quote(str(args.folder))}")
 
 
 def _config(args):

@@ -12,9 +12,11 @@ What an episode holds (T pushes; Minari's layout: T + 1 observations, the last o
   target 128, obstacle 255), "edge_distances": float32 (T + 1, 4)}``, stored losslessly (no JPEG);
 * ``actions``: float32 (T, 2) in [-1, 1] (theta = pi a0, d = 0.02 + (a1 + 1) / 2 * 0.08 m);
 * ``rewards``: the **sparse** reward (the paper's RL); the shaped ones are in the infos;
-* ``terminations``: singulated, fell or invalid; ``truncations``: the 15th push (the env's time limit; also when
-  that push terminates, as Gymnasium's ``TimeLimit`` does). The random-push export's last episode, cut where
-  the dataset's N transitions end, ends truncated;
+* ``terminations``: singulated, fell or invalid; ``truncations``: the 15th push when it does not terminate (the
+  env's time limit). Never both on one step: a terminal push is not a time-out, which is what d3rlpy's
+  ``get_minari`` asserts (the env itself, like Gymnasium's ``TimeLimit``, reports both when the 15th push also
+  ends the episode). The random-push export's last episode, cut where the dataset's N transitions end, ends
+  truncated;
 * ``infos``, in Minari's convention (entry 0 is what ``reset`` gave, entry t + 1 what push t gave, so (T + 1, ...)):
   ``full_state`` float32 (144,), the privileged state the paper's critic sees; ``es_theta`` and ``les_theta``
   (rad), the ES and LES push directions **in that state** (NaN where the target has left the picture: only ever a
@@ -43,6 +45,7 @@ import gymnasium as gym
 import numpy as np
 
 from .actor_input import ActorInput, actor_inputs_per_state
+from .agents import shipped_model
 from .config import SingulationConfig, __version__
 from .dataset import Dataset, EpisodeRecorder, chunk_path, read_chunk, load_dataset
 from .env import SingulationEnv
@@ -106,16 +109,24 @@ def environment_spec(observation: str, autoencoder=None) -> gym.envs.registratio
                                          max_episode_steps=registered.max_episode_steps, kwargs=kwargs)
 
 
+def latent_autoencoder(observation: str, autoencoder):
+    """The autoencoder of a latent export: the one given, else the shipped one (``singlib/models``), said in one
+    line; None for an image export."""
+    if observation != "latent" or autoencoder is not None:
+        return autoencoder
+    shipped = shipped_model("autoencoder")
+    print(f"[export-minari] no autoencoder given: the latent observation uses the shipped one ({shipped})",
+          flush=True)
+    return shipped
+
+
 def _check_request(dataset_id: str, observation: str, autoencoder) -> None:
     """One-line errors before any work: the observation, the autoencoder, an id that exists."""
     minari = _minari()
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
-    if observation == "latent":
-        if autoencoder is None:
-            raise ValueError("a latent export needs --autoencoder (a model written by `singlib train-ae`)")
-        if not Path(autoencoder).is_file():
-            raise FileNotFoundError(f"no autoencoder at {autoencoder} (a model written by `singlib train-ae`)")
+    if observation == "latent" and not Path(autoencoder).is_file():
+        raise FileNotFoundError(f"no autoencoder at {autoencoder} (a model written by `singlib train-ae`)")
     from minari.dataset.minari_dataset import parse_dataset_id  # an optional extra (after _minari's check)
 
     try:
@@ -159,7 +170,9 @@ def episode_buffers(dataset: Dataset, observations, scene_seeds_of_episodes: dic
     for number, (start, end) in enumerate(zip(starts, ends, strict=True)):
         moves = slice(start, end)
         states = np.r_[dataset.state[start], dataset.next_state[moves]]
-        truncated = dataset.step[moves].astype(np.int64) + 1 >= max_steps
+        # A terminal push is not a time-out (Minari's and d3rlpy's loaders refuse both flags on one step), although
+        # the env itself, like Gymnasium's TimeLimit, reports both when the 15th push also ends the episode.
+        truncated = (dataset.step[moves].astype(np.int64) + 1 >= max_steps) & ~terminated[moves]
         if end == len(dataset) and not (terminated[end - 1] or truncated[-1]):
             truncated[-1] = True        # the episode the dataset's N cuts: a time-limit cut, so truncated
         after = np.full(1, np.nan, np.float32)
@@ -200,9 +213,11 @@ def export_minari(dataset_dir, dataset_id: str = RANDOM_PUSHES_ID, observation: 
     """Write the first ``n_transitions`` (default: the collection's) of a ``singlib collect`` folder as a Minari
     dataset ``dataset_id`` under ``root`` (default: Minari's). Returns the loaded MinariDataset.
 
-    Bad input (a folder that is not a dataset, an existing id, no autoencoder for "latent") raises a
-    FileNotFoundError, FileExistsError or ValueError with one line, before anything is written.
+    A latent export without ``autoencoder`` uses the shipped one (``latent_autoencoder``). Bad input (a folder that
+    is not a dataset, an existing id, a missing autoencoder file) raises a FileNotFoundError, FileExistsError or
+    ValueError with one line, before anything is written.
     """
+    autoencoder = latent_autoencoder(observation, autoencoder)
     with minari_root(root):
         _check_request(dataset_id, observation, autoencoder)
         dataset = load_dataset(dataset_dir, n_transitions)
@@ -262,6 +277,7 @@ def export_expert(policy: str, episodes: int, dataset_id: str | None = None, obs
     """Run ``episodes`` ES or LES episodes on fresh scenes and write them as the Minari dataset ``dataset_id``
     (default ``expert_id(policy)``). Returns the loaded MinariDataset. The same checks as ``export_minari``."""
     dataset_id = dataset_id or expert_id(policy)
+    autoencoder = latent_autoencoder(observation, autoencoder)
     with minari_root(root):
         _check_request(dataset_id, observation, autoencoder)
         dataset, seeds = expert_dataset(policy, episodes, seed)

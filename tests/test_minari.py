@@ -6,6 +6,7 @@ import pytest
 minari = pytest.importorskip("minari", reason='Minari is not installed (pip install "singlib[minari]")')
 
 import singlib  # noqa: E402
+from singlib.agents import shipped_model  # noqa: E402
 from singlib.autoencoder import ConvAutoencoder, LatentScaler, save_autoencoder  # noqa: E402
 from singlib.cli import main  # noqa: E402
 from singlib.config import AutoencoderConfig  # noqa: E402
@@ -85,11 +86,12 @@ def test_round_trip_equals_the_chunks(small_dataset, exported):
         np.testing.assert_allclose(episode.rewards, expected_sparse, rtol=1e-6)
         ended = np.isin(chunk["terminal"][:n], [TERMINAL_CODES[e] for e in Ending if e.terminated])
         np.testing.assert_array_equal(episode.terminations, ended)
-        expected_truncations = chunk["step"][:n] + 1 >= max_steps
+        expected_truncations = (chunk["step"][:n] + 1 >= max_steps) & ~ended     # a terminal push is no time-out
         if n < len(chunk["action"]):                   # the episode the dataset's N cut: ends truncated
             expected_truncations[-1] = True
         np.testing.assert_array_equal(episode.truncations, expected_truncations)
         assert episode.terminations[-1] or episode.truncations[-1]
+        assert not (episode.terminations & episode.truncations).any(), "d3rlpy's get_minari refuses both on a step"
         assert not (episode.terminations[:-1] | episode.truncations[:-1]).any()
         # shaped rewards, Minari's info convention: entry t + 1 belongs to push t
         assert np.isnan(episode.infos["reward_es"][0])
@@ -151,7 +153,6 @@ def test_bad_input_gets_one_line_and_exit_2(small_dataset, tiny_autoencoder, tmp
     base = ["export-minari", "--root", str(root)]
     cases = [
         ([*base, "--dataset", str(tmp_path), "--autoencoder", str(tiny_autoencoder)], "manifest.json is missing"),
-        ([*base, "--dataset", str(small_dataset)], "needs --autoencoder"),
         ([*base, "--dataset", str(small_dataset), "--autoencoder", str(tmp_path / "no.pt")], "no autoencoder at"),
         ([*base, "--dataset", str(small_dataset), "--observation", "image", "--id", "not an id"], "not a Minari"),
         ([*base, "--observation", "image"], "either --dataset"),
@@ -160,6 +161,12 @@ def test_bad_input_gets_one_line_and_exit_2(small_dataset, tiny_autoencoder, tmp
         assert main(argv) == 2
         error = capsys.readouterr().err
         assert message in error and len(error.strip().splitlines()) == 1, error
+    assert main([*base, "--dataset", str(small_dataset), "--id", "test/shipped-v0"]) == 0   # latent, no --autoencoder
+    out = capsys.readouterr().out
+    assert "no autoencoder given: the latent observation uses the shipped one" in out
+    with minari_root(root):
+        shipped = minari.load_dataset("test/shipped-v0")
+        assert shipped.spec.env_spec.kwargs["autoencoder_path"] == str(shipped_model("autoencoder").resolve())
     good = [*base, "--dataset", str(small_dataset), "--observation", "image", "--id", "test/once-v0"]
     assert main(good) == 0
     capsys.readouterr()

@@ -7,6 +7,7 @@ torch-free part of the suite on the lowest and highest declared Python (``.ci/ot
 
 import os
 import shutil
+import shlex
 import subprocess
 import sys
 import tarfile
@@ -72,6 +73,15 @@ def test_the_course_copy_keeps_what_the_learner_edited(tmp_path):
     assert forced.copied == ["01_the_world.ipynb"] and forced.kept_aside == ["01_the_world.edited.ipynb"]
     assert (course / "01_the_world.edited.ipynb").read_text(encoding="utf-8").endswith(" ")
     assert (course / "01_the_world.ipynb").read_bytes() == (course_root() / "01_the_world.ipynb").read_bytes()
+
+
+def test_the_course_command_prints_a_command_the_shell_can_run(tmp_path):
+    """A folder with a space and a non-ASCII letter is quoted in the printed `jupyter lab` line."""
+    run = subprocess.run([sys.executable, "-m", "singlib.cli", "course", "my course ü"], capture_output=True,
+                         text=True, encoding="utf-8", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    line = next(line for line in run.stdout.splitlines() if "jupyter lab" in line)
+    assert shlex.split(line.split("open it with: ")[1]) == ["jupyter", "lab", "my course ü"]
 
 
 def test_the_course_command_refuses_in_one_line(tmp_path):
