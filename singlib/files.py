@@ -100,9 +100,13 @@ def course_root() -> Path:
 def short_error(error: BaseException, limit: int = 300) -> str:
     """A library exception as one short line (torch's long weights-only message cut to the reason)."""
     text = f"{type(error).__name__}: {error}"
-    if "WeightsUnpickler error:" in text:   # torch's long weights_only message: keep the line that says why
-        text = "file holds objects other than tensors and plain values: " + \
-            text.split("WeightsUnpickler error:")[1].strip().split(". ")[0]
+    if "Weights only load failed" in text or "WeightsUnpickler error:" in text:
+        # torch's long weights-only message: keep its reason (never its advice to load with weights_only=False)
+        lines = [line.strip() for line in text.replace("WeightsUnpickler error:", "\n").splitlines()]
+        reason = next((line for line in lines if line and "weights_only" not in line and "Weights only" not in line
+                       and not line.startswith("Check the documentation")), "unknown objects")
+        reason = reason.split(". ")[0].rstrip(".")           # the reason, not torch's advice that follows it
+        text = f"it holds objects other than tensors and plain values ({reason}); nothing in it ran"
     text = text.replace("\n", " ")
     return text if len(text) <= limit else text[:limit] + " ..."
 

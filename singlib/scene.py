@@ -161,6 +161,9 @@ def random_scene(rng: np.random.Generator, config: SingulationConfig = Singulati
 
 
 SCENE_FIELDS = ("x", "y", "yaw", "half_extents")
+MIN_HALF_EXTENT = 0.001
+"""The smallest half-size of a given box, m (2 mm across): far below the paper's boxes (centimetres), and a box of
+1e-300 m would reach the physics and fail there (pymunk asserts on a degenerate shape)."""
 
 
 def _is_finite_number(value) -> bool:
@@ -214,10 +217,13 @@ def boxes_from_dicts(objects, config: SingulationConfig = SingulationConfig()) -
             if not _is_finite_number(obj[f]):
                 raise ValueError(f"{name}: field {f!r} must be a finite number, got {obj[f]!r}")
         half = obj["half_extents"]
-        if not hasattr(half, "__len__") or len(half) != 3 or not all(_is_finite_number(h) for h in half):
-            raise ValueError(f"{name}: field 'half_extents' must be three finite numbers (l, w, h) in m, got {half!r}")
-        if min(half) <= 0:
-            raise ValueError(f"{name}: field 'half_extents' must be positive (half-sizes in m), got {tuple(half)}")
+        if (not isinstance(half, (list, tuple, np.ndarray)) or len(half) != 3
+                or not all(_is_finite_number(h) for h in half)):
+            raise ValueError(f"{name}: field 'half_extents' must be a list or tuple of three finite numbers (l, w, h) "
+                             f"in m, got {half!r}")
+        if min(half) < MIN_HALF_EXTENT:
+            raise ValueError(f"{name}: field 'half_extents' must be at least {MIN_HALF_EXTENT} m each (half-sizes "
+                             f"in m; a smaller box cannot be simulated), got {tuple(half)}")
         if max(half) > config.half_workspace:
             raise ValueError(f"{name}: field 'half_extents' {tuple(half)} is larger than the table")
         if abs(obj["x"]) > config.half_workspace or abs(obj["y"]) > config.half_workspace:

@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -295,3 +296,26 @@ def test_threads_are_set_for_the_call_and_restored(scenes, monkeypatch):
     assert seen == [2, 2, os.cpu_count()]
     assert torch.get_num_threads() == 1                  # restored
     assert weights_hash(first) == weights_hash(again)    # deterministic for a given thread count
+
+
+class _RunsCodeWhenLoaded:
+    """An object whose unpickling would call a function (here, one that writes a file): what a hostile .pt holds."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.marker),))
+
+
+def test_a_file_that_would_run_code_is_refused_with_its_reason(tmp_path):
+    """weights_only=True never runs it; the one line keeps torch's reason and never advises weights_only=False."""
+    marker = tmp_path / "ran"
+    torch.save({"format": ae.AUTOENCODER_FORMAT, "x": _RunsCodeWhenLoaded(marker)}, tmp_path / "hostile.pt")
+    write_digest(tmp_path / "hostile.pt")
+    with pytest.raises(ValueError) as refused:
+        load_autoencoder(tmp_path / "hostile.pt")
+    message = str(refused.value)
+    assert "hostile.pt" in message and "unsupported global" in message.lower() and "nothing in it ran" in message
+    assert "weights_only" not in message and "trust" not in message and "\n" not in message
+    assert not marker.exists(), "no code of the file ran"

@@ -143,7 +143,10 @@ GOOD = {"x": 0.0, "y": 0.0, "yaw": 0.0, "half_extents": (0.02, 0.01, 0.01)}
     ({"x": 0}, "non-empty"),
     ([{"x": 0.0, "y": 0.0, "half_extents": (0.02, 0.01, 0.01)}], r"target is missing field\(s\) \['yaw'\]"),
     ([GOOD, {"x": 0.1, "y": 0.0, "yaw": 0.0}], r"object 1 is missing field"),
-    ([{**GOOD, "half_extents": (0.02, -0.01, 0.01)}], "positive"),
+    ([{**GOOD, "half_extents": (0.02, -0.01, 0.01)}], "at least 0.001 m"),
+    ([GOOD, {**GOOD, "x": 0.1, "half_extents": (1e-300,) * 3}], "object 1: field 'half_extents' must be at least"),
+    ([GOOD, {**GOOD, "x": 0.1, "half_extents": {"l": 0.01, "w": 0.01, "h": 0.01}}], "a list or tuple of three"),
+    ([GOOD, {**GOOD, "x": 0.1, "half_extents": {0.01, 0.02, 0.03}}], "a list or tuple of three"),
     ([{**GOOD, "half_extents": (0.02, 0.01)}], "three finite numbers"),
     ([{**GOOD, "x": math.nan}], "'x' must be a finite number"),
     ([{**GOOD, "y": 0.3}], "off the table"),
@@ -162,6 +165,13 @@ def test_bad_explicit_scenes_raise_a_clear_value_error(objects, message):
         boxes_from_dicts(objects, CFG)
     with pytest.raises(ValueError, match=message):
         SingulationEnv().reset(options={"objects": objects})
+
+
+def test_the_smallest_allowed_obstacle_is_simulated():
+    env = SingulationEnv()
+    env.reset(options={"objects": [GOOD, {**GOOD, "x": 0.1, "half_extents": (0.001, 0.001, 0.001)}]})
+    _, _, terminated, truncated, _ = env.step([0.5, 0.0])          # the physics takes it: no assertion inside pymunk
+    assert isinstance(terminated, bool) and isinstance(truncated, bool)
 
 
 def test_explicit_scene_is_built_as_given_without_rejection():
