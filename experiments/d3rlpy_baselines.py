@@ -402,9 +402,9 @@ def singlib_agents(run: Path, beyond: Path | None = None) -> dict:
 def beside_singlib(results: list[dict], agents: dict) -> dict:
     """d3rlpy's runs beside singlib's agents on the same evaluation scenes, best and last: every policy's
     ``aggregate`` (success with the pooled Wilson interval and per-seed rates) and, for each d3rlpy method against
-    singlib's RL and (for BC) singlib's BC of the same heuristic, the comparison over training seeds
-    (``singlib.evaluation.compare_methods``, seed k with seed k for the first k of each) with McNemar's test on the
-    (scene, seed) pairs as detail about these very agents (``scene_pairs``). ValueError when the two were evaluated
+    singlib's RL and (for BC) singlib's BC of the same heuristic, the comparison over every training seed of each
+    (``singlib.evaluation.compare_methods``) with McNemar's test on the (scene, seed) pairs, seed k with seed k for
+    the first k of each, as detail about these very agents (``scene_pairs``). ValueError when the two were evaluated
     on different scenes."""
     groups = {}
     for r in results:
@@ -421,9 +421,8 @@ def beside_singlib(results: list[dict], agents: dict) -> dict:
                     continue
                 pairs = paired_runs(evaluations, ours[reference], f"d3rlpy {key}", f"singlib's {reference}",
                                     hint="give --episodes the run's number of evaluation scenes")
-                k = pairs.pop("seeds")
-                paired.append({"d3rlpy": key, "singlib": reference, "seeds": k,
-                               **compare_methods(evaluations[:k], ours[reference][:k]), "scene_pairs": pairs})
+                paired.append({"d3rlpy": key, "singlib": reference, **compare_methods(evaluations, ours[reference]),
+                               "scene_pairs": pairs})
         out[which] = {"d3rlpy": {key: aggregate(e) for key, e in theirs.items()},
                       "singlib": {policy: aggregate(e) for policy, e in ours.items()}, "paired": paired}
     return out
@@ -455,11 +454,11 @@ def beside_markdown(beside: dict) -> str:
                   "training seed is the unit (docs/evidence.md): the difference of the means over seeds with its 95 % "
                   "two-level bootstrap interval (seeds, then scenes) and Welch's t-test over seeds; McNemar's test on "
                   "the (scene, seed) pairs, seed k with seed k, is about these very agents only:", "",
-                  "| d3rlpy | singlib | seeds a side | difference (points) [95 % CI] | Welch p (seeds) "
+                  "| d3rlpy | singlib | seeds | difference (points) [95 % CI] | Welch p (seeds) "
                   "| McNemar p ((scene, seed) pairs) |", "|---|---|---|---|---|---|"]
         for r in beside[which]["paired"]:
             lo, hi = r["ci"]
-            lines.append(f"| {r['d3rlpy']} | {POLICY_LABELS[r['singlib']]} | {r['seeds']} | "
+            lines.append(f"| {r['d3rlpy']} | {POLICY_LABELS[r['singlib']]} | {r['seeds_a']} vs {r['seeds_b']} | "
                          f"{100 * r['difference']:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] | "
                          f"{p_value_text(r['p_seeds'])} | {p_value_text(r['scene_pairs']['p'])} |")
     return "\n".join(lines) + "\n"

@@ -183,20 +183,19 @@ def save_success_figure(results: dict, folder: Path) -> list[Path]:
 
 
 def paired_tests(new: dict, reference: dict) -> list[dict]:
-    """Each new policy against each reference policy, seed k of one with seed k of the other (the first
-    k = min(seeds) of each): the seed-level comparison of the methods (``compare_methods``: difference with its
-    two-level bootstrap interval, Welch's and the permutation test over seeds, the probability of improvement;
-    the answer to "does this method train better agents?") and, as detail about these very agents, McNemar's test
-    on the (scene, seed) pairs (``scene_pairs``)."""
+    """Each new policy against each reference policy: the seed-level comparison of the methods over every seed of
+    each (``compare_methods``: difference with its two-level bootstrap interval, Welch's and the permutation test
+    over seeds, the probability of improvement; the answer to "does this method train better agents?") and, as
+    detail about these very agents, McNemar's test on the (scene, seed) pairs, seed k of one with seed k of the
+    other for the first k = min(seeds) of each (``scene_pairs``, with its ``seeds``)."""
     rows = []
     for policy, runs in new.items():
         for ref in REFERENCES:
             if ref not in reference:
                 continue
             pairs = paired_runs(runs, reference[ref], policy, ref)
-            k = pairs.pop("seeds")
-            rows.append({"policy": policy, "reference": ref, "seeds": k,
-                         **compare_methods(runs[:k], reference[ref][:k]), "scene_pairs": pairs})
+            rows.append({"policy": policy, "reference": ref, **compare_methods(runs, reference[ref]),
+                         "scene_pairs": pairs})
     return rows
 
 
@@ -237,12 +236,13 @@ def _table(aggregates: dict) -> list[str]:
 
 
 def _paired(rows: list[dict]) -> list[str]:
-    lines = ["| new agent | against | seeds a side | difference (points) [95 % CI over seeds] | Welch p over seeds "
+    lines = ["| new agent | against | seeds | difference (points) [95 % CI over seeds] | Welch p over seeds "
              "| P(improvement) | McNemar p over (scene, seed) pairs: these agents only |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
         lo, hi = r["ci"]
-        lines.append(f"| {POLICY_LABELS[r['policy']]} | {POLICY_LABELS[r['reference']]} | {r['seeds']} | "
+        lines.append(f"| {POLICY_LABELS[r['policy']]} | {POLICY_LABELS[r['reference']]} | "
+                     f"{r['seeds_a']} vs {r['seeds_b']} | "
                      f"{100 * r['difference']:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] | {p_value_text(r['p_seeds'])} "
                      f"| {r['probability_of_improvement']:.2f} | {p_value_text(r['scene_pairs']['p'])} |")
     return lines

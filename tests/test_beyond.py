@@ -363,7 +363,8 @@ def test_the_beyond_stage_trains_evaluates_and_reports_every_new_agent(tiny_repr
     assert len(results["paired_best"]) == 4 * 3
     for row in results["paired_best"]:
         a, b = results["aggregates"][row["policy"]], results["aggregates"][row["reference"]]
-        assert row["scene_pairs"]["pairs"] == 6 and row["seeds"] == 2
+        assert row["scene_pairs"]["pairs"] == 6
+        assert row["scene_pairs"]["seeds"] == row["seeds_a"] == row["seeds_b"] == 2
         assert row["difference"] == pytest.approx(a["success_rate"] - b["success_rate"])
         assert -1 <= row["ci"][0] <= row["ci"][1] <= 1 and 0 <= row["probability_of_improvement"] <= 1
     assert {f"{p}_vs_{h}" for p in BEYOND_POLICIES for h in ("es", "les")} <= set(results["similarity"])

@@ -43,7 +43,7 @@ def test_each_d3rlpy_run_is_paired_with_singlibs_rl_and_its_bc_scene_by_scene(ba
     assert set(paired) == {("bc/les", "rl"), ("bc/les", "bc-les"), ("td3+bc/sparse", "rl")}
     # bc/les seeds 0, 1 against rl seeds 0, 1 (rl's third seed has no partner): ssff|sfff against fsff|fsfs
     rl = paired["bc/les", "rl"]
-    assert rl["seeds"] == rl["seeds_a"] == rl["seeds_b"] == 2
+    assert (rl["seeds_a"], rl["seeds_b"], rl["scene_pairs"]["seeds"]) == (2, 3, 2), "every seed over seeds, 2 pairs"
     assert (rl["scene_pairs"]["pairs"], rl["scene_pairs"]["only_a"], rl["scene_pairs"]["only_b"]) == (8, 2, 2)
     bc = paired["bc/les", "bc-les"]
     scenes = bc["scene_pairs"]
@@ -51,13 +51,13 @@ def test_each_d3rlpy_run_is_paired_with_singlibs_rl_and_its_bc_scene_by_scene(ba
     # the method comparison is over seeds: bc/les 50 %, 25 % against bc-les 100 %, 25 %
     assert bc["difference"] == pytest.approx((0.5 + 0.25) / 2 - (1.0 + 0.25) / 2)
     assert bc["ci"][0] <= bc["difference"] <= bc["ci"][1] and bc["p_permutation_floor"] == pytest.approx(1 / 3)
-    assert paired["td3+bc/sparse", "rl"]["seeds"] == 1
+    assert paired["td3+bc/sparse", "rl"]["scene_pairs"]["seeds"] == 1
     # every policy of both libraries is aggregated: the mean over seeds and the pooled Wilson interval
     assert beside["best"]["d3rlpy"]["bc/les"]["success_per_seed"] == [0.5, 0.25]
     assert beside["best"]["singlib"]["rl"]["seeds"] == 3
     assert beside["last"]["d3rlpy"]["bc/les"]["success_rate"] == 0.5
     text = baselines.beside_markdown(beside)
-    assert "| bc/les | BC-LES | 2 | -25.0 [" in text and "| singlib RL |" in text
+    assert "| bc/les | BC-LES | 2 vs 2 | -25.0 [" in text and "| singlib RL |" in text
 
 
 def test_runs_evaluated_on_other_scenes_are_not_compared(baselines):
