@@ -137,6 +137,12 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
     paper_last = load_evaluations(out / "evaluations", "last")
     results = beyond_results(best, last, paper_best, paper_last,
                              {p: [reports[m.folder_name()] for m in ms] for p, ms in agents.items()}, chosen, sweep)
+    return save_beyond_results(results, folder, command)
+
+
+def save_beyond_results(results: dict, folder: Path, command: str) -> Path:
+    """``beyond_results``'s dict, with the command that made it, as folder/results.json, results.md and the success
+    figure; returns the path of results.md."""
     results["command"] = command
     atomic_write_json(folder / "results.json", results, digest=True)
     path = folder / "results.md"
@@ -164,12 +170,7 @@ def write_beyond_records(folder: Path, paper: Path, command: str = "singlib repr
     results = beyond_results(best, last, load_evaluations(out / "evaluations", "best"),
                              load_evaluations(out / "evaluations", "last", LEARNED_POLICIES), reports,
                              sweep["chosen"], sweep)
-    results["command"] = command
-    atomic_write_json(folder / "results.json", results, digest=True)
-    path = folder / "results.md"
-    atomic_write_text(path, results_markdown(results), digest=True)
-    save_success_figure(results, folder)
-    return path
+    return save_beyond_results(results, folder, command)
 
 
 def save_success_figure(results: dict, folder: Path) -> list[Path]:
