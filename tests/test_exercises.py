@@ -440,6 +440,29 @@ def test_an_ellipsis_body_is_not_attempted_yet(name):
         ...
     assert EXERCISES[name].run(stub).status == NOT_ATTEMPTED
 
+    def documented_stub(*args):
+        """What the notebook's cell says the function does."""
+        pass
+    assert EXERCISES[name].run(documented_stub).status == NOT_ATTEMPTED
+
+
+@pytest.mark.parametrize("name", list(EXERCISES))
+def test_a_body_that_forgets_return_is_told_so(name):
+    """An attempt that computes and prints, or computes and drops, its answer is a failure that names `return`,
+    never "not attempted"."""
+    def forgot(*args):
+        answer = EXERCISES[name].reference(*args)
+        print(end="")
+        answer = None
+        return answer
+
+    def printed(*args):
+        print(EXERCISES[name].reference(*args), end="\r")
+
+    for attempt in (forgot, printed):
+        outcome = EXERCISES[name].run(attempt)
+        assert outcome.status == FAILED and "did you forget `return`" in outcome.message, outcome.message
+
 
 @pytest.fixture(autouse=True)
 def fresh_hint_steps(monkeypatch):

@@ -32,6 +32,7 @@ import copy
 import ctypes
 import functools
 import importlib
+import inspect
 import io
 import sys
 import threading
@@ -139,8 +140,12 @@ class Exercise:
                 if isinstance(obtained, NotImplementedError) and index == 0:
                     return Outcome(NOT_ATTEMPTED, 0, "the function still raises NotImplementedError")
                 return self._raised(index, args, obtained)
-            if index == 0 and obtained is None and expected is not None:
-                return Outcome(NOT_ATTEMPTED, 0, "the function returns None: is its body still `...`?")
+            if obtained is None and expected is not None:
+                if index == 0 and has_empty_body(fn):
+                    return Outcome(NOT_ATTEMPTED, 0, "its body is still `...` or `pass`")
+                return self._failure(index, args, expected, obtained,
+                                     "your function returned None: did you forget `return` (or print the value "
+                                     "instead of returning it)?")
             problem = self._problem(args, given, expected, obtained)
             if problem is not None:
                 return self._failure(index, args, expected, obtained, problem)
@@ -312,6 +317,20 @@ def _exercise(name) -> Exercise:
         return EXERCISES[name]
     _install_displays()
     raise CheckUsageError(problem)
+
+
+def has_empty_body(fn) -> bool:
+    """Whether a function's body is only a docstring, ``...`` or ``pass``: an untouched stub, not an attempt.
+
+    Read from the function's code: such a body makes no call, reads no name and returns the constant None; any
+    statement that does something (an assignment, a call, a print) shows in the code's names or bytecode length."""
+    code = getattr(fn, "__code__", None)
+    if code is None:
+        return False
+    stub = (lambda *args: None).__code__                        # the shape of a body that does nothing
+    arguments = (code.co_argcount + code.co_kwonlyargcount + bool(code.co_flags & inspect.CO_VARARGS)
+                 + bool(code.co_flags & inspect.CO_VARKEYWORDS))
+    return not code.co_names and not code.co_varnames[arguments:] and len(code.co_code) <= len(stub.co_code)
 
 
 def check(name: str, fn, picture: bool | None = None, time_limit: float | None = None) -> None:
