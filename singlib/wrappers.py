@@ -26,6 +26,7 @@ from gymnasium import spaces
 
 from .actor_input import ActorInput
 from .agents import shipped_model
+from .autoencoder import torch_threads
 from .config import SingulationConfig
 from .env import SingulationEnv
 from .observation import codes_from_visual_state, observation_bounds
@@ -75,10 +76,19 @@ def latent_space(actor_input: ActorInput, config: SingulationConfig) -> spaces.B
                       dtype=np.float32)
 
 
-def latent_observation(actor_input: ActorInput, views: dict) -> np.ndarray:
-    """The actor input (latent_dim + 4,) float32 of one state's views (``SingulationEnv.state_views()``)."""
+ENCODER_THREADS = 1
+"""Torch threads the latent env's encoder uses for one state, unless the caller gives ``torch_threads``: one image
+is too small a job to share, and with torch's default (every core) a busy 2-core machine spends 4-8x longer on it
+(``benchmarks/bench_latent_threads.py``); vector envs of several processes would multiply the contention. The count
+is set for the encoding only and restored after it: the caller's own torch (its learner) keeps its threads."""
+
+
+def latent_observation(actor_input: ActorInput, views: dict, threads: int | None = ENCODER_THREADS) -> np.ndarray:
+    """The actor input (latent_dim + 4,) float32 of one state's views (``SingulationEnv.state_views()``), encoded
+    with ``threads`` torch threads (None: torch's current count)."""
     codes = codes_from_visual_state(views["visual_state"])[None]
-    return actor_input(codes, np.asarray(views["edge_distances"])[None])[0]
+    with torch_threads(threads):
+        return actor_input(codes, np.asarray(views["edge_distances"])[None])[0]
 
 
 def _actor_input(autoencoder_path) -> ActorInput:
@@ -92,23 +102,25 @@ class SingulationLatentEnv(SingulationEnv):
     ``latent_bounds``) and the 4 edge distances (the card of ``SingulationEnv``, "Observation Space").
     Everything else (actions, rewards, endings, info, rendering, pickling) is ``SingulationEnv``'s.
 
-    Arguments: those of ``SingulationEnv`` except ``observation``, and ``autoencoder_path``: a file written by
-    ``singlib train-ae`` (default None: the shipped autoencoder). The env pickles the path, not the network,
+    Arguments: those of ``SingulationEnv`` except ``observation``; ``autoencoder_path``: a file written by
+    ``singlib train-ae`` (default None: the shipped autoencoder); ``torch_threads``: the encoder's torch threads
+    (default ``ENCODER_THREADS``, 1; None: torch's current count). The env pickles the path, not the network,
     and loads the file again on unpickling.
     """
 
     def __init__(self, config: SingulationConfig | None = None, reward: str = "sparse",
                  render_mode: str | None = None, render_size: int = 384, record_frames: bool = False,
-                 info_maps: bool = True, autoencoder_path=None):
+                 info_maps: bool = True, autoencoder_path=None, torch_threads: int | None = ENCODER_THREADS):
         # The base class builds one of its own modes; its observation space is replaced right after.
         super().__init__(config, reward, render_mode, render_size, "float", record_frames, info_maps)
         self.autoencoder_path = autoencoder_path
+        self.torch_threads = torch_threads
         self.actor_input = _actor_input(autoencoder_path)
         self.observation_mode = "latent"
         self.observation_space = latent_space(self.actor_input, self.config)
 
     def _observation(self) -> np.ndarray:
-        return latent_observation(self.actor_input, self._views)
+        return latent_observation(self.actor_input, self._views, self.torch_threads)
 
     def __getstate__(self) -> dict:
         state = super().__getstate__()
@@ -125,19 +137,20 @@ class LatentObservation(gym.Wrapper):
 
     env: a ``SingulationEnv`` (or a wrapper of one), of any observation mode and ``info_maps``. The latent is
     computed from the unwrapped env's state (``state_views()``). autoencoder_path: a file written by
-    ``singlib train-ae``; default the shipped autoencoder. ``gym.make("singlib/SingulationLatent-v0")`` gives
-    the same observations without a wrapper.
+    ``singlib train-ae``; default the shipped autoencoder. torch_threads: the encoder's (``SingulationLatentEnv``).
+    ``gym.make("singlib/SingulationLatent-v0")`` gives the same observations without a wrapper.
     """
 
-    def __init__(self, env: gym.Env, autoencoder_path=None):
+    def __init__(self, env: gym.Env, autoencoder_path=None, torch_threads: int | None = ENCODER_THREADS):
         super().__init__(env)
+        self.torch_threads = torch_threads
         if not isinstance(env.unwrapped, SingulationEnv):
             raise ValueError(f"LatentObservation wraps a SingulationEnv, got {type(env.unwrapped).__name__}")
         self.actor_input = _actor_input(autoencoder_path)
         self.observation_space = latent_space(self.actor_input, env.unwrapped.config)
 
     def _latent(self) -> np.ndarray:
-        return latent_observation(self.actor_input, self.env.unwrapped.state_views())
+        return latent_observation(self.actor_input, self.env.unwrapped.state_views(), self.torch_threads)
 
     def reset(self, **kwargs):
         _, info = self.env.reset(**kwargs)

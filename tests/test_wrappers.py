@@ -208,3 +208,33 @@ def test_the_ddpg_script_refuses_bad_arguments_and_image_ids():
         ddpg.parse_args(["--total-timesteps", "0"])
     with pytest.raises(SystemExit, match="needs a flat Box"):
         ddpg.train(ddpg.parse_args(["--env-id", singlib.ENV_ID, "--total-timesteps", "1"]))
+
+
+def test_the_latent_env_encodes_with_one_torch_thread_and_leaves_the_callers_count(monkeypatch):
+    """One image a step: the encoder uses ENCODER_THREADS (1) for it, the caller's torch keeps its own count, and
+    torch_threads=None leaves torch as it is."""
+    import torch
+
+    from singlib.wrappers import ENCODER_THREADS, SingulationLatentEnv
+
+    seen = []
+    env = SingulationLatentEnv()
+    original = type(env.actor_input).__call__
+
+    def recording(self, *args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(type(env.actor_input), "__call__", recording)
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        env.reset(seed=3)
+        env.step([0.1, 0.0])
+        assert seen == [ENCODER_THREADS] * 2 == [1, 1] and torch.get_num_threads() == 2
+        unlimited = SingulationLatentEnv(torch_threads=None)
+        seen.clear()
+        unlimited.reset(seed=3)
+        assert seen == [2]
+    finally:
+        torch.set_num_threads(before)
