@@ -31,7 +31,7 @@ elif "${pip[@]}" --no-index --no-deps "$torch_spec" 2>/dev/null; then
 else
   "${pip[@]}" "$torch_spec"
 fi
-# Everything in one resolution, so pip checks d3rlpy's pins against singlib's bounds (gymnasium>=1.0, torch>=2.4).
+# Everything in one resolution, so pip checks d3rlpy's pins against singlib's bounds (gymnasium>=0.29.1, torch>=2.4).
 "${pip[@]}" "$D3RLPY" "$GYMNASIUM" "$GYM" -e .
 "$venv/bin/python" - <<'EOF'
 import d3rlpy, gymnasium, numpy, torch

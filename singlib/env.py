@@ -43,6 +43,9 @@ MAP_KEYS = ("visual_state", "heightmap", "target_mask")
 RESET_OPTIONS = ("objects",)
 """The keys ``reset(options=...)`` takes."""
 
+_NO_WINDOW_SAID = False
+"""Whether this process has said that ``render_mode="human"`` opens no window here (it says so once)."""
+
 
 def observation_space(mode: str, config: SingulationConfig = SingulationConfig()) -> spaces.Space:
     """The observation space of a mode of OBSERVATION_MODES (bounds from ``observation_bounds``)."""
@@ -297,6 +300,8 @@ class SingulationEnv(gym.Env):
         if self.render_mode == "human":
             if self._window is not None:
                 self._window.show([image], self.metadata["render_fps"])
+            else:
+                self._no_window()
             return None
         return image
 
@@ -338,13 +343,18 @@ class SingulationEnv(gym.Env):
 
     # --- helpers ---------------------------------------------------------------------------
     def _open_window(self) -> FrameWindow | None:
-        """The window of ``render_mode="human"``; None in other modes and, with a warning, without a display."""
-        if self.render_mode != "human":
-            return None
-        if interactive_backend() is None:
-            gym.logger.warn(no_window_message())
+        """The window of ``render_mode="human"``; None in other modes and without a display (``_no_window``)."""
+        if self.render_mode != "human" or interactive_backend() is None:
             return None
         return FrameWindow()
+
+    def _no_window(self) -> None:
+        """A human-mode env that has no window is about to show something: say why, once a process (checkers such
+        as Gymnasium's ``check_env`` make a human-mode env at every call)."""
+        global _NO_WINDOW_SAID
+        if self.render_mode == "human" and self._window is None and not _NO_WINDOW_SAID:
+            _NO_WINDOW_SAID = True
+            gym.logger.warn(no_window_message())
 
     def _start(self, objects, scene_rng: np.random.Generator) -> dict:
         """Build the scene (explicit objects, or drawn from scene_rng) and clear the episode; returns its facts."""
@@ -396,6 +406,8 @@ class SingulationEnv(gym.Env):
         elif self._window is not None and frames:
             self._window.show([render_frame(f, self.config, self.render_size) for f in frames],
                               self.metadata["render_fps"])
+        elif frames:
+            self._no_window()
 
     def _see(self, boxes):
         """The views of a state: what the policies see (through the sensor: the exact views unless the config

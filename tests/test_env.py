@@ -19,15 +19,22 @@ from singlib.rewards import REWARD_SCHEMES
 from singlib.render import interactive_backend
 
 
-def test_registered_and_passes_gymnasium_check_env_without_a_warning():
+@pytest.fixture
+def no_window_not_said_yet(monkeypatch):
+    """A process that has not yet said that render_mode="human" opens no window (it says so once a process)."""
+    monkeypatch.setattr(singlib.env, "_NO_WINDOW_SAID", False)
+
+
+def test_registered_and_passes_gymnasium_check_env_without_a_warning(no_window_not_said_yet):
     env = gym.make(singlib.ENV_ID)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped, skip_render_check=False)     # makes the env in every render mode
+        check_env(env.unwrapped, skip_render_check=False)     # again: the note about the window is not repeated
         for mode in OBSERVATION_MODES:
             check_env(SingulationEnv(observation=mode), skip_render_check=True)
     messages = [str(w.message) for w in caught]
-    if interactive_backend() is None:   # no display here: the one warning of render_mode="human"
+    if interactive_backend() is None:   # no display here: the one warning of render_mode="human", once a process
         assert len(messages) == 1 and "render_mode='human' opens no window" in messages[0], messages
     else:
         assert messages == []
@@ -341,12 +348,13 @@ def test_human_mode_plays_the_motion_in_a_matplotlib_window(monkeypatch):
     env.close()
 
 
-def test_human_mode_without_a_display_warns_once_in_one_line_and_still_runs():
+def test_human_mode_without_a_display_warns_once_in_one_line_and_still_runs(no_window_not_said_yet):
     if interactive_backend() is not None:
         pytest.skip("this machine has a display")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         env = SingulationEnv(render_mode="human")
+        assert caught == [], "making a human-mode env says nothing: only showing something does"
         env.reset(seed=0)
         env.step([0.0, 0.0])
         assert env.render() is None
