@@ -44,7 +44,7 @@ import torch
 
 from singlib.actor_input import ActorInput, actor_inputs_per_state, heuristic_actions
 from singlib.agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS
-from singlib.config import DDPGConfig, Range, ReproductionConfig
+from singlib.config import REPRODUCTION, DDPGConfig, Range, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
@@ -64,7 +64,6 @@ REWARD_TARGETS = ("sparse", "es", "les")
 IMITATION_TARGETS = ("es", "les")
 """What BC learns from: the actions of a heuristic."""
 PAPER = DDPGConfig()
-REPRODUCTION = ReproductionConfig()
 
 
 # --- the data: the same transitions and actor inputs as singlib's DDPG ---------------------------------------------

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from singlib.actor_input import ActorInput, training_arrays
 from singlib.autoencoder import load_autoencoder
-from singlib.config import AutoencoderConfig, DatasetConfig, ReproductionConfig
+from singlib.config import REPRODUCTION, AutoencoderConfig, DatasetConfig
 from singlib.dataset import collect, load_dataset
 from singlib.ddpg import data_fingerprint
 from singlib.evaluation import evaluate, load_results, save_results
@@ -41,7 +41,6 @@ from singlib.files import atomic_copy, atomic_write_text, json_text, read_json
 from singlib.reproduce import evaluation_file, write_run_records
 from singlib.training import Member, train_autoencoder_on_dataset, train_many
 
-REPRODUCTION = ReproductionConfig()
 COMMITTED_SEEDS = REPRODUCTION.seeds
 """The seeds the committed records already hold (0, 1, 2): the new ones come after them in the seed list."""
 

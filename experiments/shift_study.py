@@ -35,7 +35,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")        # before numpy and torch st
 import numpy as np
 from singlib.agents import (LEARNED_POLICIES, POLICY_LABELS, POLICY_NAMES, TRAINED_POLICIES, parse_run_name,
                             shipped_model)
-from singlib.config import ReproductionConfig
+from singlib.config import REPRODUCTION
 from singlib.evaluation import evaluate, evaluation_pool
 from singlib.stats import mcnemar_test, p_value_text, paired_success_test, scene_test, wilson_interval
 from singlib.figures import save_figure, shift_figure, shift_grid_figure
@@ -45,7 +45,6 @@ from singlib.shifts import PAPER_WORLD, SHIFTS, shift_label, shifted_config, stu
 RECORD_KEYS = ("scene_seed", "pushes", "terminal")
 """What a cell keeps of every episode (enough for paired comparisons; the actions are left out to keep it small)."""
 REGENERATE = "delete it and run experiments/shift_study.py again"
-REPRODUCTION = ReproductionConfig()
 
 
 def chosen_weights(agents_dir: Path) -> dict:

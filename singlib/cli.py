@@ -35,7 +35,7 @@ from .agents import (LEARNED_POLICIES, MODEL_DIR, POLICY_NAMES, ModelNotFoundErr
 from .bench import format_benchmark, run_benchmark
 from .beyond import run_beyond
 from .config import (PRESETS, SCENES_LIMIT, SEED_RANGE, STAGE_CONFIGS, WORKERS_RANGE, AutoencoderConfig,
-                     DatasetConfig, DDPGConfig, Range, ReproductionConfig, check_memory)
+                     DatasetConfig, DDPGConfig, Range, ReproductionConfig, check_memory, REPRODUCTION)
 from .course import install_course
 from .device import DEVICE_CHOICES
 from .dataset import collect
@@ -53,7 +53,6 @@ from .training import BACKENDS, train_agent, train_autoencoder_on_dataset, train
 
 DATA_DEPENDENT_DDPG_FIELDS = ("actor_dim", "full_state_dim", "action_dim", "seed")
 """DDPGConfig fields that are not options: the input sizes come from the data, the seed from --seed(s)."""
-REPRODUCTION = ReproductionConfig()
 AE_THREADS_RANGE = Range(0, 1024, integer=True)
 """--threads of train-ae, --ae-threads of reproduce: 0 = every core."""
 AE_THREADS_HELP = ("torch threads of the autoencoder's training, 0 = every core (default: %(default)s). The stage "

@@ -618,6 +618,11 @@ class ReproductionConfig(DictConfig):
         return dict(PRESETS[self.preset])
 
 
+REPRODUCTION = ReproductionConfig()
+"""The reproduction's defaults (seeds, evaluation and validation scenes, workers), the one instance every module
+reads its defaults from."""
+
+
 STAGE_CONFIGS = (SingulationConfig, HeuristicsConfig, DatasetConfig, AutoencoderConfig, DDPGConfig,
                  ReproductionConfig)
 """Every stage's config, in pipeline order (``singlib config`` prints them all)."""

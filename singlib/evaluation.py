@@ -25,7 +25,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .agents import make_policy
-from .config import ReproductionConfig, SingulationConfig, __version__
+from .config import REPRODUCTION, SingulationConfig, __version__
 from .env import SingulationEnv
 from .files import atomic_write_text, json_text, read_json
 from .processes import cap_workers, worker_pool
@@ -43,9 +43,6 @@ from .stats import (
 )
 from .terminal import Ending
 
-
-REPRODUCTION = ReproductionConfig()
-"""The reproduction's defaults (evaluation scenes, workers)."""
 
 
 def summarize(records: list[dict]) -> dict:

@@ -22,13 +22,13 @@ import time
 
 import numpy as np
 
-from .config import ReproductionConfig
+from .config import REPRODUCTION
 from .env import SingulationEnv
 from .heuristics import decide_both
 from .sim import Frame
 
 SCENE_SET_OFFSETS = {"evaluation": 0, "validation": 2 ** 31}
-DEFAULT_EVALUATION_SEED = ReproductionConfig().evaluation_seed
+DEFAULT_EVALUATION_SEED = REPRODUCTION.evaluation_seed
 """The released code evaluates on seed + 1 = 1 by default (``ReproductionConfig.evaluation_seed``)."""
 
 

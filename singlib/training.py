@@ -46,7 +46,7 @@ from .autoencoder import (
     torch_threads,
     train_autoencoder,
 )
-from .config import ReproductionConfig, SingulationConfig
+from .config import REPRODUCTION, SingulationConfig
 from .dataset import load_dataset
 from .ddpg import CHECKPOINT_FORMAT, DDPGAgent, DDPGConfig, load_agent, save_actor, train_ddpg
 from .ensemble import train_ensemble
@@ -58,9 +58,6 @@ from .processes import worker_pool
 from .rewards import REWARD_SCHEMES
 from .rollout import run_episode, scene_seeds
 from .terminal import Ending
-
-REPRODUCTION = ReproductionConfig()
-"""The reproduction's defaults (validation scenes, seeds, workers)."""
 
 
 def _state_episodes(dataset) -> np.ndarray:
