@@ -22,7 +22,10 @@ What an episode holds (T pushes; Minari's layout: T + 1 observations, the last o
   (rad), the ES and LES push directions **in that state** (NaN where the target has left the picture: only ever a
   final state); ``reward_es`` and ``reward_les``, the RL-ES and RL-LES rewards of the push that led to that state
   (NaN at entry 0); ``terminal``, the ending's code (``singlib.dataset.TERMINAL_CODES``, 0 = going on);
-* each episode's ``seed`` is its scene seed: ``env.reset(seed=episode's seed)`` gives the scene it started from.
+* each episode's ``seed`` is its scene seed: ``env.reset(seed=episode's seed)`` gives the scene it started from;
+* the dataset's reference scores, for ``minari.get_normalized_score``: ``ref_min_score`` the mean sparse return of
+  random pushes, ``ref_max_score`` LES's, on the 200 evaluation scenes (``reference_scores``, from the committed
+  evaluations; the description says so).
 
 The dataset's env spec is ``singlib/Singulation-v0`` (sparse reward, image observation), for ``"latent"``
 ``singlib/SingulationLatent-v0`` of the same autoencoder file (its absolute path), so
@@ -46,11 +49,12 @@ import numpy as np
 
 from .actor_input import ActorInput, actor_inputs_per_state
 from .agents import shipped_model
-from .config import SingulationConfig, __version__
+from .config import REPRODUCTION, SingulationConfig, __version__
 from .dataset import Dataset, EpisodeRecorder, chunk_path, read_chunk, load_dataset
 from .env import SingulationEnv
-from .files import file_digest
+from .files import file_digest, read_json, results_root
 from .observation import visual_image, visual_state_from_codes
+from .rewards import sparse_reward
 from .rollout import scene_seeds
 
 ENV_ID, LATENT_ENV_ID = "singlib/Singulation-v0", "singlib/SingulationLatent-v0"
@@ -66,6 +70,9 @@ EXPERT_SCENE_SEED = 0xE7
 CONTACT = "https://github.com/singlib/singlib/issues"
 """Who to ask about an exported dataset (Minari's author_email: a contact, not necessarily an email)."""
 INSTALL_HINT = 'Minari is not installed: pip install "singlib[minari]"'
+REFERENCE_POLICIES = {"ref_min_score": "random", "ref_max_score": "les"}
+"""The policies whose mean episode return (sparse reward) on the 200 evaluation scenes is the dataset's reference
+score for ``minari.get_normalized_score``: 0 is random pushes, 1 is LES (``reference_scores``)."""
 
 
 def expert_id(policy: str) -> str:
@@ -186,6 +193,24 @@ def episode_buffers(dataset: Dataset, observations, scene_seeds_of_episodes: dic
                             infos=infos)
 
 
+def episode_return(record: dict, max_steps: int) -> float:
+    """The sparse-reward return of one evaluation episode record (its pushes and ending): every push before the last
+    earns the step reward, the last one its ending's reward (``singlib.rewards.sparse_reward``)."""
+    return (record["pushes"] - 1) * sparse_reward(None, max_steps) + sparse_reward(record["terminal"], max_steps)
+
+
+def reference_scores(evaluations=None, max_steps: int | None = None) -> dict:
+    """{"ref_min_score", "ref_max_score"}: the mean sparse return of random pushes and of LES over their committed
+    evaluations (``evaluations``: default results/paper/evaluations, ``random.json`` and ``les.json``)."""
+    evaluations = Path(evaluations) if evaluations is not None else results_root() / "paper" / "evaluations"
+    max_steps = max_steps or SingulationConfig().max_steps
+    scores = {}
+    for key, policy in REFERENCE_POLICIES.items():
+        records = read_json(evaluations / f"{policy}.json", f"the {policy} evaluation")["records"]
+        scores[key] = float(np.mean([episode_return(r, max_steps) for r in records]))
+    return scores
+
+
 def _write(dataset_id: str, dataset: Dataset, observation: str, autoencoder, scene_seeds_of_episodes: dict,
            algorithm: str, description: str, cache_dir=None):
     """Write the Minari dataset; on any failure remove what was written. Returns the MinariDataset."""
@@ -195,13 +220,17 @@ def _write(dataset_id: str, dataset: Dataset, observation: str, autoencoder, sce
     path = Path(minari.storage.get_dataset_path(dataset_id))
     if autoencoder is not None and observation == "latent":
         description += f" Autoencoder: {Path(autoencoder).resolve()} (digest {file_digest(autoencoder)})."
+    references = reference_scores(max_steps=dataset.config.max_steps)
+    description += (f" Reference scores (mean sparse return on the {REPRODUCTION.episodes} evaluation scenes, seed "
+                    f"{REPRODUCTION.evaluation_seed}): random pushes {references['ref_min_score']:.4f}, LES "
+                    f"{references['ref_max_score']:.4f}.")
     try:
         return minari.create_dataset_from_buffers(
             # A generator, not a list: Minari 0.5 iterates the episodes once, so each is copied out only while written.
             dataset_id, episode_buffers(dataset, observations, scene_seeds_of_episodes), env=spec,
             eval_env=spec, algorithm_name=algorithm, author="singlib", author_email=CONTACT,
             code_permalink=CONTACT.removesuffix("/issues"),
-            description=description, requirements=[f"singlib>={__version__}"], data_format="hdf5",
+            description=description, requirements=[f"singlib>={__version__}"], data_format="hdf5", **references,
             jpeg_encoding=False)
     except BaseException:
         shutil.rmtree(path, ignore_errors=True)

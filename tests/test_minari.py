@@ -175,3 +175,36 @@ def test_bad_input_gets_one_line_and_exit_2(small_dataset, tiny_autoencoder, tmp
     assert "already exists" in error and len(error.strip().splitlines()) == 1
     with minari_root(root):
         assert minari.load_dataset("test/once-v0").total_steps == TRANSITIONS
+
+
+def test_an_episode_return_is_the_sum_of_the_env_rewards():
+    """episode_return from a record's pushes and ending is what the env's sparse rewards add up to."""
+    from singlib.minari_export import episode_return
+
+    env = singlib.SingulationEnv()
+    rng = np.random.default_rng(5)
+    for seed in range(6):
+        env.reset(seed=seed)
+        total, pushes, done = 0.0, 0, False
+        while not done:
+            _, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2))
+            total, pushes, done = total + reward, pushes + 1, terminated or truncated
+        record = {"pushes": pushes, "terminal": info["terminal"]}
+        assert episode_return(record, env.config.max_steps) == pytest.approx(total, abs=1e-9), record
+
+
+def test_the_reference_scores_put_random_pushes_at_0_and_les_at_1(exported):
+    from singlib.files import read_json, results_root
+    from singlib.minari_export import episode_return, reference_scores
+
+    _, latent, _ = exported
+    references = reference_scores()
+    evaluations = results_root() / "paper" / "evaluations"
+    for key, policy in (("ref_min_score", "random"), ("ref_max_score", "les")):
+        records = read_json(evaluations / f"{policy}.json", policy)["records"]
+        assert len(records) == 200
+        assert references[key] == pytest.approx(np.mean([episode_return(r, 15) for r in records]))
+    assert references["ref_min_score"] < references["ref_max_score"]
+    scores = minari.get_normalized_score(latent, np.array([references["ref_min_score"], references["ref_max_score"]]))
+    np.testing.assert_allclose(scores, [0.0, 1.0], atol=1e-9)
+    assert "Reference scores" in latent.storage.metadata["description"]
