@@ -247,3 +247,11 @@ def test_the_readme_headlines_the_seed_level_test():
     assert "McNemar p < 0.001" not in beyond, "the pooled scene pairs are not the headline"
     results = section(ROOT / "README.md", "## Results", "## Beyond the paper")
     assert "over training seeds" in results and "pooled" not in results.split("CI (Wilson, pooled)")[-1]
+
+
+def test_the_reference_scores_docs_quote_are_the_records():
+    from singlib.minari_export import reference_scores
+
+    text = section(ROOT / "docs" / "offline-rl.md", "**Reference scores.**", "**Expert data.**")
+    allowed = {normal(f"{v:.4f}") for v in reference_scores().values()} | {"200", "1", "0"}   # scenes, seed, 0-1
+    assert unquoted(text, allowed) == [] and len(numbers_in(text)) >= 4
