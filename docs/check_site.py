@@ -18,6 +18,7 @@ import base64
 import hashlib
 import html as html_text
 import json
+import re
 import sys
 from html.parser import HTMLParser
 from pathlib import Path
@@ -122,6 +123,19 @@ def missing_outputs(site: Path, notebooks: list[Path]) -> tuple[list[str], int]:
     return problems, checked
 
 
+def unreadable_docstrings(site: Path) -> tuple[list[str], int]:
+    """API pages whose docstrings show reStructuredText literally (a doubled backtick) or as a code box that does
+    not wrap: the docstring bodies are meant to read as written, wrapped (docs/conf.py, docstring_body_html)."""
+    problems, pages = [], sorted((site / "docs" / "api").glob("singlib.*.html"))
+    for page in pages:
+        text = page.read_text(encoding="utf-8")
+        if "``" in re.sub(r"<(pre|code)[^>]*>.*?</\1>", "", text, flags=re.S):
+            problems.append(f"{page.relative_to(site)}: a docstring shows ``literal`` backticks")
+        if 'class="highlight-text' in text:
+            problems.append(f"{page.relative_to(site)}: a docstring body is a code block (it does not wrap)")
+    return problems, len(pages)
+
+
 def main(argv: list[str]) -> int:
     if len(argv) != 1:
         print("usage: python docs/check_site.py SITE_FOLDER", file=sys.stderr)
@@ -133,12 +147,14 @@ def main(argv: list[str]) -> int:
     notebooks = sorted((REPOSITORY / "notebooks").glob("*.ipynb"))
     link_problems, links = broken_links(site)
     output_problems, outputs = missing_outputs(site, notebooks)
-    for problem in link_problems + output_problems:
+    docstring_problems, api_pages = unreadable_docstrings(site)
+    for problem in link_problems + output_problems + docstring_problems:
         print(problem)
     pages = len(site_pages(site))
     print(f"{pages} pages: {links} internal links checked, {len(link_problems)} broken; {len(notebooks)} notebooks: "
-          f"{outputs} stored outputs checked, {len(output_problems)} missing")
-    return 1 if link_problems or output_problems else 0
+          f"{outputs} stored outputs checked, {len(output_problems)} missing; {api_pages} API pages, "
+          f"{len(docstring_problems)} with unreadable docstrings")
+    return 1 if link_problems or output_problems or docstring_problems else 0
 
 
 if __name__ == "__main__":

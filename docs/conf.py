@@ -7,6 +7,7 @@ the README, ``environment.md``, the notebooks and the docs pages keep the relati
 Pages are found by glob (``SITE_PAGES``): a new notebook or docs page appears without an edit here.
 """
 
+import html
 import pkgutil
 import re
 import sys
@@ -85,7 +86,8 @@ def docstring_as_written(app, what, name, obj, options, lines: list[str]) -> Non
     singlib's docstrings are plain text in the layout ``help()`` shows: one argument a line, aligned
     continuations, ``|a - b|`` for norms. Read as reStructuredText, those lines would run together into one
     paragraph or fail to parse. So the summary (up to the first blank line) is read as reStructuredText where it
-    parses cleanly (``literals`` render as code), and the rest is shown as a text block, exactly as written.
+    parses cleanly (``literals`` render as code), and the rest, or a summary that does not parse, is shown as
+    written (``docstring_body_html``: its line breaks and indents kept, long lines wrapped, ``literals`` as code).
     """
     if not lines:
         return
@@ -95,11 +97,19 @@ def docstring_as_written(app, what, name, obj, options, lines: list[str]) -> Non
         body.pop(0)
     while body and not body[-1].strip():
         body.pop()
-    new = list(summary) if _parses_cleanly("\n".join(summary), app.env) else [".. code-block:: text", "",
-                                                                     *("   " + line for line in summary)]
+    new = list(summary) if _parses_cleanly("\n".join(summary), app.env) else docstring_body_html(summary)
     if body:
-        new += ["", ".. code-block:: text", "", *(("   " + line) if line.strip() else "" for line in body)]
+        new += ["", *docstring_body_html(body)]
     lines[:] = [*new, ""]
+
+
+def docstring_body_html(body: list[str]) -> list[str]:
+    """A docstring's body as a raw HTML block of reStructuredText: the text as written (escaped), wrapped at the
+    page's width with its line breaks and indents kept (``white-space: pre-wrap``), ````literals```` as code."""
+    text = html.escape("\n".join(body))
+    text = re.sub(r"``(.+?)``", r"<code>\1</code>", text, flags=re.S)
+    return [".. raw:: html", "", '   <div class="docstring-body" style="white-space: pre-wrap">',
+            *(("   " + line) if line.strip() else "" for line in text.splitlines()), "   </div>"]
 
 
 def skip_foreign(app, what, name, obj, skip, options):
