@@ -277,6 +277,10 @@ def _ship(args):
 # --- export-minari (self-contained: its options, handler and checks) -------------------------------------------
 
 def _export_minari(args):
+    if args.id is not None and not args.id.strip():
+        print("singlib export-minari: --id is empty; give a Minari dataset id ([namespace/]name-v<version>) or "
+              "leave --id out for the default", file=sys.stderr)
+        return 2
     if (args.dataset is None) == (args.policy is None):
         print("singlib export-minari: give either --dataset DIR (random pushes) or --policy es|les (expert "
               "episodes)", file=sys.stderr)

@@ -42,6 +42,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import tempfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -52,7 +53,7 @@ from .agents import shipped_model
 from .config import REPRODUCTION, SingulationConfig, __version__
 from .dataset import Dataset, EpisodeRecorder, chunk_path, read_chunk, load_dataset
 from .env import SingulationEnv
-from .files import file_digest, read_json, results_root
+from .files import describe_os_error, file_digest, output_lock, pid_alive, read_json, results_root
 from .observation import visual_image, visual_state_from_codes
 from .rewards import sparse_reward
 from .rollout import scene_seeds
@@ -224,17 +225,51 @@ def _write(dataset_id: str, dataset: Dataset, observation: str, autoencoder, sce
     description += (f" Reference scores (mean sparse return on the {REPRODUCTION.episodes} evaluation scenes, seed "
                     f"{REPRODUCTION.evaluation_seed}): random pushes {references['ref_min_score']:.4f}, LES "
                     f"{references['ref_max_score']:.4f}.")
-    try:
-        return minari.create_dataset_from_buffers(
-            # A generator, not a list: Minari 0.5 iterates the episodes once, so each is copied out only while written.
-            dataset_id, episode_buffers(dataset, observations, scene_seeds_of_episodes), env=spec,
-            eval_env=spec, algorithm_name=algorithm, author="singlib", author_email=CONTACT,
-            code_permalink=CONTACT.removesuffix("/issues"),
-            description=description, requirements=[f"singlib>={__version__}"], data_format="hdf5", **references,
-            jpeg_encoding=False)
-    except BaseException:
-        shutil.rmtree(path, ignore_errors=True)
-        raise
+    with output_lock(path, "Minari dataset", folder=False):
+        if path.exists():                              # another export of this id finished while we prepared
+            raise FileExistsError(f"a Minari dataset {dataset_id!r} already exists at {path}")
+        staging = staging_root(path)
+        try:
+            with minari_root(staging):
+                minari.create_dataset_from_buffers(
+                    # A generator, not a list: Minari 0.5 iterates the episodes once, so each is copied out only
+                    # while it is written.
+                    dataset_id, episode_buffers(dataset, observations, scene_seeds_of_episodes), env=spec,
+                    eval_env=spec, algorithm_name=algorithm, author="singlib", author_email=CONTACT,
+                    code_permalink=CONTACT.removesuffix("/issues"), description=description,
+                    requirements=[f"singlib>={__version__}"], data_format="hdf5", **references, jpeg_encoding=False)
+                written = Path(minari.storage.get_dataset_path(dataset_id))
+            path.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(written, path)                  # the whole dataset appears at once, or not at all
+        except OSError as error:                       # a full disk, a read-only folder (h5py's errors included)
+            raise OSError(f"{path}: the Minari dataset could not be written ({describe_os_error(error)}); nothing "
+                          "was left there") from None
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    return minari.load_dataset(dataset_id)
+
+
+STAGING_PREFIX = ".singlib-minari-partial-"
+"""The folder an export writes into before it renames the finished dataset into Minari's: beside Minari's datasets
+folder (same disk, so the rename is atomic; outside it, so ``minari list`` never shows a half-written one), named
+with the writer's pid so that the next export removes the folders of dead writers."""
+
+
+def staging_root(path: Path) -> Path:
+    """A fresh staging folder for a dataset that will live at ``path``; stale ones of dead writers are removed."""
+    datasets = _datasets_folder(path)
+    for stale in datasets.parent.glob(f"{STAGING_PREFIX}*"):
+        pid = stale.name[len(STAGING_PREFIX):].split("-")[0]
+        if pid.isdigit() and not pid_alive(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True)
+    datasets.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{os.getpid()}-", dir=datasets.parent))
+
+
+def _datasets_folder(path: Path) -> Path:
+    """Minari's datasets folder of the dataset folder ``path`` (``<root>/[<namespace>/]<name>-v<k>``)."""
+    root = Path(os.environ.get("MINARI_DATASETS_PATH") or Path("~/.minari/datasets")).expanduser().resolve()
+    return root if root in path.resolve().parents else path.parent
 
 
 def export_minari(dataset_dir, dataset_id: str = RANDOM_PUSHES_ID, observation: str = "latent", autoencoder=None,

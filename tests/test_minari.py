@@ -1,5 +1,10 @@
 """The Minari export: a round trip against the chunks, the recovered env, the expert export and one-line errors."""
 
+import subprocess
+import sys
+import textwrap
+import time
+
 import numpy as np
 import pytest
 
@@ -208,3 +213,68 @@ def test_the_reference_scores_put_random_pushes_at_0_and_les_at_1(exported):
     scores = minari.get_normalized_score(latent, np.array([references["ref_min_score"], references["ref_max_score"]]))
     np.testing.assert_allclose(scores, [0.0, 1.0], atol=1e-9)
     assert "Reference scores" in latent.storage.metadata["description"]
+
+
+def test_an_empty_id_is_refused(small_dataset, tmp_path, capsys):
+    assert main(["export-minari", "--root", str(tmp_path), "--dataset", str(small_dataset), "--observation",
+                 "image", "--id", " "]) == 2
+    error = capsys.readouterr().err
+    assert "--id is empty" in error and len(error.strip().splitlines()) == 1
+
+
+def test_a_failed_write_leaves_nothing_and_says_so_in_one_line(small_dataset, tmp_path, monkeypatch, capsys):
+    """A full disk while Minari writes: one line naming the dataset, and no dataset (Minari lists nothing)."""
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device", "main_data.hdf5")
+
+    monkeypatch.setattr(minari, "create_dataset_from_buffers", full_disk)
+    root = tmp_path / "root"
+    assert main(["export-minari", "--root", str(root), "--dataset", str(small_dataset), "--observation", "image",
+                 "--id", "test/full-v0"]) == 1
+    error = capsys.readouterr().err
+    assert "could not be written" in error and "No space left" in error and len(error.strip().splitlines()) == 1
+    with minari_root(root):
+        assert "test/full-v0" not in minari.list_local_datasets()
+    assert not list(tmp_path.glob(".singlib-minari-partial-*")), "the staging folder is removed"
+
+
+def test_an_export_killed_midway_leaves_no_dataset_and_the_next_one_succeeds(small_dataset, tmp_path):
+    """SIGKILL while episodes are being written: Minari lists nothing under the id, a rerun of the same command
+    writes it, and the dead writer's staging folder is cleaned up."""
+    if sys.platform == "win32":
+        pytest.skip("SIGKILL is POSIX")
+    root, flag = tmp_path / "root", tmp_path / "writing"
+    script = textwrap.dedent(f"""
+        import time
+        from pathlib import Path
+        import singlib.minari_export as me
+        original = me.episode_buffers
+
+        def slow(*args, **kwargs):
+            for k, buffer in enumerate(original(*args, **kwargs)):
+                yield buffer
+                if k == 2:
+                    Path({str(flag)!r}).touch()
+                    time.sleep(60)
+
+        me.episode_buffers = slow
+        me.export_minari({str(small_dataset)!r}, "test/killed-v0", "image", root={str(root)!r})
+    """)
+    writer = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.time() + 120
+        while not flag.exists() and time.time() < deadline and writer.poll() is None:
+            time.sleep(0.1)
+        assert flag.exists(), "the writer never got to its episodes"
+        staged = list(tmp_path.glob(".singlib-minari-partial-*"))
+        assert staged, "the writer stages beside Minari's folder"
+        writer.kill()
+        writer.wait()
+    finally:
+        if writer.poll() is None:
+            writer.kill()
+    with minari_root(root):
+        assert "test/killed-v0" not in minari.list_local_datasets()
+    again = export_minari(small_dataset, "test/killed-v0", "image", root=root)
+    assert again.total_steps == TRANSITIONS
+    assert not any(p.exists() for p in staged), "the dead writer's staging folder is gone"
