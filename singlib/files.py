@@ -216,8 +216,10 @@ DEFAULT_REGENERATE = "regenerate it with the singlib command that wrote it"
 
 
 def digest_path(path) -> Path:
-    """Where the digest of ``path`` lives: ``<path>.sha256`` beside it."""
+    """Where the digest of ``path`` lives: ``<path>.sha256`` beside it (beside the target, for a symbolic link)."""
     path = Path(path)
+    if path.is_symlink():
+        path = path.resolve()
     return path.with_name(path.name + DIGEST_SUFFIX)
 
 
@@ -340,8 +342,12 @@ def atomic_open(path, mode: str = "wb", digest: bool = False, encoding: str | No
     is written to its own temp file first, and both renames happen with Ctrl-C held back and under the
     pair's lock (``_pair_lock``), so an interruption or a second writer leaves the old pair or a new pair,
     never a file beside another one's digest. Text modes are UTF-8 unless ``encoding`` says otherwise.
+    A ``path`` that is a symbolic link is written through: its target gets the new bytes (and the sidecar beside
+    it), the link stays a link.
     """
     path = Path(path)
+    if path.is_symlink():
+        path = path.resolve()
     if "b" not in mode:
         encoding = encoding or "utf-8"
     try:

@@ -305,3 +305,18 @@ def test_ctrl_c_between_the_two_renames_leaves_a_matching_pair(tmp_path, monkeyp
     assert len(calls) == 2, "the interrupt came only after both renames"
     assert files.read_json(path, "manifest") == {"chunks": 2}
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="symbolic links need privileges on Windows")
+def test_an_output_through_a_symlink_writes_its_target_and_keeps_the_link(tmp_path):
+    """`singlib evaluate --out link.json` where link.json points elsewhere: the target gets the results and its
+    digest, the link stays a link (before, the rename replaced the link by a regular file)."""
+    target = tmp_path / "store" / "results.json"
+    target.parent.mkdir()
+    target.write_text("old", encoding="utf-8")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    save_results({"policy": "es", "episodes": 0, "success_rate": 0.0, "records": []}, link)
+    assert link.is_symlink() and link.resolve() == target.resolve()
+    assert load_results(target)["policy"] == "es" and load_results(link)["policy"] == "es"
+    verify_digest(target, "results")
