@@ -43,6 +43,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import InvalidStateError, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import connection, get_context, parent_process
 
 PR_SET_PDEATHSIG = 1
@@ -176,6 +177,16 @@ class _Pool(ProcessPoolExecutor):
             signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
+class WorkerDiedError(OSError):
+    """A worker process ended abruptly (SIGKILL, the out-of-memory killer, a crash): one line saying so and what to
+    try, instead of the pool's traceback. An OSError, so every command reports it as one line and exits 1."""
+
+    def __init__(self):
+        super().__init__("a worker process died in the middle of its work (killed by the system, most often for lack "
+                         "of memory); what was saved is kept: run the command again, with fewer --workers if memory "
+                         "is short")
+
+
 @contextlib.contextmanager
 def worker_pool(workers: int, initializer: Callable | None = None, initargs: tuple = ()) -> Iterator[
         ProcessPoolExecutor]:
@@ -184,7 +195,8 @@ def worker_pool(workers: int, initializer: Callable | None = None, initargs: tup
     workers: the number of processes (>= 1), kept as ``pool.workers``. initializer(*initargs) runs in every
     worker after the die-with-parent set-up (e.g. to set torch's thread count). On a normal exit the pool is shut
     down after its jobs; on an exception (Ctrl-C included) the queued jobs are cancelled and the workers
-    stopped at once, and the exception goes on.
+    stopped at once, and the exception goes on; a worker that died (``BrokenProcessPool``: killed by the system,
+    often for lack of memory) becomes ``WorkerDiedError``, one line. What the parent had saved is kept.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -193,6 +205,9 @@ def worker_pool(workers: int, initializer: Callable | None = None, initargs: tup
     pool.workers = workers
     try:
         yield pool
+    except BrokenProcessPool:
+        _stop_workers(pool)
+        raise WorkerDiedError() from None
     except BaseException:
         _stop_workers(pool)
         raise

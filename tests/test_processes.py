@@ -119,6 +119,35 @@ def test_killing_a_command_ends_its_workers(tmp_path, command, sig):
             parent.kill()
 
 
+@pytest.mark.parametrize("command", ["collect", "evaluate"])
+@posix_signals
+def test_a_worker_killed_by_the_system_is_one_line_and_keeps_what_was_saved(tmp_path, command):
+    """The out-of-memory killer takes one worker: the command ends with exit 1 and one line saying what died and
+    what to try, not the pool's traceback; collect keeps its chunks."""
+    folder = tmp_path / "data" if command == "collect" else None
+    if command == "collect":
+        args = ("collect", "--transitions", 100_000, "--out", folder, "--workers", 2, "--episodes-per-chunk", 2,
+                "--quiet")
+    else:
+        args = ("evaluate", "--policy", "es", "--episodes", 200, "--workers", 2)
+    parent = singlib_command(*args)
+    workers = []
+    try:
+        workers = workers_of(parent.pid, 2)
+        wait_until_working(parent, folder)
+        workers[0].kill()                                   # as the OOM killer does: SIGKILL to one worker
+        _, err = parent.communicate(timeout=60)
+        said = [line for line in err.replace("\r", "\n").splitlines() if "a worker process died" in line]
+        assert parent.returncode == 1, err[-2000:]
+        assert len(said) == 1 and "lack of memory" in said[0] and "Traceback" not in err, err[-2000:]
+        if folder is not None:
+            assert list(folder.glob("chunk_*.npz")), "the chunks saved before stay"
+    finally:
+        end_survivors(workers)
+        if parent.poll() is None:
+            parent.kill()
+
+
 @posix_signals
 def test_ctrl_c_ends_collect_cleanly_and_keeps_its_chunks(tmp_path):
     folder = tmp_path / "data"
