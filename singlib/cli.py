@@ -169,12 +169,20 @@ def _bench(args):
         print(json.dumps(figures, indent=2))
 
 
+def progress_file(out) -> Path:
+    """Where ``singlib evaluate --out FILE`` keeps its finished episodes while it runs: ``.FILE.progress`` beside it
+    (a rerun of the same command after a stop plays only the rest)."""
+    out = Path(out)
+    return out.with_name(f".{out.name}.progress")
+
+
 def _evaluate(args):
     config = shifted_config(args.shift)          # the paper's world unless --shift; a bad shift: one line, exit 2
     try:
         results = evaluate(args.policy, episodes=args.episodes, seed=args.seed, scene_set=args.scenes,
                            workers=args.workers, model=args.model, autoencoder=args.autoencoder,
-                           progress=not args.quiet, device=args.device, config=config)
+                           progress=not args.quiet, device=args.device, config=config,
+                           keep_progress=progress_file(args.out) if args.out else None)
     except ModelNotFoundError as error:
         print(f"singlib evaluate: {error}", file=sys.stderr)
         return 2

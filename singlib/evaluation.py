@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 from .agents import make_policy
 from .config import REPRODUCTION, SingulationConfig, __version__
 from .env import SingulationEnv
-from .files import atomic_write_text, json_text, read_json
+from .files import atomic_write_text, digest_path, json_text, plain, read_json
 from .processes import cap_workers, worker_pool
 from .rollout import DEFAULT_EVALUATION_SEED, run_episode, scene_seeds
 from .stats import (
@@ -159,7 +159,7 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
              scene_set: str = "evaluation", workers: int = REPRODUCTION.workers,
              config: SingulationConfig | None = None, model: str | None = None, autoencoder: str | None = None,
              reward: str = "sparse", progress: bool = True, device: str = "cpu",
-             pool=None) -> dict:
+             pool=None, keep_progress=None) -> dict:
     """Evaluate a named policy on ``episodes`` scenes of a scene set; returns the results dict.
 
     workers: processes (1 runs in this process), at most the usable cores (``cap_workers``, with a note). The
@@ -169,6 +169,9 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
     pool: an open ``evaluation_pool`` to run the episodes on instead of starting ``workers`` new processes (then
     ``workers`` is the pool's): a study of many evaluations keeps one pool for all of them and saves each one the
     start of its workers (a few seconds).
+    keep_progress: a file where the finished episodes are kept as they come in (atomically, with a digest): an
+    evaluation stopped mid-way (a worker killed, Ctrl-C) and started again with the same arguments plays only the
+    episodes that file lacks, and gives the records an uninterrupted run gives; the file is removed at the end.
     The dict holds policy, episodes, seed, scene_set, the summary of ``summarize``,
     the config, and ``records`` (one per episode, in scene order).
     """
@@ -179,25 +182,37 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
     # fail here, clearly, before any worker starts
     make_policy(policy, config, model=model, device=device, autoencoder=autoencoder)
     seeds = scene_seeds(scene_set, episodes, seed)
-    indexed = list(enumerate(seeds))
     start = time.perf_counter()
-    records: list[dict | None] = [None] * episodes
-    bar = tqdm(total=episodes, desc=f"evaluate {policy}", disable=not progress)
+    identity = plain({"policy": policy, "model": model, "autoencoder": autoencoder, "reward": reward,
+                      "seeds": seeds, "config": config.to_dict()})
+    records = _kept_records(keep_progress, identity, episodes)
+    indexed = [(i, s) for i, s in enumerate(seeds) if records[i] is None]
+    bar = tqdm(total=episodes, initial=episodes - len(indexed), desc=f"evaluate {policy}", disable=not progress)
+    # Small interleaved chunks keep both cores busy to the end, the bar moving and the kept progress fresh; one
+    # process keeping no progress plays them all in one job (one policy built).
+    size = max(1, min(10, len(indexed) // (4 * workers))) if indexed else 1
+    if workers == 1 and pool is None and keep_progress is None:
+        size = max(1, len(indexed))
+    jobs = [(policy, model, autoencoder, config.to_dict(), reward, indexed[i:i + size], device)
+            for i in range(0, len(indexed), size)]
     if workers == 1 and pool is None:
-        for index, record in _worker_run((policy, model, autoencoder, config.to_dict(), reward, indexed, device)):
-            records[index] = record
-            bar.update()
+        finished = map(_worker_run, jobs)
+        runner_context = contextlib.nullcontext()
     else:
-        # Small interleaved chunks keep both cores busy to the end and the bar moving.
-        size = max(1, min(10, episodes // (4 * workers)))
-        chunks = [indexed[i:i + size] for i in range(0, episodes, size)]
-        jobs = [(policy, model, autoencoder, config.to_dict(), reward, chunk, device) for chunk in chunks]
-        with contextlib.nullcontext(pool) if pool is not None else worker_pool(workers) as runner:
-            for done in runner.map(_worker_run, jobs):
-                for index, record in done:
-                    records[index] = record
-                bar.update(len(done))
+        runner_context = contextlib.nullcontext(pool) if pool is not None else worker_pool(workers)
+    with runner_context as runner:
+        if runner is not None:
+            finished = runner.map(_worker_run, jobs)
+        for done in finished:
+            for index, record in done:
+                records[index] = record
+            bar.update(len(done))
+            if keep_progress is not None:
+                atomic_write_text(keep_progress, json_text({"identity": identity, "records": records}), digest=True)
     bar.close()
+    if keep_progress is not None:
+        for leftover in (Path(keep_progress), digest_path(keep_progress)):
+            leftover.unlink(missing_ok=True)
     return {
         "policy": policy,
         "model": model,
@@ -211,6 +226,21 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
         "config": config.to_dict(),
         "records": records,
     }
+
+
+def _kept_records(path, identity: dict, episodes: int) -> list:
+    """The records a stopped evaluation of the same ``identity`` kept in ``path`` (None for the episodes it had not
+    played), or all None: no file, another evaluation's, or one that does not verify (it is then played anew)."""
+    if path is None or not Path(path).exists():
+        return [None] * episodes
+    try:
+        kept = read_json(path, "evaluation progress")
+    except ValueError as error:
+        print(f"[evaluate] {error}: playing every episode again", flush=True)
+        return [None] * episodes
+    if kept.get("identity") != identity or len(kept.get("records", ())) != episodes:
+        return [None] * episodes
+    return list(kept["records"])
 
 
 def format_summary(results: dict) -> str:

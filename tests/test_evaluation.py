@@ -158,3 +158,47 @@ def test_a_reproduction_stage_evaluates_on_one_pool_that_starts_no_process_until
     assert random["records"] == evaluate("random", episodes=4, workers=1, progress=False)["records"]
     with evaluation_pool(1) as pool:
         assert pool is None
+
+
+def test_an_evaluation_stopped_midway_plays_only_the_rest_and_gives_the_same_records(tmp_path, monkeypatch):
+    """The progress file keeps the finished episodes (chunk by chunk); after a stop (here a crash after 8 of 20
+    episodes) the same call plays only the episodes it lacks and returns the records of an uninterrupted run; the
+    file is gone at the end."""
+    import singlib.evaluation as evaluation
+
+    reference = evaluate("es", episodes=20, workers=1, progress=False)
+    progress = tmp_path / ".out.json.progress"
+    played, original = [], evaluation.run_episode
+
+    def crashing(env, policy, seed):
+        if len(played) == 8:
+            raise MemoryError("the machine ran out of memory")
+        played.append(seed)
+        return original(env, policy, seed)
+
+    monkeypatch.setattr(evaluation, "run_episode", crashing)
+    with pytest.raises(MemoryError):
+        evaluate("es", episodes=20, workers=1, progress=False, keep_progress=progress)
+    kept = sum(r is not None for r in json.loads(progress.read_text("utf-8"))["records"])
+    assert progress.exists() and 0 < kept <= 8, "the finished chunks of episodes are kept"
+
+    played.clear()
+    monkeypatch.setattr(evaluation, "run_episode", lambda env, policy, seed: played.append(seed) or original(
+        env, policy, seed))
+    resumed = evaluate("es", episodes=20, workers=1, progress=False, keep_progress=progress)
+    assert len(played) == 20 - kept, "only the episodes the stopped run had not kept"
+    assert json.dumps(resumed["records"]) == json.dumps(reference["records"])
+    assert not progress.exists() and not (tmp_path / ".out.json.progress.sha256").exists()
+
+
+def test_progress_of_another_evaluation_is_not_reused(tmp_path, monkeypatch):
+    progress = tmp_path / "p"
+    first = evaluate("es", episodes=6, workers=1, progress=False, keep_progress=progress)
+    assert not progress.exists()
+    # a progress file left by an evaluation of another policy: everything is played again
+    from singlib.files import atomic_write_text, json_text
+
+    atomic_write_text(progress, json_text({"identity": {"policy": "les"}, "records": [first["records"][0]] * 6}),
+                      digest=True)
+    again = evaluate("es", episodes=6, workers=1, progress=False, keep_progress=progress)
+    assert json.dumps(again["records"]) == json.dumps(first["records"])
