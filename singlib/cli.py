@@ -40,7 +40,7 @@ from .course import install_course
 from .device import DEVICE_CHOICES
 from .dataset import collect
 from .demo import run_demo
-from .evaluation import evaluate, format_summary, save_results
+from .evaluation import evaluate, format_summary, progress_file, save_results
 from .files import check_writable, describe_os_error, output_lock
 from .minari_export import RANDOM_PUSHES_ID, export_expert, export_minari
 from .policies import HEURISTIC_POLICIES
@@ -167,13 +167,6 @@ def _bench(args):
     print(format_benchmark(figures))
     if args.json:
         print(json.dumps(figures, indent=2))
-
-
-def progress_file(out) -> Path:
-    """Where ``singlib evaluate --out FILE`` keeps its finished episodes while it runs: ``.FILE.progress`` beside it
-    (a rerun of the same command after a stop plays only the rest)."""
-    out = Path(out)
-    return out.with_name(f".{out.name}.progress")
 
 
 def _evaluate(args):

@@ -228,6 +228,13 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
     }
 
 
+def progress_file(out) -> Path:
+    """Where an evaluation written to ``out`` keeps its finished episodes while it runs (``keep_progress``):
+    ``.<name>.progress`` beside it."""
+    out = Path(out)
+    return out.with_name(f".{out.name}.progress")
+
+
 def _kept_records(path, identity: dict, episodes: int) -> list:
     """The records a stopped evaluation of the same ``identity`` kept in ``path`` (None for the episodes it had not
     played), or all None: no file, another evaluation's, or one that does not verify (it is then played anew)."""

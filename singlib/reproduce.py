@@ -33,7 +33,15 @@ from .autoencoder import load_autoencoder
 from .config import PRESETS, AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig, __version__
 from .dataset import collect
 from .env import SingulationEnv
-from .evaluation import aggregate, compare_methods, evaluate, evaluation_pool, load_results, save_results
+from .evaluation import (
+    aggregate,
+    compare_methods,
+    evaluate,
+    evaluation_pool,
+    load_results,
+    progress_file,
+    save_results,
+)
 from .files import atomic_write_text, check_writable, json_text, read_json, results_root
 from .similarity import HEURISTICS, similarity_analysis
 from .stats import p_value_text
@@ -214,7 +222,7 @@ def evaluate_cached(path: Path, policy: str, settings: ReproductionRun, model=No
                 return results
     results = evaluate(policy, episodes=settings.episodes, seed=settings.config.evaluation_seed,
                        workers=settings.workers, model=str(model) if model else None, progress=settings.progress,
-                       device=settings.device, pool=pool)
+                       device=settings.device, pool=pool, keep_progress=progress_file(path))
     save_results(results, path)
     return results
 
