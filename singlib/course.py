@@ -126,7 +126,11 @@ import os
 import sys
 
 if ("google.colab" in sys.modules or "COLAB_RELEASE_TAG" in os.environ) and not importlib.util.find_spec("singlib"):
-    %pip install --quiet "singlib @ git+{REPOSITORY_URL}"'''
+    %pip install --quiet "singlib @ git+{REPOSITORY_URL}"
+    importlib.invalidate_caches()
+    if not importlib.util.find_spec("singlib"):
+        raise RuntimeError("installing singlib from {REPOSITORY_URL} failed (pip's message is above): upload a singlib "
+                           "wheel to this runtime and run %pip install singlib-*.whl, then run this notebook again")'''
 """The source of each notebook's first code cell (``.ci/colab_cells.py`` puts it there)."""
 
 

@@ -224,6 +224,8 @@ def test_the_set_up_cell_installs_only_on_colab_and_only_once(monkeypatch, on_co
     class FakeShell:
         def run_line_magic(self, name, line):
             calls.append((name, line))
+            nonlocal installed
+            installed = True                                  # the install worked
 
     monkeypatch.delitem(sys.modules, "google.colab", raising=False)
     if on_colab:
@@ -237,6 +239,29 @@ def test_the_set_up_cell_installs_only_on_colab_and_only_once(monkeypatch, on_co
     assert len(calls) == expected_installs
     if calls:
         assert calls[0][0] == "pip" and f"singlib @ git+{REPOSITORY_URL}" in calls[0][1]
+
+
+def test_a_failed_install_on_colab_stops_the_set_up_cell_with_one_line(monkeypatch):
+    """pip fails (no network, a bad address): the cell raises one line naming the address and what to do, instead
+    of succeeding and leaving the learner a ModuleNotFoundError in the next cell."""
+    import importlib.util
+
+    from IPython.core.inputtransformer2 import TransformerManager
+
+    from singlib.course import REPOSITORY_URL, SETUP_CELL
+
+    class FailingPip:
+        def run_line_magic(self, name, line):
+            pass                                              # pip printed its error; nothing was installed
+
+    monkeypatch.setenv("COLAB_RELEASE_TAG", "release-colab-simulated")
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "singlib" else
+                        real_find_spec(name, *a))
+    with pytest.raises(RuntimeError) as failed:
+        exec(TransformerManager().transform_cell(SETUP_CELL), {"get_ipython": FailingPip})
+    message = str(failed.value)
+    assert REPOSITORY_URL in message and "%pip install singlib-*.whl" in message and "\n" not in message
 
 
 def test_one_repository_address():
