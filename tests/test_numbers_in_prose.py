@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from singlib.agents import BEYOND_POLICIES
 from singlib.config import DDPGConfig, ReproductionConfig
 from singlib.evaluation import compare_methods
 from singlib.files import read_json
@@ -119,13 +120,29 @@ def paper_run(folder: str = "paper") -> set[str]:
     return found
 
 
-def shaping_tests() -> set[str]:
+def shaping_tests(rl_seeds: int | None = None) -> set[str]:
+    """The shaping comparisons of results/paper's evaluations, over every seed, or over RL's first ``rl_seeds``."""
     found = set()
     for checkpoint in ("best", "last"):
         runs = load_evaluations(RESULTS / "paper" / "evaluations", checkpoint, ("rl", "rl-es", "rl-les"))
         for shaped in ("rl-es", "rl-les"):
-            found |= comparison_numbers(compare_methods(runs[shaped], runs["rl"]))
+            found |= comparison_numbers(compare_methods(runs[shaped], runs["rl"][:rl_seeds]))
     return found
+
+
+def beyond_against_first_rl_seeds(seeds: int = 3) -> set[str]:
+    """The beyond agents against RL's first ``seeds`` training seeds (what the records said before seeds 3-4)."""
+    found = set()
+    paper = RESULTS / "paper" / "evaluations"
+    for checkpoint in ("best", "last"):
+        rl = load_evaluations(paper, checkpoint, ("rl",))["rl"][:seeds]
+        for runs in load_evaluations(RESULTS / "beyond" / "evaluations", checkpoint, BEYOND_POLICIES).values():
+            found |= comparison_numbers(compare_methods(runs, rl))
+    return found
+
+
+SEED_NAMES = {"0", "2", "3", "4", "5"}
+"""Seed numbers and counts the prose names ("seeds 0-2", "seeds 3 and 4", "5 seeds")."""
 
 
 def beyond_record() -> set[str]:
@@ -178,19 +195,21 @@ def shift_record() -> set[str]:
 
 PASSAGES = {
     "README Results": (lambda: section(ROOT / "README.md", "## Results", "## Beyond the paper"),
-                       lambda: paper_run() | shaping_tests()),
+                       lambda: paper_run() | shaping_tests() | shaping_tests(rl_seeds=3) | SEED_NAMES),
     "README Beyond the paper": (lambda: section(ROOT / "README.md", "## Beyond the paper", "## Read more"),
-                                lambda: beyond_record() | offline_record() | shift_record()),
+                                lambda: beyond_record() | offline_record() | shift_record()
+                                | beyond_against_first_rl_seeds() | SEED_NAMES),
     "docs/results.md tables": (lambda: tables_after(ROOT / "docs" / "results.md", "## The paper-schedule run",
                                                     "success %") + "\n" + tables_after(
                                    ROOT / "docs" / "results.md", "## The batch-128 run", "success %"),
                                lambda: paper_run() | paper_run("cpu-budget") | shift_record()),
     "docs/results.md shaping": (lambda: section(ROOT / "docs" / "results.md", "Every p below is over training seeds",
                                                 "Our plain RL"),
-                                lambda: paper_run() | shaping_tests() | {"1.8", "4.1", "80", "5", "6", "10"}),
+                                lambda: paper_run() | shaping_tests() | shaping_tests(rl_seeds=3) | SEED_NAMES
+                                | {"1.8", "4.1", "80", "5", "6", "10"}),
     "docs/beyond.md results": (lambda: section(ROOT / "docs" / "beyond.md", "## Results", "\nCost:"),
                                lambda: beyond_record() | paper_run() | {"0", "1", "10", "2.5", "3", "4", "600"}
-                               | similarity_numbers() | {"2"}),
+                               | similarity_numbers() | {"2"} | beyond_against_first_rl_seeds() | SEED_NAMES),
     "docs/offline-rl.md tables": (lambda: tables_after(ROOT / "docs" / "offline-rl.md", "### Results", "| "),
                                   lambda: offline_record() | paper_run() | beyond_record()),
 }
