@@ -200,7 +200,7 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
         runner_context = contextlib.nullcontext()
     else:
         runner_context = contextlib.nullcontext(pool) if pool is not None else worker_pool(workers)
-    with runner_context as runner:
+    with bar, runner_context as runner:                 # the bar ends its line whatever happens (an error's own)
         if runner is not None:
             finished = runner.map(_worker_run, jobs)
         for done in finished:
@@ -209,7 +209,6 @@ def evaluate(policy: str, episodes: int = REPRODUCTION.episodes, seed: int = DEF
             bar.update(len(done))
             if keep_progress is not None:
                 atomic_write_text(keep_progress, json_text({"identity": identity, "records": records}), digest=True)
-    bar.close()
     if keep_progress is not None:
         for leftover in (Path(keep_progress), digest_path(keep_progress)):
             leftover.unlink(missing_ok=True)
