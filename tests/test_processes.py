@@ -93,17 +93,22 @@ def end_survivors(processes: list[psutil.Process]):
             p.kill()
 
 
-@pytest.mark.parametrize("command, sig", [
-    ("collect", signal.SIGKILL), ("collect", signal.SIGTERM), ("evaluate", signal.SIGKILL)])
-@posix_signals
-def test_killing_a_command_ends_its_workers(tmp_path, command, sig):
+def long_command(tmp_path, command: str) -> tuple[Path | None, subprocess.Popen]:
+    """A long `singlib collect` (its chunk folder) or `singlib evaluate` (None) on two workers, started."""
     folder = tmp_path / "data" if command == "collect" else None
     if command == "collect":
         args = ("collect", "--transitions", 100_000, "--out", folder, "--workers", 2, "--episodes-per-chunk", 2,
                 "--quiet")
     else:
         args = ("evaluate", "--policy", "es", "--episodes", 200, "--workers", 2)
-    parent = singlib_command(*args)
+    return folder, singlib_command(*args)
+
+
+@pytest.mark.parametrize("command, sig", [
+    ("collect", signal.SIGKILL), ("collect", signal.SIGTERM), ("evaluate", signal.SIGKILL)])
+@posix_signals
+def test_killing_a_command_ends_its_workers(tmp_path, command, sig):
+    folder, parent = long_command(tmp_path, command)
     workers = []
     try:
         workers = workers_of(parent.pid, 2)
@@ -124,13 +129,7 @@ def test_killing_a_command_ends_its_workers(tmp_path, command, sig):
 def test_a_worker_killed_by_the_system_is_one_line_and_keeps_what_was_saved(tmp_path, command):
     """The out-of-memory killer takes one worker: the command ends with exit 1 and one line saying what died and
     what to try, not the pool's traceback; collect keeps its chunks."""
-    folder = tmp_path / "data" if command == "collect" else None
-    if command == "collect":
-        args = ("collect", "--transitions", 100_000, "--out", folder, "--workers", 2, "--episodes-per-chunk", 2,
-                "--quiet")
-    else:
-        args = ("evaluate", "--policy", "es", "--episodes", 200, "--workers", 2)
-    parent = singlib_command(*args)
+    folder, parent = long_command(tmp_path, command)
     workers = []
     try:
         workers = workers_of(parent.pid, 2)
