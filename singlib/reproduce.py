@@ -290,8 +290,8 @@ def full_run_answer(records: Path | None = None) -> list[str]:
         best, last = (load_evaluations(evaluations, c, LEARNED_POLICIES) for c in ("best", "last"))
     except (FileNotFoundError, ValueError) as error:
         return [f"(The full run's records could not be read: {error}.)"]
-    seeds = len(best["rl"])
-    return [f"The committed full run (`results/paper`, {seeds} training seeds a reward, 200 scenes):", "",
+    seeds = ", ".join(f"{policy.upper()} {len(runs)}" for policy, runs in best.items())
+    return [f"The committed full run (`results/paper`, 200 scenes; training seeds: {seeds}):", "",
             *shaping_answer(best, "best"), *shaping_answer(last, "last")]
 
 

@@ -200,6 +200,9 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys
     assert "One shipped agent a side" in smoke_section and "p =" not in smoke_section and "p-value is given" in text
     answer_section = text[answer:text.index("## Decision similarity")]
     assert "`results/paper`" in answer_section and "Welch's t-test over training seeds" in answer_section
+    seeds = {p: len(list((ROOT / "results" / "paper" / "evaluations").glob(f"{p}_[0-9].json")))
+             for p in ("rl", "rl-es", "rl-les")}
+    assert f"training seeds: RL {seeds['rl']}, RL-ES {seeds['rl-es']}, RL-LES {seeds['rl-les']}" in answer_section
     committed = (ROOT / "results" / "paper" / "results.md").read_text(encoding="utf-8")
     for line in (line for line in answer_section.splitlines() if line.startswith("* ")):
         assert line in committed, f"the quick run quotes the committed full run: {line}"
