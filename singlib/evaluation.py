@@ -34,10 +34,10 @@ from .stats import (
     paired_success_test,
     permutation_test,
     probability_of_improvement,
-    seed_level_comparison,
     smallest_permutation_p,
     standard_error,
     two_level_bootstrap,
+    two_level_difference_interval,
     welch_test,
     wilson_interval,
 )
@@ -75,7 +75,7 @@ def aggregate(runs: list[dict]) -> dict:
     seeds (``success_seed_ci``: the two-level bootstrap of ``singlib.stats.two_level_bootstrap``, seeds then scenes,
     within [0, 1]), the pooled Wilson interval over all episodes (``success_ci``: the scenes' noise only, for these
     very agents), the fell rate and the pushes of the successful episodes."""
-    rates = np.array([r["success_rate"] for r in runs])
+    rates = seed_rates(runs)
     successes = sum(r["terminal_counts"][Ending.SINGULATED] for r in runs)
     episodes = sum(r["episodes"] for r in runs)
     pushes = [rec["pushes"] for r in runs for rec in r["records"] if rec["terminal"] == Ending.SINGULATED]
@@ -109,6 +109,11 @@ def paired_runs(runs_a: list[dict], runs_b: list[dict], name_a: str, name_b: str
     return {"seeds": k, **paired_success_test(episode_successes(a), episode_successes(b))}
 
 
+def seed_rates(runs: list[dict]) -> np.ndarray:
+    """float (runs,): each run's (training seed's) success rate, in run order."""
+    return np.array([r["success_rate"] for r in runs])
+
+
 def seed_outcomes(runs: list[dict]) -> list[np.ndarray]:
     """One bool array (scenes,) of successes per run (training seed), in run order."""
     return [np.array([rec["terminal"] == Ending.SINGULATED for rec in r["records"]], bool) for r in runs]
@@ -133,9 +138,12 @@ def compare_success(a: dict, b: dict) -> dict:
 
 def compare_methods(runs_a: list[dict], runs_b: list[dict]) -> dict:
     """``compare_success`` of two policies' evaluations (one per training seed each) with ``ci``, the 95 % two-level
-    bootstrap interval of the difference (``singlib.stats.seed_level_comparison``: seeds, then scenes)."""
-    test = seed_level_comparison(seed_outcomes(runs_a), seed_outcomes(runs_b))
-    return {**compare_success(aggregate(runs_a), aggregate(runs_b)), "ci": test["ci"]}
+    bootstrap interval of the difference (``singlib.stats.two_level_difference_interval``: seeds, then scenes), and
+    no other bootstrap: the comparison needs only the per-seed rates and that interval."""
+    rates_a, rates_b = seed_rates(runs_a), seed_rates(runs_b)
+    sides = [{"success_rate": float(r.mean()), "success_per_seed": r.tolist()} for r in (rates_a, rates_b)]
+    return {**compare_success(*sides),
+            "ci": two_level_difference_interval(seed_outcomes(runs_a), seed_outcomes(runs_b))}
 
 
 # --- running many episodes ------------------------------------------------------------------

@@ -271,6 +271,17 @@ def probability_of_improvement(values_a, values_b) -> float:
     return float(((a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()) / (len(a) * len(b)))
 
 
+def two_level_difference_interval(outcomes_a, outcomes_b, resamples: int = BOOTSTRAP_RESAMPLES,
+                                  seed: int = 0) -> list[float]:
+    """The 95 % percentile interval of mean(a) - mean(b) over training seeds: each side's two-level bootstrap
+    (``two_level_bootstrap``'s resampling, a's drawn first, then b's, from one generator seeded ``seed``)."""
+    a, b = _outcome_matrix(outcomes_a), _outcome_matrix(outcomes_b)
+    rng = np.random.default_rng(seed)
+    differences = _two_level_means(a, rng, resamples) - _two_level_means(b, rng, resamples)
+    low, high = np.quantile(differences, [0.025, 0.975])
+    return [float(low), float(high)]
+
+
 def seed_level_comparison(outcomes_a, outcomes_b, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> dict:
     """Does training method a train better agents than method b? Training seeds are the samples.
 
@@ -283,10 +294,8 @@ def seed_level_comparison(outcomes_a, outcomes_b, resamples: int = BOOTSTRAP_RES
     """
     a, b = _outcome_matrix(outcomes_a), _outcome_matrix(outcomes_b)
     rates_a, rates_b = np.array([o.mean() for o in a]), np.array([o.mean() for o in b])
-    rng = np.random.default_rng(seed)
-    differences = _two_level_means(a, rng, resamples) - _two_level_means(b, rng, resamples)
-    low, high = np.quantile(differences, [0.025, 0.975])
-    return {"difference": float(rates_a.mean() - rates_b.mean()), "ci": [float(low), float(high)],
+    return {"difference": float(rates_a.mean() - rates_b.mean()),
+            "ci": two_level_difference_interval(a, b, resamples, seed),
             "p": welch_test(rates_a, rates_b), "p_permutation": permutation_test(rates_a, rates_b),
             "p_permutation_floor": smallest_permutation_p(len(a), len(b)),
             "probability_of_improvement": probability_of_improvement(rates_a, rates_b),
