@@ -206,7 +206,9 @@ def _stop_a_running_job(pool_args=()) -> tuple[float, list]:
         job = pool.submit(time.sleep, 120)
         while not job.running():
             time.sleep(0.05)
-        workers = list(pool._processes.values())
+        # psutil, not multiprocessing's is_alive: the pool's own manager thread also reaps its workers, and a
+        # Process whose child another thread reaped can read as alive for a moment (waitpid says ECHILD).
+        workers = [psutil.Process(process.pid) for process in pool._processes.values()]
         raised_at = time.monotonic()          # timed from the exception, not from the (slow when busy) worker start
         raise RuntimeError("stop")
     return time.monotonic() - raised_at, workers
@@ -215,7 +217,7 @@ def _stop_a_running_job(pool_args=()) -> tuple[float, list]:
 def test_an_exception_in_the_pool_stops_running_jobs_at_once():
     seconds, workers = _stop_a_running_job()
     assert seconds < TERMINATE_GRACE_S + 10
-    assert workers and all(not w.is_alive() for w in workers)
+    assert workers and seconds_until_gone(workers, GONE_WITHIN_S) <= GONE_WITHIN_S
 
 
 @posix_signals
@@ -223,7 +225,7 @@ def test_a_worker_that_ignores_sigterm_is_killed():
     """A job (or a library it calls) may block or ignore SIGTERM: the pool then sends SIGKILL."""
     seconds, workers = _stop_a_running_job((signal.signal, (signal.SIGTERM, signal.SIG_IGN)))
     assert TERMINATE_GRACE_S - 0.5 < seconds < TERMINATE_GRACE_S + 10, "SIGTERM ignored, then SIGKILL"
-    assert workers and all(not w.is_alive() for w in workers)
+    assert workers and seconds_until_gone(workers, GONE_WITHIN_S) <= GONE_WITHIN_S
 
 
 def _threads_in_a_worker(_):
