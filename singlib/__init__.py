@@ -25,7 +25,8 @@ below it, never from above, so each layer can be read, tested and reused without
 6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``, ``beyond`` (the agents beyond the
    paper: behaviour cloning and DDPG+BC on the run's data);
 7. **front** -- ``cli``, ``course`` (the notebooks copied into a folder of yours), ``demo``, ``widgets``,
-   ``bench``, ``exercises`` (the graders of the course).
+   ``bench``, ``exercises`` (the graders of the course), ``grading`` (the instructor's grade of a learner's policy,
+   which runs in its own process, ``grading_child``).
 """
 
 import gymnasium as _gym
@@ -42,18 +43,20 @@ LAYERS = (
     ("world", ("geometry", "sim", "scene", "observation", "actions", "push", "terminal", "render", "plotting",
                "shifts")),
     ("heuristics", ("heuristics",)),
-    ("task", ("rewards", "env", "policies", "rollout")),
+    ("task", ("rewards", "env", "policies", "rollout", "twin")),
     ("learning", ("device", "dataset", "autoencoder", "ddpg", "ensemble", "actor_input", "agents", "training",
                   "wrappers")),
     ("paper", ("evaluation", "similarity", "figures", "reproduce", "beyond", "minari_export")),
-    ("front", ("cli", "course", "demo", "widgets", "bench", "exercises")),
+    ("front", ("cli", "course", "demo", "widgets", "bench", "exercises", "grading", "grading_child")),
 )
 """The package's layers, bottom first: a module imports only from its own layer or those below."""
 
 # gym.make wraps the env in a TimeLimit of max_episode_steps; the env truncates at the same push itself.
 # The latent env's module (torch, the autoencoder) is imported only when that id is made.
+# The 3D twin's module (PyBullet, the optional extra "twin") likewise.
 for _id, _entry_point in ((ENV_ID, "singlib.env:SingulationEnv"),
-                          (LATENT_ENV_ID, "singlib.wrappers:SingulationLatentEnv")):
+                          (LATENT_ENV_ID, "singlib.wrappers:SingulationLatentEnv"),
+                          ("singlib/Singulation3D-v0", "singlib.twin:Singulation3DEnv")):
     if _id not in _gym.registry:
         _gym.register(id=_id, entry_point=_entry_point, max_episode_steps=SingulationConfig().max_steps)
 

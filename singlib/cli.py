@@ -3,6 +3,7 @@
   singlib demo        a few episodes of a policy, a picture of every push (--gif: each episode animated)
   singlib bench       speed figures of the world (resets, pushes, physics, the empty space map)
   singlib evaluate    a policy on the fixed evaluation scenes: success with a Wilson interval, every episode
+  singlib grade-policy FILE  an instructor's grade of a learner's policy class: in its own process, on unseen scenes
   singlib collect     the offline dataset of random pushes (resumable)
   singlib train-ae    the cross-entropy autoencoder on a dataset's visual states
   singlib train       one DDPG agent offline (resumable)
@@ -42,6 +43,8 @@ from .dataset import collect
 from .demo import run_demo
 from .evaluation import evaluate, format_summary, progress_file, save_results
 from .files import check_writable, describe_os_error, output_lock
+from .grading import (ACTION_TIME_LIMIT_S, LOAD_TIME_LIMIT_S, PolicyFileError, format_grade, grade_policy,
+                      save_grade)
 from .minari_export import RANDOM_PUSHES_ID, export_expert, export_minari
 from .policies import HEURISTIC_POLICIES
 from .processes import cap_workers
@@ -183,6 +186,20 @@ def _evaluate(args):
     print(format_summary(results) + (f"\n  shifted world  {', '.join(args.shift)}" if args.shift else ""))
     if args.out:
         print(f"wrote {save_results(results, args.out)}")
+    return 0
+
+
+def _grade_policy(args):
+    try:
+        grade = grade_policy(args.file, args.scenes, args.seed_offset, policy_class=args.policy_class,
+                             action_time_limit=args.action_time_limit, load_time_limit=args.load_time_limit,
+                             progress=not args.quiet)
+    except PolicyFileError as error:                   # the learner's file: one line naming it and the problem
+        print(f"singlib grade-policy: {error}", file=sys.stderr)
+        return 1
+    print(format_grade(grade))
+    if args.out:
+        print(f"wrote {save_grade(grade, args.out)}")
     return 0
 
 
@@ -402,6 +419,33 @@ def _add_world_commands(sub):
                          "(`singlib config` lists every shift and its levels; default: the paper's world)")
     _add_device(ev, "a learned policy's autoencoder and actor")
     _add_quiet(ev, "progress bar")
+    _add_grade_policy(sub)
+
+
+TIME_LIMIT_RANGE = Range(0, 3600, low_open=True, why="a sanity bound: an hour a call")
+"""--action-time-limit and --load-time-limit of grade-policy, s."""
+
+
+def _add_grade_policy(sub):
+    """grade-policy: the instructor's mode of notebook 12 (singlib.grading)."""
+    gp = _add_command(sub, "grade-policy", "grade a learner's policy class in its own process, which sees only "
+                      "observations, on scenes nobody has seen", _grade_policy)
+    gp.add_argument("file", metavar="FILE", help="the learner's .py file that defines the policy class")
+    add_ranged(gp, "--scenes", SCENES_LIMIT, type=int, default=REPRODUCTION.episodes,
+               help="grading scenes to play (default: %(default)s)")
+    add_ranged(gp, "--seed-offset", SEED_RANGE, type=int, required=True, metavar="K",
+               help="picks the grading scenes, in a range no other scene set uses; the same K gives the same "
+                    "scenes: choose one the learners do not know")
+    gp.add_argument("--policy-class", default=None, metavar="NAME",
+                    help="the class to grade, made with no arguments (default: the one class FILE defines with "
+                         "an act method)")
+    add_ranged(gp, "--action-time-limit", TIME_LIMIT_RANGE, type=float, default=ACTION_TIME_LIMIT_S, metavar="S",
+               help="seconds each reset() and act() call may take (default: %(default)s)")
+    add_ranged(gp, "--load-time-limit", TIME_LIMIT_RANGE, type=float, default=LOAD_TIME_LIMIT_S, metavar="S",
+               help="seconds the file's import and the policy's construction may take (default: %(default)s)")
+    gp.add_argument("--out", default=None, help="JSON file for the grade and every episode's record "
+                    "(default: print only)")
+    _add_quiet(gp, "progress bar")
 
 
 def _add_agent_options(parser):
@@ -516,7 +560,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 OUTPUTS = {"evaluate": (False, "evaluation results"), "train-ae": (False, "autoencoder"),
            "collect": (True, "dataset"), "train": (True, "agent's checkpoints"), "train-all": (True, "agents"),
-           "reproduce": (True, "reproduction"), "demo": (True, "demo pictures")}
+           "reproduce": (True, "reproduction"), "demo": (True, "demo pictures"), "grade-policy": (False, "grade")}
 """What each command writes at its --out: (a folder?, what it is), checked and locked before any work starts."""
 RESUMABLE = ("collect", "train", "train-all", "reproduce")
 """The commands that resume where an interrupted run of the same command stopped."""

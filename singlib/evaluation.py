@@ -400,14 +400,25 @@ def evaluate_policy(policy, episodes: int = REPRODUCTION.episodes, seed: int = D
 
 def check_policy(policy, results: dict | None = None, scenes: int = 3,
                  config: SingulationConfig | None = None) -> list[str]:
-    """Grade a policy of your own for its interface and its honesty only (not for how well it singulates).
+    """Check a policy of your own for its interface and for honest mistakes (not for how well it singulates).
 
-    Checks that it has ``name``, ``reset`` and ``act``; that ``act`` returns two finite numbers in [-1, 1]; that
-    the same scene gives the same actions twice (after ``reset(seed)``); that it does not read the privileged
-    state unless it declares ``uses_full_state = True``; and, given its ``results`` (``evaluate_policy``), that
-    they come from the evaluation scenes, in order, with the declaration it has now.
-    Plays ``scenes`` validation scenes (never evaluation scenes). Returns the problems found, one line each
-    ([] when it passes).
+    What it checks, playing the first ``scenes`` validation scenes (never evaluation scenes) twice each: that the
+    policy has ``name``, ``reset`` and ``act``; that ``act`` returns two finite numbers in [-1, 1]; that the same
+    scene gives the same actions twice (after ``reset(seed)``); that it reads no privileged entry of ``info``
+    (``full_state``, ``boxes``, ...) unless it declares ``uses_full_state = True``; and, given its ``results``
+    (``evaluate_policy``'s dict), that their records are of the evaluation scenes in order, under the policy's
+    name and with the declaration it has now.
+
+    What it does not check: it is no sandbox, and it cannot tell an honest policy from one written to cheat. The
+    policy runs in this process, beside the env, so nothing stops one that reaches the env or its simulator
+    another way (``sys._getframe``, ``gc``), rebuilds the scene from the seed ``reset`` hands it, or behaves
+    well only on the validation scenes it is checked on. ``results`` are taken as given: their numbers (success
+    rate, interval, pushes, endings) are not recomputed from the records, so edited results pass. To grade a
+    policy you cannot trust, use the instructor's mode, ``singlib grade-policy FILE.py`` (``singlib.grading``):
+    the policy in its own process that receives only observations, on scenes it has never seen, success computed
+    from the grader's own episodes.
+
+    Returns the problems found, one line each ([] when it passes).
     """
     config = config or SingulationConfig()
     problems = []

@@ -18,7 +18,7 @@ def test_top_level_help_names_every_command_in_plain_text():
     for name in COMMANDS:
         assert f"singlib {name}" in text and f"    {name}" in text, name
     assert "``" not in text, "reStructuredText leaked into --help"
-    assert len(COMMANDS) == 12
+    assert len(COMMANDS) == 13
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
