@@ -21,8 +21,9 @@
   then reported like a corrupt one, with how to regenerate it.
 * **One writer at a time** (``output_lock``): every singlib command that writes a folder or a file first takes
   an exclusive, non-blocking lock on it (``flock`` on ``<folder>/.singlib.lock`` or ``.<file>.singlib.lock``;
-  where there is no ``fcntl``, Windows, a lock file created with ``O_EXCL`` holding the pid, removed when stale).
-  A second writer is refused at once with ``OutputLockedError``, one line naming the holder's pid. A file and
+  where there is no ``fcntl``, Windows, a lock file that appears complete, holding the pid and the process's start
+  time, taken over when stale). A second writer is refused at once with ``OutputLockedError``, one line naming the
+  holder's pid; so is a writer of a folder inside, or around, one another command holds. A file and
   its sidecar are renamed into place under a short lock of their own (``.<file>.pair.lock``), so two processes
   writing one file can never leave one's file beside the other's digest.
 * **A full disk** (any ``OSError`` while writing) names the file being written, deletes the temp file and
@@ -503,12 +504,25 @@ PAIR_LOCK_WAIT_S = 30.0
 """How long a writer waits for another one to finish renaming a file and its sidecar (a few microseconds)."""
 LOCK_METHOD = "flock" if fcntl is not None else "exclusive-file"
 """How locks are taken: ``flock`` (POSIX; the kernel releases the lock when its holder dies, however it dies)
-or ``exclusive-file`` (a lock file created with ``O_EXCL`` that holds its owner's pid; one whose owner is gone
-is removed). The second is the fallback where there is no ``fcntl`` (Windows); tests force it to check it."""
+or ``exclusive-file`` (a lock file that appears, complete, holding its owner's pid and start time; one whose owner
+is gone is taken over). The second is the fallback where there is no ``fcntl`` (Windows); tests force it."""
+LOCK_PROBE_WAIT_S = 0.2
+"""How long ``output_lock`` retries its own flock: another writer's check of nested folders (``_held_by_another``)
+holds a lock file for microseconds, which must not read as a second writer."""
+UNWRITTEN_LOCK_AGE_S = 2.0
+"""An empty or unreadable fallback lock file older than this is free (a holder's is complete from its first
+instant, except where the file system has no hard links and it is written just after its creation)."""
+TAKEOVER_GUARD_STALE_S = 10.0
+"""A take-over guard (``.<lock>.takeover``) older than this was left by a process killed during a take-over, which
+lasts microseconds: it is removed."""
+
+_held_lock_files: set[str] = set()
+"""The lock files this process holds (absolute paths): its own nested locks are not another writer's."""
 
 
 class OutputLockedError(OSError):
-    """Another process is writing the same output folder or file (raised at once, before any work)."""
+    """Another process is writing the same output folder or file, or one inside it or around it (raised at once,
+    before any work)."""
 
 
 def pid_alive(pid: int) -> bool:
@@ -538,10 +552,43 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
+def process_start_time(pid: int) -> str | None:
+    """When process ``pid`` started, as an opaque token that tells a reused pid from its first owner: clock ticks
+    since boot on Linux (``/proc/<pid>/stat``), the creation time on Windows; None where unknown (another
+    platform, or no such process). Two calls for one process give the same token."""
+    if sys.platform.startswith("linux"):
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return None
+        fields = stat[stat.rfind(")") + 2:].split()       # the command name, in brackets, may hold spaces
+        return fields[19] if len(fields) > 19 else None    # field 22 of proc(5): starttime
+    if sys.platform == "win32":
+        import ctypes
+
+        kernel32 = ctypes.windll.kernel32
+        handle = kernel32.OpenProcess(0x1000, False, pid)        # PROCESS_QUERY_LIMITED_INFORMATION
+        if not handle:
+            return None
+        try:
+            created, exited, kernel, user = (ctypes.c_ulonglong() for _ in range(4))
+            if not kernel32.GetProcessTimes(handle, *(ctypes.byref(t) for t in (created, exited, kernel, user))):
+                return None
+            return str(created.value)
+        finally:
+            kernel32.CloseHandle(handle)
+    return None
+
+
 def lock_path_of(path, folder: bool) -> Path:
     """The lock file that guards an output folder (``folder``) or file."""
     path = Path(path)
     return path / LOCK_NAME if folder else path.with_name(f".{path.name}.singlib.lock")
+
+
+def _lock_record() -> bytes:
+    """What a lock file holds: ``"<pid> <start time token or ->\\n"``."""
+    return f"{os.getpid()} {process_start_time(os.getpid()) or '-'}\n".encode()
 
 
 def _holder(lock_file: Path) -> str:
@@ -554,7 +601,8 @@ def _holder(lock_file: Path) -> str:
 
 
 def _try_flock(lock_file: Path, blocking_until: float | None) -> int | None:
-    """An open, flocked descriptor of ``lock_file`` (created if need be), or None if another holds it.
+    """An open, flocked descriptor of ``lock_file`` (created if need be) holding our record, or None if another
+    holds it.
 
     The file's inode is checked after locking: a holder deletes the file before it unlocks, so a waiter
     that locked the deleted file tries again with the new one."""
@@ -574,50 +622,175 @@ def _try_flock(lock_file: Path, blocking_until: float | None) -> int | None:
                 same = os.fstat(fd).st_ino == os.stat(lock_file).st_ino
             except FileNotFoundError:
                 same = False
+            if same:
+                try:
+                    os.ftruncate(fd, 0)
+                    os.write(fd, _lock_record())
+                except OSError as error:
+                    raise _named(error, lock_file) from None
+                return fd
         except BaseException:
             os.close(fd)
             raise
-        if same:
-            return fd
         os.close(fd)
 
 
-def _try_exclusive_file(lock_file: Path, blocking_until: float | None) -> int | None:
-    """The fallback: create ``lock_file`` with O_EXCL (None if it exists and its owner runs); a lock file
-    whose owner is gone (killed: nothing removed it) is removed and the creation tried again."""
-    while True:
-        try:
-            return os.open(lock_file, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
-        except FileExistsError:
-            pass
-        holder = _holder(lock_file)
-        if holder.startswith("pid ") and not pid_alive(int(holder[4:])):
+def _age_s(path: Path) -> float:
+    """Seconds since ``path`` was last modified (0 if it cannot be read)."""
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
+def _fallback_lock_is_free(lock_file: Path, record: bytes | None) -> bool:
+    """Whether a fallback lock file with this content (None: unreadable) belongs to no running process: empty,
+    unreadable or not a record (and older than ``UNWRITTEN_LOCK_AGE_S``), its pid gone, or its pid now another
+    process's (a different start time)."""
+    fields = (record or b"").decode("utf-8", errors="replace").split()
+    if not fields or not fields[0].isdigit():
+        return _age_s(lock_file) > UNWRITTEN_LOCK_AGE_S
+    pid = int(fields[0])
+    if not pid_alive(pid):
+        return True
+    recorded = fields[1] if len(fields) > 1 and fields[1] != "-" else None
+    now = process_start_time(pid)
+    return recorded is not None and now is not None and recorded != now
+
+
+def _read_record(lock_file: Path) -> bytes | None:
+    """A lock file's bytes; None if it cannot be read; FileNotFoundError if it is gone."""
+    try:
+        return lock_file.read_bytes()
+    except FileNotFoundError:
+        raise
+    except OSError:
+        return None
+
+
+def _take_over(lock_file: Path, seen: bytes | None) -> None:
+    """Delete a free fallback lock file, if it still holds what was judged free (``seen``). One process at a time
+    does this, under a guard file created with O_EXCL: without it, a second process that judged the same file free
+    could delete the lock the first one has just created in its place."""
+    guard = lock_file.with_name(f"{lock_file.name}.takeover")
+    try:
+        guard_fd = os.open(guard, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    except FileExistsError:
+        if _age_s(guard) > TAKEOVER_GUARD_STALE_S:
             with contextlib.suppress(FileNotFoundError):
-                lock_file.unlink()                # stale: its owner died without removing it
+                guard.unlink()                  # its process was killed in the middle of a take-over
+        return                                  # another process is taking it over: look again
+    try:
+        with contextlib.suppress(FileNotFoundError):
+            if _read_record(lock_file) == seen:
+                lock_file.unlink()
+    finally:
+        os.close(guard_fd)
+        with contextlib.suppress(FileNotFoundError):
+            guard.unlink()
+
+
+def _create_complete(lock_file: Path) -> int | None:
+    """Create ``lock_file`` holding our record, complete from its first instant (a temp file hard-linked into
+    place): an open descriptor of it, or None if it exists. Where the file system has no hard links, O_EXCL and a
+    write just after (an empty file in between, which ``UNWRITTEN_LOCK_AGE_S`` covers)."""
+    fd, temp = _temp_beside(lock_file)
+    try:
+        os.write(fd, _lock_record())
+        try:
+            os.link(temp, lock_file)
+            return fd
+        except FileExistsError:
+            os.close(fd)
+            return None
+        except OSError:                     # no hard links on this file system
+            os.close(fd)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(temp)
+    try:
+        fd = os.open(lock_file, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+    except FileExistsError:
+        return None
+    os.write(fd, _lock_record())
+    return fd
+
+
+def _try_exclusive_file(lock_file: Path, blocking_until: float | None) -> int | None:
+    """The fallback: create ``lock_file`` (None if it exists and its owner runs); a lock file whose owner is gone
+    (killed: nothing removed it), or an empty or unreadable one, is taken over (``_take_over``) and the creation
+    tried again."""
+    while True:
+        fd = _create_complete(lock_file)
+        if fd is not None:
+            return fd
+        try:
+            record = _read_record(lock_file)
+        except FileNotFoundError:
+            continue                                # released meanwhile
+        if _fallback_lock_is_free(lock_file, record):
+            _take_over(lock_file, record)
             continue
         if blocking_until is None or time.monotonic() > blocking_until:
             return None
         time.sleep(0.001)
 
 
+def _held_by_another(lock_file: Path) -> bool:
+    """Whether another process holds ``lock_file`` now (``LOCK_METHOD``); this process's own locks never count."""
+    if str(lock_file.absolute()) in _held_lock_files:
+        return False
+    if LOCK_METHOD == "flock":
+        try:
+            fd = os.open(lock_file, os.O_RDONLY)
+        except OSError:
+            return False                            # gone (released), or not ours to read
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        finally:
+            os.close(fd)                            # a probe: closing releases it at once
+        return False
+    try:
+        record = _read_record(lock_file)
+    except FileNotFoundError:
+        return False
+    return not _fallback_lock_is_free(lock_file, record)
+
+
+def _nested_holder(path: Path, folder: bool) -> Path | None:
+    """A lock file another process holds on a folder around ``path`` (any ancestor), or, for a folder, on a folder
+    or file inside it; None if there is none."""
+    path = path.absolute()
+    for ancestor in path.parents:
+        candidate = ancestor / LOCK_NAME
+        if candidate.exists() and _held_by_another(candidate):
+            return candidate
+    if folder:
+        for root, _, names in os.walk(path):
+            for name in names:
+                if name.endswith(".singlib.lock") and _held_by_another(Path(root) / name):
+                    return Path(root) / name
+    return None
+
+
 @contextlib.contextmanager
 def _lock_file(lock_file: Path, blocking_until: float | None = None):
     """Hold ``lock_file`` (``LOCK_METHOD``) for the block; yields True, or False if another process holds it
-    (``blocking_until``: a ``time.monotonic()`` up to which to wait for it). The file holds our pid and is
-    removed on release."""
+    (``blocking_until``: a ``time.monotonic()`` up to which to wait for it). The file holds our pid and start
+    time and is removed on release."""
     take = _try_flock if LOCK_METHOD == "flock" else _try_exclusive_file
     fd = take(lock_file, blocking_until)
     if fd is None:
         yield False
         return
+    key = str(lock_file.absolute())
+    _held_lock_files.add(key)
     try:
-        try:
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-        except OSError as error:
-            raise _named(error, lock_file) from None
         yield True
     finally:
+        _held_lock_files.discard(key)
         with contextlib.suppress(FileNotFoundError):
             lock_file.unlink()                    # before unlocking: see _try_flock
         os.close(fd)                              # closing releases the flock
@@ -635,16 +808,29 @@ def _pair_lock(path: Path):
         yield
 
 
+def _refusal(path: Path, kind: str, lock_file: Path, where: str) -> OutputLockedError:
+    """The one line of a refused lock: who holds which lock file, and, for the fallback's files, which to delete if
+    that process is not a singlib command any more."""
+    hint = (f"; if no singlib command runs, delete {lock_file}" if LOCK_METHOD == "exclusive-file"
+            else f" (lock file {lock_file})")
+    return OutputLockedError(f"{path}: another singlib process ({_holder(lock_file)}) is writing {where}; wait for "
+                             f"it to end or use another --out{hint}")
+
+
 @contextlib.contextmanager
 def output_lock(path, kind: str, folder: bool):
     """``with output_lock(out, "dataset", folder=True):`` -- this process is the only singlib writer of ``out``.
 
     folder=True: ``path`` is a folder (created if missing; removed again on exit if it is still empty, e.g.
     after an error), locked by ``<path>/.singlib.lock``; False: a file, locked by ``.<name>.singlib.lock``
-    beside it. Non-blocking: if another process holds the lock, OutputLockedError (one line naming the
-    holder's pid and the lock file) at once. On success the stale temp files of dead writers are removed
-    (in the folder and below it, or beside the file). The lock ends with the block, or with the process
-    (``flock``: whatever kills it; the fallback's lock file of a killed process is removed as stale).
+    beside it. Non-blocking: if another process holds the lock, or a lock on a folder around ``path`` (a
+    ``reproduce`` writing the run folder a ``collect --out RUN/dataset`` names), or, for a folder, a lock inside it,
+    OutputLockedError (one line naming the holder's pid and the lock file) at once. This process's own nested locks
+    are allowed (``train-all`` locks its folder and every agent folder in it). The lock is taken first and the
+    nested ones checked after, so of two processes starting at once one at least sees the other. On success the
+    stale temp files of dead writers are removed (in the folder and below it, or beside the file). The lock ends
+    with the block, or with the process (``flock``: whatever kills it; the fallback's lock file of a killed
+    process is taken over as stale).
     """
     path = Path(path)
     created = []
@@ -656,11 +842,14 @@ def output_lock(path, kind: str, folder: bool):
     target_folder.mkdir(parents=True, exist_ok=True)
     lock_file = lock_path_of(path, folder)
     try:
-        with _lock_file(lock_file) as held:
+        with _lock_file(lock_file, blocking_until=time.monotonic() + LOCK_PROBE_WAIT_S) as held:
             if not held:
-                raise OutputLockedError(
-                    f"{path}: another singlib process ({_holder(lock_file)}) is writing this {kind}; wait for "
-                    f"it to end or use another --out (lock file {lock_file})")
+                raise _refusal(path, kind, lock_file, f"this {kind}")
+            nested = _nested_holder(path, folder)
+            if nested is not None:
+                around = nested.parent in path.absolute().parents
+                where = f"the folder {nested.parent} around it" if around else "inside this folder"
+                raise _refusal(path, kind, nested, where)
             if folder:
                 remove_stale_temp_files(path, recursive=True)
             else:

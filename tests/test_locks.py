@@ -176,6 +176,11 @@ def hold_lock(folder: Path, method: str, tmp_path: Path) -> subprocess.Popen:
 METHODS = [pytest.param("flock", marks=needs_fcntl), "exclusive-file"]
 
 
+def own_record() -> list[str]:
+    """What a lock file of this process holds, split: its pid and its start-time token."""
+    return [str(os.getpid()), files.process_start_time(os.getpid()) or "-"]
+
+
 @posix_signals
 @pytest.mark.parametrize("method", METHODS)
 def test_a_lock_is_refused_while_held_and_free_after_its_holder_is_killed(tmp_path, monkeypatch, method):
@@ -190,7 +195,7 @@ def test_a_lock_is_refused_while_held_and_free_after_its_holder_is_killed(tmp_pa
         holder.kill()                               # no clean-up: flock dies with it, the lock file stays stale
         holder.wait()
     with output_lock(folder, "test output", folder=True):
-        assert (folder / ".singlib.lock").read_text(encoding="utf-8").split() == [str(os.getpid())]
+        assert (folder / ".singlib.lock").read_text(encoding="utf-8").split() == own_record()
     assert not (folder / ".singlib.lock").exists(), "the lock file is removed on release"
 
 
@@ -207,7 +212,7 @@ def test_lock_in_one_process_and_clean_up(tmp_path, monkeypatch, method):
     folder.mkdir()
     (folder / ".singlib.lock").write_text("999999999\n", encoding="utf-8")
     with output_lock(folder, "folder", folder=True):
-        assert (folder / ".singlib.lock").read_text(encoding="utf-8").split() == [str(os.getpid())]
+        assert (folder / ".singlib.lock").read_text(encoding="utf-8").split() == own_record()
 
 
 def test_stale_temp_files_of_dead_writers_are_removed_and_live_ones_kept(tmp_path):
@@ -283,3 +288,157 @@ def test_two_processes_writing_one_file_never_leave_it_beside_the_others_digest(
     print(f"{method}: {checks} checks during the writes, {failures} failed")
     assert failures == 0 and checks > 0
     assert not list(tmp_path.glob(".*.tmp")) and not list(tmp_path.glob(".*.lock"))
+
+
+# --- nested outputs: a folder inside, or around, one another command writes ---------------------------------------
+
+@posix_signals
+def test_collect_into_the_folder_of_a_running_reproduce_is_refused(tmp_path, capsys):
+    run = tmp_path / "R"
+    with paused_command(tmp_path, "reproduce", "--quick", "--quick-episodes", 1, "--workers", 1, "--out", run) as (
+            process, _go):
+        before = snapshot(run)
+        capsys.readouterr()
+        status = main(["collect", "--transitions", "10", "--workers", "1", "--quiet", "--out", str(run / "dataset")])
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert status == 1 and len(lines) == 1, lines
+        assert f"pid {process.pid}" in lines[0] and f"the folder {run}" in lines[0], lines
+        assert snapshot(run) == before, "the refused command wrote nothing"
+        process.send_signal(signal.SIGTERM)
+
+
+@posix_signals
+@pytest.mark.parametrize("method", METHODS)
+def test_folders_around_and_inside_a_held_one_are_refused(tmp_path, monkeypatch, method):
+    monkeypatch.setattr(files, "LOCK_METHOD", method)
+    run = tmp_path / "run"
+    holder = hold_lock(run, method, tmp_path)
+    try:
+        for inner, folder in ((run / "dataset", True), (run / "agents" / "rl_seed0", True), (run / "es.json", False)):
+            with pytest.raises(OutputLockedError, match=rf"pid {holder.pid}.*the folder {run} around it"), \
+                    output_lock(inner, "test output", folder=folder):
+                pass
+        assert not (run / "dataset").exists() and not (run / "agents").exists(), "nothing made for a refused lock"
+        with output_lock(tmp_path / "elsewhere", "test output", folder=True):      # a sibling is free
+            pass
+    finally:
+        holder.kill()
+        holder.wait()
+    inner = run / "dataset"
+    (tmp_path / f"ready_{method}").unlink()
+    holder = hold_lock(inner, method, tmp_path)
+    try:
+        with pytest.raises(OutputLockedError, match=rf"pid {holder.pid}.*inside this folder"), \
+                output_lock(tmp_path, "test output", folder=True):
+            pass
+    finally:
+        holder.kill()
+        holder.wait()
+    with output_lock(run, "test output", folder=True), output_lock(inner, "test output", folder=True):
+        pass                                          # this process's own nested locks are allowed (train-all)
+
+
+# --- the lock-file fallback (no fcntl) ---------------------------------------------------------------------------
+
+def test_a_process_start_time_tells_a_reused_pid_from_its_first_owner(monkeypatch):
+    mine = files.process_start_time(os.getpid())
+    assert mine == files.process_start_time(os.getpid())
+    if sys.platform.startswith("linux") or sys.platform == "win32":
+        assert mine is not None
+        child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+        try:
+            time.sleep(0.05)
+            assert files.process_start_time(child.pid) not in (None, mine)
+        finally:
+            child.kill()
+            child.wait()
+    monkeypatch.setattr(sys, "platform", "darwin")     # elsewhere: unknown, and a lock relies on the pid alone
+    assert files.process_start_time(os.getpid()) is None
+
+
+def _aged(path: Path, seconds: float) -> Path:
+    old = time.time() - seconds
+    os.utime(path, (old, old))
+    return path
+
+
+def test_the_fallback_takes_over_empty_unreadable_and_reused_pid_lock_files(tmp_path, monkeypatch):
+    monkeypatch.setattr(files, "LOCK_METHOD", "exclusive-file")
+    folder = tmp_path / "out"
+    folder.mkdir()
+    lock = folder / ".singlib.lock"
+    parent = os.getppid()                              # a process that runs, but is not the lock's owner
+    for content in (b"", b"\x00\xff garbage", f"{parent} not-its-start-time\n".encode()):
+        lock.write_bytes(content)
+        _aged(lock, 60)
+        with output_lock(folder, "folder", folder=True):
+            assert lock.read_text(encoding="utf-8").split() == own_record()
+        assert not lock.exists()
+    # a complete record of a running process is a holder: refused, naming the file to delete if it is not one
+    start = files.process_start_time(parent) or "-"
+    lock.write_text(f"{parent} {start}\n", encoding="utf-8")
+    with pytest.raises(OutputLockedError, match=rf"pid {parent}\).*delete {lock}"), \
+            output_lock(folder, "folder", folder=True):
+        pass
+    # an empty file that has just appeared may be a holder writing it (no hard links): not taken at once
+    lock.write_bytes(b"")
+    with pytest.raises(OutputLockedError), output_lock(folder, "folder", folder=True):
+        pass
+
+
+def test_a_take_over_never_deletes_the_lock_another_process_has_just_taken(tmp_path):
+    """The race of two take-overs, step by step: both judged the stale file free; the first deleted it and created
+    its own; the second's take-over must leave that one in place."""
+    lock = tmp_path / ".singlib.lock"
+    stale = b"999999999 -\n"
+    lock.write_bytes(stale)
+    files._take_over(lock, stale)                          # the first process
+    assert not lock.exists()
+    lock.write_bytes(f"{os.getppid()} -\n".encode())     # ... and its new lock
+    files._take_over(lock, stale)                          # the second process, acting on what it read before
+    assert lock.read_bytes() == f"{os.getppid()} -\n".encode()
+    assert not list(tmp_path.glob("*.takeover"))
+    # a guard left by a process killed during a take-over is removed once old
+    guard = tmp_path / ".singlib.lock.takeover"
+    guard.write_bytes(b"")
+    lock.write_bytes(stale)
+    files._take_over(lock, stale)
+    assert lock.exists(), "a fresh guard: another process is taking it over"
+    _aged(guard, 60)
+    files._take_over(lock, stale)                          # removes the old guard ...
+    files._take_over(lock, stale)                          # ... and takes over
+    assert not lock.exists()
+
+
+CONTENDER = textwrap.dedent("""
+    import sys, time
+    from pathlib import Path
+    from singlib import files
+    files.LOCK_METHOD = "exclusive-file"
+    folder, go, winners = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
+    while not go.exists():
+        pass
+    try:
+        with files.output_lock(folder, "test output", folder=True):
+            with open(winners, "a", encoding="utf-8") as log:
+                log.write(f"{sys.argv[4]}\\n")
+            time.sleep(1.5)
+    except files.OutputLockedError:
+        pass
+""")
+
+
+@posix_signals
+def test_of_several_processes_taking_over_one_stale_lock_file_one_wins(tmp_path):
+    folder = tmp_path / "out"
+    folder.mkdir()
+    for round_ in range(4):
+        (folder / ".singlib.lock").write_text("999999999 -\n", encoding="utf-8")
+        go, winners = tmp_path / f"go{round_}", tmp_path / f"winners{round_}"
+        contenders = [subprocess.Popen([sys.executable, "-c", CONTENDER, str(folder), str(go), str(winners), str(i)])
+                      for i in range(3)]
+        time.sleep(3)                                      # all started and spinning on GO
+        go.touch()
+        for contender in contenders:
+            assert contender.wait(timeout=START_TIMEOUT_S) == 0
+        assert len(winners.read_text(encoding="utf-8").split()) == 1, f"round {round_}: two holders at once"
