@@ -8,14 +8,20 @@ How "changed" is told: DIR keeps ``.singlib-course.json``, the SHA-256 of every 
 bytes still match that record (or the new shipped version) is yours untouched and is refreshed; a file that matches
 neither is an edit of yours and is never overwritten. ``force=True`` (``--force``) replaces edited files too, but
 first renames each one to ``<name>.edited.<suffix>`` (``.edited-2``, ... when that exists), so no work is lost.
+
+A folder already up to date is only read (it may be read-only); the temp files of a ``singlib course`` killed
+mid-copy are removed; a damaged record is one line saying what to do; DIR may not lie inside the installed singlib
+package (an upgrade would replace it, and your edits with it).
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .files import atomic_write_bytes, atomic_write_json, course_root, read_json, sha256_file
+from .files import (atomic_write_bytes, atomic_write_json, course_root, read_json, remove_stale_temp_files,
+                    sha256_file)
 
 RECORD_NAME = ".singlib-course.json"
 """The file in the learner's folder that records the digest of every file as copied."""
@@ -24,8 +30,40 @@ COPIED_PATTERNS = ("*.ipynb", "solutions/*.py")
 """What the course is: the notebooks and the solution of each exercise (paths relative to the course root)."""
 
 
+RECORD_FORMAT = 1
+"""The version of the record's layout: ``{"files": {relative path: SHA-256 hex}, "format": 1}``."""
+PACKAGE_FOLDER = Path(__file__).resolve().parent
+"""The installed singlib package: no course folder goes inside it."""
+
+
 class EditedNotebookError(FileExistsError):
     """A learner's edited file would be overwritten (without ``force``)."""
+
+
+class CourseRecordError(ValueError):
+    """The course folder's record is not one ``install_course`` wrote (hand-edited, cut short)."""
+
+
+def read_course_record(record_path: Path) -> dict[str, str]:
+    """The recorded digest of every copied file, ``{relative path: SHA-256 hex}``; a damaged record is a
+    one-line CourseRecordError saying what to do."""
+    what_to_do = (f"delete {record_path} and run `singlib course` again (files you edited are then kept, not "
+                  "overwritten)")
+    record = read_json(record_path, "course record", regenerate=what_to_do)
+    files = record.get("files") if isinstance(record, dict) else None
+    problem = None
+    if not isinstance(record, dict) or record.get("format") != RECORD_FORMAT:
+        problem = f"not format {RECORD_FORMAT}"
+    elif not isinstance(files, dict):
+        problem = "no table of files"
+    else:
+        bad = [name for name, digest in files.items()
+               if not isinstance(digest, str) or not re.fullmatch(r"[0-9a-f]{64}", digest)]
+        if bad:
+            problem = f"the digest of {bad[0]!r} is not a SHA-256"
+    if problem is not None:
+        raise CourseRecordError(f"{record_path}: a damaged course record ({problem}); {what_to_do}")
+    return files
 
 
 @dataclass
@@ -72,11 +110,15 @@ def install_course(folder, force: bool = False, source: Path | None = None) -> C
     folder = Path(folder).expanduser().resolve()
     if folder.exists() and not folder.is_dir():
         raise NotADirectoryError(f"{folder}: not a folder: give a folder for the course")
+    if folder == PACKAGE_FOLDER or PACKAGE_FOLDER in folder.parents:
+        raise ValueError(f"{folder}: inside the installed singlib package ({PACKAGE_FOLDER}), which an upgrade "
+                         "replaces with your edits: give a folder of your own, e.g. `singlib course ~/course`")
+    if folder.is_dir():
+        remove_stale_temp_files(folder, recursive=True)      # a copy killed midway left them
     record_path = folder / RECORD_NAME
     recorded: dict[str, str] = {}
     if record_path.is_file():
-        recorded = read_json(record_path, "course record", regenerate=f"delete {record_path} and run "
-                             "`singlib course` again (edited notebooks are then kept, not overwritten)")["files"]
+        recorded = read_course_record(record_path)
 
     names = shipped_files(source)
     shipped = {name: sha256_file(source / name) for name in names}
@@ -107,7 +149,8 @@ def install_course(folder, force: bool = False, source: Path | None = None) -> C
             result.kept_aside.append(aside.relative_to(folder).as_posix())
         atomic_write_bytes(target, (source / name).read_bytes())
         result.copied.append(name)
-    atomic_write_json(record_path, {"files": shipped, "format": 1}, digest=True)
+    if result.copied or recorded != shipped:
+        atomic_write_json(record_path, {"files": shipped, "format": RECORD_FORMAT}, digest=True)
     return result
 
 

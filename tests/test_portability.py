@@ -17,8 +17,10 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from singlib.course import RECORD_NAME, EditedNotebookError, install_course, shipped_files
-from singlib.files import course_root, results_root, verify_digest
+import singlib.course
+from singlib.course import (PACKAGE_FOLDER, RECORD_NAME, CourseRecordError, EditedNotebookError, install_course,
+                            shipped_files)
+from singlib.files import atomic_write_json, course_root, results_root, verify_digest
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 IN_A_GIT_CHECKOUT = (REPOSITORY / ".git").exists() and shutil.which("git") is not None
@@ -90,6 +92,49 @@ def test_the_course_command_refuses_in_one_line(tmp_path):
     run = subprocess.run([sys.executable, "-m", "singlib.cli", "course", str(not_a_folder)], capture_output=True,
                          text=True)
     assert run.returncode == 2 and "not a folder" in run.stderr and "Traceback" not in run.stderr
+
+
+@pytest.mark.parametrize("record", [{"files": ["01_the_world.ipynb"], "format": 1},
+                                    {"files": {"01_the_world.ipynb": 5}, "format": 1},
+                                    {"files": {"01_the_world.ipynb": "abc"}, "format": 1},
+                                    {"format": 1}, {"files": {}}, ["not", "a", "record"]])
+def test_a_damaged_course_record_is_one_line_saying_what_to_do(tmp_path, record):
+    """Hand-edited and re-trusted (its digest rewritten): before, a KeyError or AttributeError traceback."""
+    course = tmp_path / "course"
+    install_course(course)
+    atomic_write_json(course / RECORD_NAME, record, digest=True)
+    with pytest.raises(CourseRecordError, match=rf"damaged course record .*delete .*{RECORD_NAME}"):
+        install_course(course)
+    run = subprocess.run([sys.executable, "-m", "singlib.cli", "course", str(course)], capture_output=True, text=True)
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr, \
+        run.stderr
+
+
+def test_an_up_to_date_course_folder_is_only_read_and_stale_temp_files_go(tmp_path, monkeypatch):
+    course = tmp_path / "course"
+    install_course(course)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = course / f".01_the_world.ipynb.{int(dead.stdout)}-k1ll3d.tmp"      # a copy killed mid-write
+    stale.write_bytes(b"half a notebook")
+    install_course(course)
+    assert not stale.exists()
+    before = {p: (p.stat().st_mtime_ns, p.stat().st_ino) for p in course.rglob("*")}
+
+    def no_write(*args, **kwargs):
+        raise AssertionError("an up-to-date course folder was written to")
+
+    monkeypatch.setattr(singlib.course, "atomic_write_bytes", no_write)
+    monkeypatch.setattr(singlib.course, "atomic_write_json", no_write)
+    again = install_course(course)
+    assert again.copied == [] and len(again.unchanged) == len(shipped_files())
+    assert {p: (p.stat().st_mtime_ns, p.stat().st_ino) for p in course.rglob("*")} == before
+
+
+def test_the_course_is_refused_inside_the_installed_package():
+    inside = PACKAGE_FOLDER / "my_course"
+    with pytest.raises(ValueError, match="inside the installed singlib package"):
+        install_course(inside)
+    assert not inside.exists()
 
 
 @pytest.fixture(scope="module")
