@@ -399,8 +399,13 @@ MODULES = '''
 import json
 import sys
 
-with open(REPORT, "a", encoding="utf-8") as out:        # before the file imports anything of singlib itself
-    out.write(json.dumps(sorted(m for m in sys.modules if m.split(".")[0] == "singlib")) + "\\n")
+
+def singlib_modules():
+    with open(REPORT, "a", encoding="utf-8") as out:
+        out.write(json.dumps(sorted(m for m in sys.modules if m.split(".")[0] == "singlib")) + "\\n")
+
+
+singlib_modules()                                       # before the file imports anything of singlib itself
 
 
 class Mine:
@@ -410,6 +415,7 @@ class Mine:
         pass
 
     def act(self, visual_state, info):
+        singlib_modules()                               # the observations brought none either (plain values)
         return [0.0, 1.0]
 '''
 
@@ -420,8 +426,8 @@ def test_the_policys_process_holds_nothing_of_singlib_before_the_file_runs(tmp_p
     found_here, found_graded = tmp_path / "here.jsonl", tmp_path / "graded.jsonl"
     load(write(tmp_path, "modules_here.py", MODULES, REPORT=str(found_here)), "Mine")
     assert "singlib.env" in report(found_here)[0]
-    grade_policy(write(tmp_path, "modules.py", MODULES, REPORT=str(found_graded)), 1, 3)
-    assert report(found_graded) == [[]]
+    grade = grade_policy(write(tmp_path, "modules.py", MODULES, REPORT=str(found_graded)), 2, 3)
+    assert report(found_graded) == [[]] * (1 + grade["total_pushes"]) and grade["total_pushes"] > 0
 
 
 def test_check_policy_notebook_12_and_the_course_page_say_what_is_not_checked():
