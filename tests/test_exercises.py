@@ -5,8 +5,12 @@ the learner's own exception at the learner's line, hints in steps, no grader fra
 Python and an IPython kernel), every odd value guarded, the conventions of the statements enforced.
 """
 
+import copy
+import dataclasses
+import itertools
 import json
 import math
+import re
 import subprocess
 import sys
 import textwrap
@@ -23,6 +27,8 @@ from scipy.stats import binomtest, chi2, norm, ttest_ind
 
 from singlib.exercises import (EXERCISES, FAILED, NOT_ATTEMPTED, PASSED, RAISED, TIMED_OUT, CheckUsageError,
                                ExerciseFailed, check, framework, hint)
+from singlib.exercises.compare import ABSOLUTE_TOLERANCE, RELATIVE_TOLERANCE, TOLERANCE, two_numbers
+from singlib.exercises.mistakes import DEGREES, PERCENT
 from singlib.heuristics import contour_image
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -467,8 +473,7 @@ def test_a_body_that_forgets_return_is_told_so(name):
 @pytest.fixture(autouse=True)
 def fresh_hint_steps(monkeypatch):
     """Every test starts as a learner who has not failed yet (the hint steps count failures per process)."""
-    monkeypatch.setattr(framework, "_FAILURES", {})
-    monkeypatch.setattr(framework, "_HINTS_SHOWN", {})
+    monkeypatch.setattr(framework, "_PROGRESS", {})
 
 
 @pytest.mark.parametrize("name, wrong", WRONG_CASES, ids=[f"{n}-{w.__name__}" for n, w in WRONG_CASES])
@@ -489,15 +494,15 @@ def test_a_plausible_wrong_answer_is_caught(name, wrong):
     with pytest.raises(ExerciseFailed, match=f"^{name}: case") as raised:
         exercise.check(wrong, picture=False)
     assert isinstance(raised.value, AssertionError)
-    assert f"hint 1/{len(exercise.hints)}: {exercise.hints[0]}" in str(raised.value)
+    assert f"hint 1/{len(exercise.hints)}: {outcome.first_step or exercise.hints[0]}" in str(raised.value)
 
 
 def test_a_failure_names_the_first_differing_pixel_and_draws_the_two_maps():
     exercise = EXERCISES["limits_distance_map"]
-    outcome = exercise.run(ldm_of_the_released_code)
+    outcome = exercise.run(lambda shape: np.full(shape, 2.0))
     first_shape = exercise.cases[0][0][0]
     assert outcome.cases == 1 and f"shape = {first_shape}" in outcome.message
-    assert "the first at (0, 0): expected 0.5, obtained 0" in outcome.message
+    assert "the first at (0, 0): expected 0.5, obtained 2" in outcome.message
     args, expected = exercise.cases[0]
     figure = exercise.picture(args, expected, ldm_of_the_released_code(*args))
     assert [ax.get_title() for ax in figure.axes[:3]] == ["expected", "obtained", "|obtained - expected|"]
@@ -594,33 +599,42 @@ def test_the_default_time_limit_leaves_room_for_every_solution():
 # --------------------------------------------------------------------------- hints in steps
 def test_hints_come_in_steps_the_formula_last():
     exercise = EXERCISES["wilson_interval"]
-    assert len(exercise.hints) >= 2
-    first, formula = exercise.hints[0], exercise.hints[-1]
+    formula = exercise.hints[-1]
     messages = []
     for _ in range(3):
         with pytest.raises(ExerciseFailed) as raised:
             check("wilson_interval", wald_interval, picture=False)
         messages.append(str(raised.value))
-    assert first in messages[0] and formula not in messages[0] and "hint('wilson_interval')" in messages[0]
-    assert formula in messages[-1]
+    assert "hint 1/3" in messages[0] and "hint 2/3" not in messages[0] and "hint('wilson_interval')" in messages[0]
+    assert exercise.hints[1] in messages[1] and formula not in messages[1], "two failures: no formula yet"
+    assert formula in messages[2]
 
 
-def test_hint_on_request_shows_the_next_step(capsys):
+def test_hint_on_request_shows_the_next_step_and_the_formula_only_with_all_steps(capsys):
+    """The issue's defect: the second failure's hint gave the whole solution away. hint(name) shows one more step
+    each time but never the formula; all_steps=True shows it."""
     exercise = EXERCISES["es_angle"]
     hint("es_angle")
     out = capsys.readouterr().out
-    assert exercise.hints[0] in out and exercise.hints[-1] not in out
-    hint("es_angle")
+    assert exercise.hints[0] in out and exercise.hints[1] not in out
+    for _ in range(5):
+        hint("es_angle")
+    out = capsys.readouterr().out
+    assert exercise.hints[1] in out and exercise.hints[-1] not in out
+    assert "hint('es_angle', all_steps=True)" in out
+    hint("es_angle", all_steps=True)
     assert exercise.hints[-1] in capsys.readouterr().out
     hint("decision_error", all_steps=True)
     out = capsys.readouterr().out
     assert all(h in out for h in EXERCISES["decision_error"].hints)
 
 
-def test_every_exercise_has_a_nudge_before_its_formula():
+def test_every_exercise_has_at_least_three_hint_steps_the_formula_last():
     for name, exercise in EXERCISES.items():
-        assert len(exercise.hints) >= 2 and all(exercise.hints), name
+        assert len(exercise.hints) >= framework.MIN_HINT_STEPS == 3 and all(exercise.hints), name
         assert len(set(exercise.hints)) == len(exercise.hints), name
+    with pytest.raises(ValueError, match="at least 3"):
+        dataclasses.replace(EXERCISES["es_angle"], hints=EXERCISES["es_angle"].hints[-2:])
 
 
 # --------------------------------------------------------------------------- odd values are guarded
@@ -713,7 +727,7 @@ def test_an_in_place_soft_update_fails_because_the_statement_asks_for_new_arrays
     outcome = EXERCISES["soft_update"].run(soft_update_in_place)
     assert outcome.status == FAILED and "changed its argument target_params in place" in outcome.message
     outcome = EXERCISES["soft_update"].run(soft_update_returns_views)
-    assert outcome.status == FAILED and "returned arrays of its argument target_params" in outcome.message
+    assert outcome.status == FAILED and "returned its argument target_params itself" in outcome.message
     assert "new arrays" in EXERCISES["soft_update"].statement and "unchanged" in EXERCISES["soft_update"].statement
 
 
@@ -820,3 +834,324 @@ def test_in_an_ipython_kernel_the_learner_sees_no_grader_frame():
     assert endless.ename == "ExerciseFailed" and "took longer than 0.5 s on case 1" in endless.evalue
     assert misuse.ename == "CheckUsageError" and len(misuse.traceback) == 1
     assert notebook.cells[-1].outputs[0].text == "the kernel is still alive\n"
+
+
+# --------------------------------------------------------------------------- one policy for every exercise
+def solution_of(name: str):
+    return load_function((SOLUTIONS / f"{name}.py").read_text(encoding="utf-8"), name)
+
+
+def as_float32(value):
+    """The same answer in single precision: real numbers as np.float32 (arrays as float32 arrays); ints, bools and
+    None as they are."""
+    if value is None or isinstance(value, (bool, int, np.bool_, np.integer)):
+        return value
+    if isinstance(value, (tuple, list)):
+        return type(value)(as_float32(v) for v in value)
+    if isinstance(value, np.ndarray):
+        return value.astype(np.float32) if value.dtype.kind == "f" else value
+    return np.float32(value)
+
+
+@pytest.mark.parametrize("name", list(EXERCISES))
+def test_a_float32_answer_passes_every_exercise(name):
+    """One tolerance for all: float32 passed two exercises and failed three with "the two directions differ by
+    0.0 degrees" or "6 of 6 values differ" where expected and obtained printed identically."""
+    exercise = EXERCISES[name]
+    outcome = exercise.run(lambda *args: as_float32(exercise.reference(*args)))
+    assert outcome.status == PASSED, outcome.message
+
+
+def test_a_number_beyond_the_tolerance_never_prints_like_the_expected_one():
+    exercise = EXERCISES["es_angle"]
+    beyond = 3 * (ABSOLUTE_TOLERANCE + RELATIVE_TOLERANCE * math.pi)
+    outcome = exercise.run(lambda *args: exercise.reference(*args) + beyond)
+    assert outcome.status == FAILED and "0.0 degrees" not in outcome.message
+    assert re.search(r"differ by [1-9][0-9.e-]* rad", outcome.message), outcome.message
+    shaped = EXERCISES["shaped_reward"]
+    outcome = shaped.run(lambda *args: shaped.reference(*args) * (1 + 3 * RELATIVE_TOLERANCE) - 3 * ABSOLUTE_TOLERANCE)
+    obtained, expected = re.search(r"obtained (\S+), expected (\S+):", outcome.message).groups()
+    assert obtained != expected and TOLERANCE in outcome.message
+    assert two_numbers(0.1, 0.1 + 1e-12) == ("0.1", "0.100000000001")
+
+
+def test_degrees_for_radians_are_named_and_the_hint_is_about_radians():
+    """90 for pi/2 got a hint about the sign convention."""
+    es_angle = solution_of("es_angle")
+    with pytest.raises(ExerciseFailed) as raised:
+        check("es_angle", lambda best_pixel, centroid: math.degrees(es_angle(best_pixel, centroid)), picture=False)
+    message = str(raised.value)
+    assert "degrees where the statement asks for radians?" in message
+    assert f"hint 1/3: {DEGREES.hint}" in message and EXERCISES["es_angle"].hints[0] not in message
+    outcome = EXERCISES["es_angle"].run(lambda best_pixel, centroid: math.degrees(es_angle(best_pixel, centroid)) % 360)
+    assert outcome.first_step == DEGREES.hint, "270 for -pi/2 is degrees too"
+
+
+@pytest.mark.parametrize("name, scale", [("wilson_interval", lambda v: (100 * v[0], 100 * v[1])),
+                                         ("mcnemar_test", lambda v: (100 * v[0], v[1])),
+                                         ("decision_error", lambda v: 100 * v)])
+def test_a_percent_for_a_fraction_is_named(name, scale):
+    solution = solution_of(name)
+    outcome = EXERCISES[name].run(lambda *args: scale(solution(*args)))
+    assert outcome.status == FAILED and "a percent where the statement asks for a fraction" in outcome.message
+    assert outcome.first_step == PERCENT.hint
+
+
+def spoil(argument) -> bool:
+    """Change an argument in place the way a learner might (True when it could be changed)."""
+    if isinstance(argument, np.ndarray) and argument.size:
+        argument.flat[0] = not argument.flat[0] if argument.dtype == bool else argument.flat[0] + 1
+        return True
+    if isinstance(argument, list) and argument:
+        if not spoil(argument[0]):
+            argument.append(argument[0])
+        return True
+    return False
+
+
+ARRAY_TAKING = [name for name, exercise in EXERCISES.items()
+                if any(isinstance(a, (np.ndarray, list)) for a in exercise.cases[0][0])]
+
+
+@pytest.mark.parametrize("name", ARRAY_TAKING)
+def test_an_answer_that_changes_an_input_fails_in_every_exercise_that_takes_arrays(name):
+    """Only soft_update checked its inputs: obstacle_distance_brute_force and critic_target accepted a changed one."""
+    exercise = EXERCISES[name]
+
+    def right_but_scribbles(*args):
+        answer = exercise.reference(*copy.deepcopy(args))
+        assert any(spoil(argument) for argument in args)
+        return answer
+    outcome = exercise.run(right_but_scribbles)
+    assert outcome.status == FAILED and "in place; every exercise leaves its arguments as they were" in outcome.message
+    assert outcome.first_step == framework.NEW_VALUES_STEP
+
+
+def test_the_exercises_that_take_arrays_are_all_checked():
+    assert {"obstacle_distance_brute_force", "nearest_candidate", "class_weights", "is_singulated", "critic_target",
+            "soft_update", "mcnemar_test", "method_tests"} <= set(ARRAY_TAKING)
+
+
+def in_container(value, container: str):
+    """The same answer in another container (list, tuple, NumPy array, torch tensor); a number as a 0-d array or
+    tensor, None as it is, a number in a list or tuple not at all (None: no such form)."""
+    import torch
+    if value is None:
+        return value
+    if isinstance(value, list):                          # a list of arrays
+        return {"list": [v.tolist() for v in value], "tuple": tuple(value), "array": [np.asarray(v) for v in value],
+                "tensor": [torch.as_tensor(v) for v in value]}[container]
+    if np.ndim(value) == 0:
+        return {"array": np.array(value), "tensor": torch.tensor(value)}.get(container)
+    array = np.asarray(value)
+    return {"list": array.tolist(), "tuple": tuple(array.tolist()), "array": array,
+            "tensor": torch.as_tensor(array)}[container]
+
+
+CONTAINED = [(name, container) for name, exercise in EXERCISES.items() for container in ("list", "tuple", "array",
+                                                                                      "tensor")
+             if isinstance(exercise.cases[0][1], (np.ndarray, tuple, list)) or container in ("array", "tensor")]
+"""Every exercise with every container its answer can come in (a number: a 0-d array or tensor, not a list)."""
+
+
+@pytest.mark.parametrize("name, container", CONTAINED)
+def test_any_array_like_is_accepted_in_every_exercise(name, container):
+    """One rule for return types: lists, arrays and tuples were accepted in some exercises and refused in others
+    (a tuple of arrays in soft_update, a tensor wherever the answer is compared exactly)."""
+    exercise = EXERCISES[name]
+
+    def contained(*args):
+        answer = exercise.reference(*args)
+        converted = in_container(answer, container)
+        return answer if converted is None else converted
+    outcome = exercise.run(contained)
+    assert outcome.status == PASSED, outcome.message
+
+
+def test_every_statement_of_an_array_answer_says_that_any_array_like_is_accepted():
+    for name, exercise in EXERCISES.items():
+        expected = exercise.cases[0][1]
+        if isinstance(expected, (np.ndarray, tuple, list)):
+            assert "any array-like" in exercise.statement, name
+        else:
+            assert "one number" in exercise.statement or "a bool" in exercise.statement, name
+
+
+@pytest.mark.parametrize("name, wrong, why", [
+    ("limits_distance_map", ldm_of_the_released_code, "half a pixel off"),
+    ("limits_distance_map", ldm_square_only, "a square map"),
+    ("obstacle_distance_brute_force", odt_to_every_obstacle_pixel, "0 inside the obstacles"),
+    ("obstacle_distance_brute_force", odt_city_block, "|drow| + |dcol|"),
+    ("obstacle_distance_brute_force", odt_zero_without_obstacles, "+inf everywhere"),
+    ("nearest_candidate", greedy_best_pixel, "the map's best pixel"),
+    ("nearest_candidate", nearest_at_or_above, "strictly above"),
+    ("nearest_candidate", nearest_last_of_ties, "a tie"),
+    ("es_angle", angle_without_the_y_flip, "mirrored top to bottom"),
+    ("es_angle", angle_toward_the_centroid, "the opposite direction"),
+    ("les_window", window_closed_end, "one short"),
+    ("les_window", window_not_cut, "outside [0, n]"),
+    ("class_weights", weights_inverse_frequency, "1 / f_c"),
+    ("class_weights", weights_not_normalised, "not the scale"),
+    ("is_singulated", singulated_at_or_beyond, "equal is not farther"),
+    ("shaped_reward", reward_sign_error, "aligned push costs more"),
+    ("shaped_reward", reward_invalid_is_terminal, "invalid push"),
+    ("shaped_reward", reward_without_the_half, "has a half"),
+    ("critic_target", target_done_includes_truncated, "truncated"),
+    ("critic_target", target_without_gamma, "not discounted"),
+    ("soft_update", polyak_swapped, "swapped"),
+    ("soft_update", polyak_hard_copy, "a copy of the online net"),
+    ("wilson_interval", wald_interval, "Wald"),
+    ("two_proportion_test", two_proportion_unpooled, "unpooled"),
+    ("decision_error", error_sign_error, "1 - e"),
+    ("detectable_difference", detectable_one_group, "one mean"),
+    ("detectable_difference", detectable_one_sided, "one-sided"),
+    ("detectable_difference", detectable_without_power, "50 % power"),
+    ("mcnemar_test", mcnemar_over_every_scene, "all n scenes"),
+    ("mcnemar_test", mcnemar_chi_square, "chi-square"),
+    ("mcnemar_test", mcnemar_b_minus_a, "wrong way round"),
+    ("method_tests", method_tests_scene_pairs_twice, "both values from the pooled"),
+    ("method_tests", method_tests_student, "Student's"),
+], ids=lambda v: getattr(v, "__name__", None))
+def test_the_why_and_the_first_hint_follow_the_mistake_made(name, wrong, why):
+    exercise = EXERCISES[name]
+    outcome = exercise.run(wrong)
+    assert outcome.status == FAILED and why in outcome.message.splitlines()[1], outcome.message
+    mistake = next(m for m in exercise.mistakes if m.why == outcome.message.splitlines()[1][len("  why:      "):])
+    assert outcome.first_step == mistake.hint != exercise.hints[0]
+    with pytest.raises(ExerciseFailed, match=re.escape(f"hint 1/{len(exercise.hints)}: {mistake.hint}")):
+        exercise.check(wrong, picture=False)
+
+
+def test_different_mistakes_get_different_first_hints_and_an_unknown_one_the_exercises_nudge():
+    exercise = EXERCISES["es_angle"]
+    firsts = {exercise.run(wrong).first_step for wrong in (angle_without_the_y_flip, angle_toward_the_centroid,
+                                                            lambda b, c: math.degrees(math.atan2(c[0] - b[0], 0.5)))}
+    assert len(firsts) == 3
+    assert exercise.run(lambda best_pixel, centroid: 0.25).first_step is None, "nothing known: the exercise's nudge"
+
+
+def test_a_map_failure_leads_with_the_real_error_and_names_no_precision():
+    """obstacle_distance_brute_force failures led with "float32 array" against "float64 array", which is no error."""
+    outcome = EXERCISES["obstacle_distance_brute_force"].run(odt_city_block)
+    lines = outcome.message.splitlines()
+    assert lines[1].startswith("  why:      ") and "|drow| + |dcol|" in lines[1]
+    assert "float32" not in outcome.message and "float64" not in outcome.message
+
+
+REFERENCE_PATCH = """
+import numpy as np
+import singlib.heuristics
+{before}
+from singlib.exercises import EXERCISES, check
+{after}
+print(EXERCISES["limits_distance_map"].run(lambda shape: np.zeros(shape)).status)
+print(EXERCISES["es_angle"].run(lambda best_pixel, centroid: 0.0).status)
+"""
+
+
+def run_patch(before: str = "", after: str = "") -> subprocess.CompletedProcess:
+    script = REFERENCE_PATCH.format(before=before, after=after)
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+
+
+def test_the_references_are_bound_when_singlib_exercises_is_imported():
+    """After singlib.heuristics.limits_distance_map = wrong, np.zeros passed all 40 cases (a lazy reference)."""
+    patch = ("singlib.heuristics.limits_distance_map = lambda shape: np.zeros(shape)\n"
+             "singlib.heuristics.image_angle = lambda start, end: 0.0")
+    done = run_patch(after=patch)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == [FAILED, FAILED]
+
+
+def test_a_reference_replaced_before_the_import_is_refused_with_a_message():
+    done = run_patch(before="singlib.heuristics.limits_distance_map = lambda shape: np.zeros(shape)")
+    assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
+    assert done.stderr.startswith("ReferenceReplaced: limits_distance_map: the grader cannot run: "
+                                  "singlib.heuristics.limits_distance_map is not singlib's own function but <lambda> "
+                                  "of __main__"), done.stderr
+
+
+def test_every_reference_is_singlibs_own_function():
+    for name, exercise in EXERCISES.items():
+        assert exercise.library_functions, name
+        for function in exercise.library_functions:
+            assert function.replacement() is None, (name, function)
+            assert function.module.startswith("singlib.") and not function.module.startswith("singlib.exercises")
+    wrong = framework.LibraryFunction("singlib.heuristics", "limits_distance_map", np.zeros)
+    assert wrong.replacement() == "zeros of numpy"
+
+
+class SlowToRead:
+    """An answer whose conversion takes seconds (its __array__ and __float__ sleep)."""
+
+    def __array__(self, dtype=None, copy=None):
+        time.sleep(3)
+        return np.zeros(0)
+
+    def __float__(self):
+        time.sleep(3)
+        return 0.0
+
+
+@pytest.mark.parametrize("name", ["limits_distance_map", "es_angle"])
+def test_reading_the_answer_runs_within_the_time_limit(name):
+    """An answer whose __array__ slept blocked check for 15 s outside the time limit."""
+    start = time.perf_counter()
+    outcome = EXERCISES[name].run(lambda *args: SlowToRead(), time_limit=0.3)
+    assert time.perf_counter() - start < 2
+    assert outcome.status == TIMED_OUT and "reading your function's answer" in outcome.message
+
+
+class StopsWhenRead:
+    def __array__(self, dtype=None, copy=None):
+        raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("stop", [SystemExit(3), KeyboardInterrupt(), GeneratorExit()], ids=type)
+def test_an_exception_that_would_stop_python_is_reported_as_the_learners(stop):
+    """A KeyboardInterrupt or SystemExit of the learner's code escaped check bare."""
+    def stops(shape):
+        raise stop
+    expected = f"your function raised {type(stop).__name__}.* on case 1 of 40: "
+    with pytest.raises(ExerciseFailed, match=expected) as raised:
+        check("limits_distance_map", stops, picture=False)
+    assert raised.value.__cause__ is stop and "shape = (1, 1)" in str(raised.value)
+    with pytest.raises(ExerciseFailed, match="raised KeyboardInterrupt"):
+        check("limits_distance_map", lambda shape: StopsWhenRead(), picture=False)
+
+
+def test_a_plain_script_reports_the_learners_exit_instead_of_exiting(tmp_path):
+    done = run_learner_script(tmp_path, "__import__('sys').exit(3)")
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert done.stderr.startswith("ExerciseFailed: limits_distance_map: your function raised SystemExit: 3 on case 1 "
+                                  "of 40: exit() and sys.exit() ask Python to stop"), done.stderr
+
+
+def test_the_course_guide_states_the_grader_rules():
+    text = (ROOT / "docs" / "course.md").read_text(encoding="utf-8")
+    section = " ".join(text.split("## How the graders judge an answer", 1)[1].split("\n## ", 1)[0].split())
+    for rule in (TOLERANCE, "float32", "any array-like", "an int", "a bool", "unchanged", "radians",
+                 f"{framework.TIME_LIMIT:g} s", "converting and comparing", "all_steps=True",
+                 f"at least {framework.MIN_HINT_STEPS} steps", "SystemExit", "singlib's own"):
+        assert rule in section, rule
+
+
+STATEMENT_NOTEBOOKS_EDITED_ELSEWHERE = {"06_training_an_agent"}
+"""Notebook 06's primer and statements are being rewritten (issue 36, item 3); they follow these rules there."""
+
+
+def test_the_notebooks_exercise_statements_follow_the_grader_rules():
+    for path in sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")):
+        if path.stem in STATEMENT_NOTEBOOKS_EDITED_ELSEWHERE:
+            continue
+        cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+        for before, cell in itertools.pairwise(cells):
+            name = next((t[len(TAG):] for t in cell.get("metadata", {}).get("tags", []) if t.startswith(TAG)), None)
+            if name is None:
+                continue
+            statement = "".join(before["source"])
+            assert before["cell_type"] == "markdown", name
+            assert f'hint("{name}", all_steps=True)' in statement, name
+            assert "float array" not in statement and "return a numpy array" not in statement.lower(), name
+            if isinstance(EXERCISES[name].cases[0][1], (np.ndarray, tuple)):
+                assert "any array-like" in statement, name

@@ -4,16 +4,39 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..autoencoder import class_weights
+from .. import autoencoder
 from ..config import AutoencoderConfig
 from ..observation import codes_from_visual_state
-from .compare import arrays
-from .framework import Exercise
+from .compare import compare_numbers, read_array
+from .framework import Exercise, bind
+from .mistakes import Mistake
 from .scenes import scenes
+
+# singlib's function this grader compares with, bound when its chapter is imported (the first check of notebook 05)
+CLASS_WEIGHTS = bind(autoencoder, "class_weights")
 
 
 def _class_weights_reference(codes):
-    return class_weights(np.asarray(codes), AutoencoderConfig(class_weighting="inverse_sqrt_frequency"))
+    return CLASS_WEIGHTS(np.asarray(codes), AutoencoderConfig(class_weighting="inverse_sqrt_frequency"))
+
+
+def _shares(codes) -> np.ndarray:
+    """f_c: each class's share of the pixels (table, target, obstacle)."""
+    return np.bincount(np.asarray(codes).ravel(), minlength=3)[:3] / np.asarray(codes).size
+
+
+def _inverse_frequency(codes):
+    """1 / f_c instead of 1 / sqrt(f_c), scaled as the statement asks."""
+    f = _shares(codes)
+    w = np.where(f > 0, 1 / np.where(f > 0, f, 1), 0)
+    return w / (f * w).sum()
+
+
+def _scaled_otherwise(args, expected, obtained):
+    """The right ratios between the weights, another scale."""
+    got, _ = read_array(obtained)
+    scale = got @ expected / (expected @ expected)
+    return abs(scale - 1) > 1e-3 and compare_numbers(scale * expected, got) is None
 
 
 def _class_weights_cases():
@@ -32,12 +55,24 @@ def _class_weights_cases():
 EXERCISES = [
     Exercise(
         "class_weights", "05_autoencoder",
-        "The cross-entropy weight of each class (table 0, target 1, obstacle 2) from codes (N, H, W), as a float "
-        "array of shape (3,): w_c proportional to 1 / sqrt(f_c), f_c the class's share of the pixels, scaled so "
-        "that sum_c f_c w_c = 1; 0 for an absent class.",
-        ("codes",), _class_weights_reference, _class_weights_cases, arrays(1e-6, 1e-4),
+        "The cross-entropy weight of each class (table 0, target 1, obstacle 2) from codes (N, H, W), as an array "
+        "of shape (3,) (any array-like): w_c proportional to 1 / sqrt(f_c), f_c the class's share of the pixels, "
+        "scaled so that sum_c f_c w_c = 1; 0 for an absent class.",
+        ("codes",), _class_weights_reference, _class_weights_cases, compare_numbers,
         ("a rare class weighs more, but by the square root of its rarity; an absent class weighs 0 (not inf); "
          "after the scaling the average pixel weighs 1.",
+         "f_c is class c's share of all the pixels of codes; take 1 / sqrt(f_c) for the classes present, then "
+         "divide all three weights by one number so that sum_c f_c w_c = 1.",
          "f = np.bincount(codes.ravel(), minlength=3) / codes.size; w = 1 / sqrt(f) where f > 0, else 0; then "
-         "w / sum(f * w).")),
+         "w / sum(f * w)."),
+        library=(CLASS_WEIGHTS,),
+        mistakes=(
+            Mistake("weights proportional to 1 / f_c: singlib weighs a class by the square root of its rarity, "
+                    "1 / sqrt(f_c)",
+                    "the weight grows with the square root of the rarity: 1 / np.sqrt(f), not 1 / f.",
+                    answer=_inverse_frequency),
+            Mistake("the right ratios between the weights, but not the scale: sum_c f_c w_c must be 1 (the average "
+                    "pixel weighs 1)",
+                    "divide the three weights by sum(f * w) at the end.",
+                    looks_like=_scaled_otherwise))),
 ]
