@@ -820,11 +820,13 @@ def test_in_an_ipython_kernel_the_learner_sees_no_grader_frame():
              "def limits_distance_map(shape):\n    while True:\n        pass\n"
              "check('limits_distance_map', limits_distance_map, time_limit=0.5)",
              "check(['x'], limits_distance_map)",
+             "def limits_distance_map(shape):\n    raise SystemExit(3)\n"
+             "check('limits_distance_map', limits_distance_map)",
              "print('the kernel is still alive')"]
     notebook = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(c) for c in cells])
     NotebookClient(notebook, timeout=120, kernel_name="python3", allow_errors=True).execute()
     errors = [next((o for o in cell.outputs if o.output_type == "error"), None) for cell in notebook.cells]
-    wrong, raised, endless, misuse = errors[1:5]
+    wrong, raised, endless, misuse, exits = errors[1:6]
     assert wrong.ename == "ExerciseFailed" and wrong.evalue.startswith("limits_distance_map: case 1 of 40")
     assert len(wrong.traceback) == 1, "the message alone, no frames"
     assert raised.ename == "NameError"
@@ -833,6 +835,8 @@ def test_in_an_ipython_kernel_the_learner_sees_no_grader_frame():
     assert "framework.py" not in shown and "exercises" not in shown.replace("singlib.exercises import", "")
     assert endless.ename == "ExerciseFailed" and "took longer than 0.5 s on case 1" in endless.evalue
     assert misuse.ename == "CheckUsageError" and len(misuse.traceback) == 1
+    assert exits.ename == "ExerciseFailed" and "your function raised SystemExit: 3 on case 1" in exits.evalue
+    assert len(exits.traceback) == 1, "the learner's exit() is one message, not IPython's SystemExit notice"
     assert notebook.cells[-1].outputs[0].text == "the kernel is still alive\n"
 
 

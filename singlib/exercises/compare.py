@@ -79,7 +79,8 @@ def _show(value, indent: int) -> str:
             return brackets[0] + ", ".join(shown) + more + brackets[1]
         return brackets[0] + ("," + pad + " ").join(shown) + more + brackets[1]
     if isinstance(value, (float, np.floating)):
-        return f"{float(value):.10g}"
+        text = f"{float(value):.10g}"
+        return text + ".0" if text.lstrip("-").isdigit() else text     # 87.0, a float, never looks like the int 87
     if isinstance(value, (bool, np.bool_)):
         return str(bool(value))
     if isinstance(value, (int, np.integer)):

@@ -388,15 +388,16 @@ class Exercise:
 
     def _raised(self, index, args, error: BaseException) -> Outcome:
         where = f"on case {index + 1} of {len(self.cases)}"
+        raised = short_error(error).removesuffix(": ")                # an exception without a message: its name
         if not isinstance(error, Exception):           # SystemExit, KeyboardInterrupt: they would stop Python
-            message = (f"{self.name}: your function raised {short_error(error)} {where}: {_stops_python(error)}\n"
+            message = (f"{self.name}: your function raised {raised} {where}: {_stops_python(error)}\n"
                        f"  input:\n{self._inputs(args)}")
             return Outcome(RAISED, index + 1, message, (args, None, _RAISED), error)
         note = (f"(raised by your {self.name} {where}, nothing was compared; the input:\n{self._inputs(args)})")
         with contextlib.suppress(AttributeError, TypeError):      # an exception that takes no notes: no note
             if note not in getattr(error, "__notes__", ()):
                 error.add_note(note)
-        message = f"{self.name}: your function raised {short_error(error)} {where}"
+        message = f"{self.name}: your function raised {raised} {where}"
         return Outcome(RAISED, index + 1, message, (args, None, _RAISED), error)
 
     def _timeout(self, index, args, limit: float, returned: bool) -> Outcome:
