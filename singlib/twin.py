@@ -67,14 +67,14 @@ class TwinConfig(DictConfig):
                                  "box is 1 cm tall)")
     substeps: int = _const(4, "count", "ours",
                            "PyBullet steps of time_step / substeps in each time_step (the finger is driven and the "
-                           "settle looks once a time_step, as in 2D): with one, the finger enters a box by up to "
-                           "a step's travel (2.3 mm) where it meets it, and a free box pushed through its centre "
-                           "drifted sideways by up to 3.7 mm and turned by up to 3 degrees; with four, 0.14 mm and "
-                           "0.01 degree")
+                           "settle looks once a time_step, as in 2D). With one, the finger has entered a box by up "
+                           "to a step's travel where it meets it, and a free box pushed through its centre drifts "
+                           "sideways and turns about three times as much (results/twin/fidelity.json, settings_probe)")
     solver_iterations: int = _const(50, "count", "ours", "PyBullet's solver iterations per substep (its default)")
     solver_residual: float = _const(1e-12, "1", "ours",
                                     "the solver stops early below this residual; PyBullet's default 1e-7 stops it "
-                                    "before resting contacts converge (boxes at rest crept ~5 um/s, 0 with 1e-12)")
+                                    "before resting contacts converge, and boxes at rest creep "
+                                    "(results/twin/fidelity.json, settings_probe)")
     table_thickness: float = _const(0.05, "m", "ours",
                                     "the table is a static box of the workspace's side, top at z = 0")
     finger_length: float = _const(0.1, "m", "ours",
