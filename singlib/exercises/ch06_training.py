@@ -62,7 +62,8 @@ def _shaped_reward_cases():
 
 
 def _critic_target_reference(reward, terminated, truncated, next_q, gamma):
-    """ddpg.critic_target with Q'(s', mu'(s')) given: the 'critic' hands back next_q, the 'actor' is unused."""
+    """ddpg.critic_target (its ``done`` is terminated) with Q'(s', mu'(o')) given: the 'critic' hands back next_q,
+    the 'actor' is unused."""
     y = CRITIC_TARGET(torch.as_tensor(np.asarray(reward, np.float64)),
                            torch.as_tensor(np.asarray(terminated, np.float64)),
                            next_actor_obs=torch.zeros(len(reward)),
@@ -157,11 +158,11 @@ def _invalid_like_a_fall(args, expected, obtained):
     return args[2] == "invalid" and compare_numbers(-1.0, obtained) is None
 
 
-def _done_includes_truncated(reward, terminated, truncated, next_q, gamma):
+def _truncated_ends_too(reward, terminated, truncated, next_q, gamma):
     return reward + gamma * (1 - (np.asarray(terminated) | np.asarray(truncated))) * next_q
 
 
-def _done_is_truncated(reward, terminated, truncated, next_q, gamma):
+def _truncated_for_terminated(reward, terminated, truncated, next_q, gamma):
     return reward + gamma * (1 - np.asarray(truncated, float)) * next_q
 
 
@@ -227,26 +228,26 @@ EXERCISES = [
                     answer=lambda *args: _reward(*args, lambda e: -1 - 2 * e)))),
     Exercise(
         "critic_target", "06_training_an_agent",
-        "The critic's target y = r + gamma (1 - done) Q'(s', mu'(s')) of a batch, an array (B,) (any array-like), "
-        "with next_q = Q'(s', mu'(s')) given: done is 1 for a terminated transition only, never for a truncated "
-        "one (a time limit).",
+        "The critic's target y = r + gamma (1 - terminated) Q'(s', mu'(o')) of a batch, an array (B,) (any "
+        "array-like), with next_q = Q'(s', mu'(o')) given: only a terminated transition has nothing after it, never "
+        "a truncated one (a time limit).",
         ("reward", "terminated", "truncated", "next_q", "gamma"), _critic_target_reference, _critic_target_cases,
         compare_numbers,
         ("a time limit is not the end of the world: bootstrap through a truncated transition as through an "
          "ordinary one; only terminated ones have nothing after them.",
-         "done is terminated as numbers (1.0 or 0.0); the next value next_q is discounted by gamma and counts only "
-         "where done is 0.",
+         "turn terminated into numbers (1.0 or 0.0); the next value next_q is discounted by gamma and counts only "
+         "where terminated is 0.",
          "y = reward + gamma * (1 - terminated) * next_q, with terminated as floats; truncated is not used."),
         library=(CRITIC_TARGET,),
         mistakes=(
             Mistake("no bootstrap through truncated transitions: a time limit is not the end of the episode",
-                    "done = terminated alone; truncated transitions are bootstrapped like ordinary ones.",
-                    answer=_done_includes_truncated),
+                    "(1 - terminated) alone: truncated transitions are bootstrapped like ordinary ones.",
+                    answer=_truncated_ends_too),
             Mistake("(1 - truncated) where (1 - terminated) belongs",
-                    "the transitions with nothing after them are the terminated ones: done = terminated.",
-                    answer=_done_is_truncated),
+                    "the transitions with nothing after them are the terminated ones: (1 - terminated).",
+                    answer=_truncated_for_terminated),
             Mistake("the next value is not discounted: multiply it by gamma",
-                    "y = reward + gamma * (1 - done) * next_q: gamma is the discount of one step.",
+                    "y = reward + gamma * (1 - terminated) * next_q: gamma discounts one step.",
                     answer=_not_discounted))),
     Exercise(
         "soft_update", "06_training_an_agent",
