@@ -36,7 +36,8 @@ from .agents import (LEARNED_POLICIES, MODEL_DIR, POLICY_NAMES, ModelNotFoundErr
 from .bench import format_benchmark, run_benchmark
 from .beyond import run_beyond
 from .config import (PRESETS, SCENES_LIMIT, SEED_RANGE, STAGE_CONFIGS, WORKERS_RANGE, AutoencoderConfig,
-                     DatasetConfig, DDPGConfig, Range, ReproductionConfig, check_memory, REPRODUCTION)
+                     DatasetConfig, DDPGConfig, Range, ReproductionConfig, check_memory, check_training_memory,
+                     REPRODUCTION)
 from .course import install_course
 from .device import DEVICE_CHOICES
 from .dataset import collect
@@ -570,17 +571,23 @@ record still finds them from another folder."""
 
 
 def check_configs(args) -> None:
-    """Build the configs a command will use, now: a field outside its range or an impossible combination is a
-    ValueError before anything is loaded or written."""
-    if args.command in ("train", "train-all", "reproduce"):
-        DDPGConfig(**config_changes(DDPGConfig, args))
+    """Build the configs a command will use, now: a field outside its range, an impossible combination, or agents
+    that together cannot fit in memory (``config.check_training_memory``) is a ValueError before anything is loaded
+    or written."""
     if args.command in ("collect", "reproduce"):
         config_from_args(DatasetConfig, args)
     if args.command == "train-ae":
         config_from_args(AutoencoderConfig, args)
     if args.command == "reproduce":
-        config_from_args(ReproductionConfig, args)
+        reproduction = config_from_args(ReproductionConfig, args)
         config_from_args(AutoencoderConfig, args, prefix="ae-")
+    if args.command in ("train", "train-all", "reproduce"):
+        agents = 1                                           # train: one; the others: all of them, at worst at once
+        if args.command == "train-all":
+            agents = len(args.rewards) * len(args.seeds)
+        elif args.command == "reproduce":
+            agents = len(LEARNED_POLICIES) * len(reproduction.seeds)
+        check_training_memory(DDPGConfig(**config_changes(DDPGConfig, args)), agents)
 
 
 def _output_of(args) -> tuple[Path, bool, str] | None:

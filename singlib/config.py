@@ -24,6 +24,7 @@ costs (``Range.bytes_each``, measured), so ``check_memory`` refuses a count the 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import os
 from dataclasses import dataclass, field
@@ -555,6 +556,39 @@ class DDPGConfig(DictConfig):
             raise ValueError(f"imitation {self.imitation!r} with imitation_weight {self.imitation_weight!r}: DDPG+BC "
                              "needs both a heuristic and a weight > 0, plain DDPG neither")
 
+
+
+FLOAT_BYTES = 4
+"""Bytes of one float32: every network and batch of training is float32."""
+PARAMETER_COPIES = 6
+"""Copies of each network parameter that training keeps: the weight, its gradient, Adam's two moments, the target
+network's copy, and torch's temporaries (measured: ``benchmarks/bench_training_memory.py``)."""
+ACTIVATION_COPIES = 4
+"""Batch activations kept per layer and network in one gradient step: the online pass, its gradient, the target
+network's pass and the actor's pass through the critic (measured: ``benchmarks/bench_training_memory.py``)."""
+
+
+def training_memory_bytes(config: DDPGConfig, agents: int = 1) -> int:
+    """Estimated memory (bytes) of training ``agents`` DDPG agents of ``config`` at once: every parameter of the
+    actor and the critic ``PARAMETER_COPIES`` times, plus one batch's activations of every layer
+    ``ACTIVATION_COPIES`` times, float32. The dataset's arrays are counted where they are loaded."""
+    actor = [config.actor_dim, *config.hidden, config.action_dim]
+    critic = [config.critic_state_dim + config.action_dim, *config.hidden, 1]
+    parameters = sum(a * b + b for sizes in (actor, critic) for a, b in itertools.pairwise(sizes))
+    activations = config.batch_size * sum(sum(sizes[1:]) for sizes in (actor, critic))
+    return agents * FLOAT_BYTES * (PARAMETER_COPIES * parameters + ACTIVATION_COPIES * activations)
+
+
+def check_training_memory(config: DDPGConfig, agents: int = 1) -> None:
+    """ValueError (one line) if training ``agents`` agents of ``config`` at once cannot fit in the available memory:
+    each field may be in its range while together they ask for gigabytes (8 layers of 8192 units, a batch of
+    65 536)."""
+    need, have = training_memory_bytes(config, agents), available_memory()
+    if have is not None and need > have:
+        raise ValueError(f"training {agents} agent(s) with --hidden {' '.join(map(str, config.hidden))} and "
+                         f"--batch-size {config.batch_size} needs about {need / 1e9:.1f} GB of memory (weights, "
+                         f"gradients, Adam's moments, target networks and a batch's activations), this machine has "
+                         f"{have / 1e9:.1f} GB available: use smaller layers, a smaller batch or fewer agents")
 
 
 PRESETS = {

@@ -564,7 +564,7 @@ def process_start_time(pid: int) -> str | None:
         fields = stat[stat.rfind(")") + 2:].split()       # the command name, in brackets, may hold spaces
         return fields[19] if len(fields) > 19 else None    # field 22 of proc(5): starttime
     if sys.platform == "win32":
-        import ctypes
+        import ctypes                  # windll exists on Windows only
 
         kernel32 = ctypes.windll.kernel32
         handle = kernel32.OpenProcess(0x1000, False, pid)        # PROCESS_QUERY_LIMITED_INFORMATION

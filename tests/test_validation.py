@@ -117,6 +117,36 @@ def test_a_count_that_fits_the_range_but_not_the_memory_is_refused(capsys, monke
     assert status == 2 and len(lines) == 1 and "needs about 1.0 GB of memory" in lines[0], lines
 
 
+@pytest.mark.parametrize("command", [
+    ["train", "--reward", "es", "--dataset", "D", "--autoencoder", "ae.pt", "--out", "A"],
+    ["train-all", "--rewards", "es", "les", "--seeds", "0", "1", "--dataset", "D", "--autoencoder", "ae.pt",
+     "--out", "A"]])
+def test_a_config_whose_fields_each_fit_but_together_do_not_is_refused(capsys, monkeypatch, tmp_path, command):
+    """Each field in its range (widths <= 8192, batch <= 65 536), together ~120 GB an agent: refused in one line
+    before anything is read or written (the dataset and autoencoder named here do not exist). ``reproduce`` has no
+    such options: its schedules are the named presets."""
+    import singlib.config
+
+    monkeypatch.setattr(singlib.config, "available_memory", lambda: 8_000_000_000)     # an 8 GB laptop
+    monkeypatch.chdir(tmp_path)
+    status, lines = run_main(capsys, *command, "--hidden", *["8192"] * 8, "--batch-size", "65536")
+    assert status == 2 and len(lines) == 1 and "GB of memory" in lines[0] and "8.0 GB available" in lines[0], lines
+    assert not list(tmp_path.iterdir()), "nothing written"
+    # the defaults fit: the check lets them through to the next step (here: the missing dataset)
+    status, lines = run_main(capsys, *command)
+    assert not any("GB of memory" in line for line in lines), lines
+
+
+def test_the_training_memory_estimate_grows_with_agents_layers_and_batch():
+    from singlib.config import DDPGConfig, training_memory_bytes
+
+    base = training_memory_bytes(DDPGConfig())
+    assert 10e6 < base < 60e6                         # measured ~31 MB (benchmarks/bench_training_memory.py)
+    assert training_memory_bytes(DDPGConfig(), agents=9) == 9 * base
+    assert training_memory_bytes(DDPGConfig(hidden=(1024, 1024, 1024))) > 3 * base
+    assert training_memory_bytes(DDPGConfig(batch_size=4096)) > 2 * base
+
+
 def test_memory_error_is_one_line(capsys, monkeypatch):
     import singlib.cli
 
