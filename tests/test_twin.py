@@ -446,9 +446,29 @@ def measured_part() -> str:
     return text[text.index("### Measured"):]
 
 
+EVALUATIONS = ROOT / "results" / "twin" / "evaluations"
+
+
+def quotable() -> set[str]:
+    """The numbers the measured part may quote: the fidelity record's and the twin evaluations', as the scripts
+    format them."""
+    return (load_experiment("twin_fidelity").doc_numbers(read_json(RECORD, "twin fidelity record"))
+            | load_experiment("twin_evaluation").doc_numbers(EVALUATIONS))
+
+
+def test_the_twin_evaluations_are_committed_on_the_2d_evaluations_scenes():
+    from singlib.evaluation import load_results
+
+    for policy in ("random", "es", "les"):
+        results = load_results(EVALUATIONS / f"{policy}.json")                # checks the digest
+        flat = load_results(ROOT / "results" / "paper" / "evaluations" / f"{policy}.json")
+        assert [r["scene_seed"] for r in results["records"]] == [r["scene_seed"] for r in flat["records"]]
+        assert results["twin_config"] == TwinConfig().to_dict() and results["against_2d"]["pairs"] == 200
+
+
 def test_environment_md_quotes_the_fidelity_record():
-    """Every number of the section's measured part is one the record gives (as the script formats them)."""
-    allowed = load_experiment("twin_fidelity").doc_numbers(read_json(RECORD, "twin fidelity record"))
+    """Every number of the section's measured part is one the records give (as the scripts format them)."""
+    allowed = quotable()
     numbers = numbers_of(measured_part())
     assert len(numbers) >= 30
     assert [n for n in numbers if n not in allowed] == []
@@ -456,8 +476,8 @@ def test_environment_md_quotes_the_fidelity_record():
 
 def test_changing_a_quoted_number_is_caught():
     """The check above can fail: a quoted decimal changed in its last digit is reported (unless the change happens to
-    give another number of the record)."""
-    allowed = load_experiment("twin_fidelity").doc_numbers(read_json(RECORD, "twin fidelity record"))
+    give another number of the records)."""
+    allowed = quotable()
     text, caught = measured_part(), 0
     for match in NUMBER.finditer(re.sub(r"`[^`]*`", lambda m: " " * len(m.group()), text)):
         number = match.group()
