@@ -8,7 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 TESTS=(tests/test_env.py tests/test_heuristics.py tests/test_geometry.py tests/test_scene.py tests/test_observation.py
-       tests/test_rewards.py tests/test_config.py tests/test_physics.py tests/test_widgets.py)
+       tests/test_rewards.py tests/test_config.py tests/test_physics.py tests/test_widgets.py tests/test_without_torch.py)
 # The dependencies pyproject.toml declares, less torch (read with the main Python: 3.10 has no tomllib).
 mapfile -t DEPS < <(python3 -c '
 import tomllib

@@ -7,24 +7,26 @@
   (``SCHEME_OF_POLICY``). ``AGENT_KINDS`` says how every trained policy learns (reward, method, heuristic
   imitated); a training run of one agent lives in a folder named ``run_name(policy, seed)``.
 * ``shipped_model`` / ``ship_models``: the models inside the package (``singlib/models/``).
+
+The names, kinds and paths are importable without torch (``singlib --help``, ``singlib course`` and the world's
+notebooks need them on a machine without it); the learning layer is imported where a model is loaded.
 """
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from .actor_input import ActorInput
-from .autoencoder import AUTOENCODER_FORMAT, REGENERATE_AUTOENCODER
 from .config import SingulationConfig
-from .ddpg import ACTOR_FORMAT, REGENERATE_ACTOR, load_actor
-from .device import resolve_device
 from .files import atomic_copy, atomic_torch_save, file_digest, load_torch_file
 from .observation import codes_from_visual_state
 from .policies import HEURISTIC_POLICIES, HeuristicPolicy, Policy, RandomPolicy
+
+if TYPE_CHECKING:
+    from .actor_input import ActorInput
 
 MODEL_DIR = Path(__file__).parent / "models"
 """Where the shipped models live (inside the package)."""
@@ -120,6 +122,11 @@ class LearnedPolicy(Policy):
         device: where the autoencoder and the actor run ('cpu', 'cuda', 'auto').
 
         ValueError (one line) if the autoencoder is not the one the actor was trained with (by digest)."""
+        # the learning layer (torch), imported only where a model is loaded
+        from .actor_input import ActorInput
+        from .ddpg import load_actor                  # torch
+        from .device import resolve_device            # torch
+
         actor, _, extra = load_actor(actor_path)
         actor.to(resolve_device(device))
         recorded = extra.get("autoencoder_path")
@@ -144,6 +151,8 @@ class LearnedPolicy(Policy):
 def recorded_policy(actor_path) -> str | None:
     """The trained policy an actor file was trained as ('rl', 'rl-es', 'bc-les', ...: from the reward its training
     report records and the method and imitation of its config), or None if it records no reward."""
+    from .ddpg import load_actor                      # the learning layer (torch): only where a model is loaded
+
     _, config, extra = load_actor(actor_path)
     reward = extra.get("reward")
     if reward is None:
@@ -188,6 +197,10 @@ def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_
     dominate) and loads back into float32 networks; the shipped actors are
     re-tied to the shipped autoencoder's digest. Returns {name: bytes}.
     """
+    # the learning layer (torch), imported only where a model is loaded
+    from .autoencoder import AUTOENCODER_FORMAT, REGENERATE_AUTOENCODER
+    from .ddpg import ACTOR_FORMAT, REGENERATE_ACTOR, load_actor      # torch
+
     model_dir = Path(model_dir)
     for name, path in [("autoencoder", autoencoder_path), *((f"{p} actor", a) for p, a in actors.items()),
                        *((f"{p} training log", log) for p, log in (logs or {}).items())]:

@@ -34,12 +34,11 @@ from pathlib import Path
 from .agents import (LEARNED_POLICIES, MODEL_DIR, POLICY_NAMES, ModelNotFoundError, policy_of, run_name,
                      ship_models)
 from .bench import format_benchmark, run_benchmark
-from .beyond import run_beyond
-from .config import (PRESETS, SCENES_LIMIT, SEED_RANGE, STAGE_CONFIGS, WORKERS_RANGE, AutoencoderConfig,
+from .config import (BACKENDS, DEVICE_CHOICES, ENSEMBLE_THREADS, PRESETS, SCENES_LIMIT, SEED_RANGE, STAGE_CONFIGS,
+                     WORKERS_RANGE, AutoencoderConfig,
                      DatasetConfig, DDPGConfig, Range, ReproductionConfig, check_memory, check_training_memory,
                      REPRODUCTION)
 from .course import install_course
-from .device import DEVICE_CHOICES
 from .dataset import collect
 from .demo import run_demo
 from .evaluation import evaluate, format_summary, progress_file, save_results
@@ -49,11 +48,9 @@ from .grading import (ACTION_TIME_LIMIT_S, LOAD_TIME_LIMIT_S, PolicyFileError, f
 from .minari_export import RANDOM_PUSHES_ID, export_expert, export_minari
 from .policies import HEURISTIC_POLICIES
 from .processes import cap_workers
-from .reproduce import ReproductionRun, reproduce
 from .rewards import REWARD_SCHEMES
 from .rollout import SCENE_SET_OFFSETS
 from .shifts import describe_shifts, shifted_config
-from .training import BACKENDS, train_agent, train_autoencoder_on_dataset, train_many
 
 DATA_DEPENDENT_DDPG_FIELDS = ("actor_dim", "full_state_dim", "action_dim", "seed")
 """DDPGConfig fields that are not options: the input sizes come from the data, the seed from --seed(s)."""
@@ -216,7 +213,12 @@ def _collect(args):
     return 0
 
 
+# The learning commands import the learning layer (torch) when they run: `singlib --help`, `course`, `config` and
+# the world's commands start without torch.
+
 def _train_ae(args):
+    from .training import train_autoencoder_on_dataset      # torch: see above
+
     config = config_from_args(AutoencoderConfig, args)
     report = train_autoencoder_on_dataset(args.dataset, args.out, ae_config=config, progress=not args.quiet,
                                           device=args.device, threads=args.ae_threads or "all")
@@ -240,6 +242,8 @@ def _policy_of_args(args, reward: str) -> str:
 
 
 def _train(args):
+    from .training import train_agent                       # torch: see above
+
     out = args.out or _default_agent_folder(args)   # set by main (_output_of)
     report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed,
                          ddpg_overrides=config_changes(DDPGConfig, args), validation_scenes=args.validation_scenes,
@@ -250,6 +254,8 @@ def _train(args):
 
 
 def _train_all(args):
+    from .training import train_many                        # torch: see above
+
     reports = train_many(args.dataset, args.autoencoder, args.out, rewards=tuple(args.rewards), seeds=tuple(args.seeds),
                          workers=cap_workers(args.workers, "slices"), ddpg_overrides=config_changes(DDPGConfig, args),
                          validation_scenes=args.validation_scenes, progress=not args.quiet, backend=args.backend,
@@ -263,6 +269,10 @@ def _train_all(args):
 def _reproduce(args):
     if args.beyond and args.quick:
         raise ValueError("--beyond trains on the run's own dataset and autoencoder: it cannot go with --quick")
+    # torch: see above
+    from .beyond import run_beyond
+    from .reproduce import ReproductionRun, reproduce       # torch
+
     config = config_from_args(ReproductionConfig, args)
     run = ReproductionRun(out=Path(args.out).resolve(), quick=args.quick,   # the agents record absolute paths
                           config=dataclasses.replace(config, workers=cap_workers(config.workers)),
@@ -495,9 +505,9 @@ def _add_learning_commands(sub):
     add_ranged(ta, "--workers", WORKERS_RANGE, type=int, default=REPRODUCTION.workers,
                help="cores: the agents are planned into batched ensembles that keep this many busy to the "
                     "end, each in its own process or Ray task; at most the cores (default: %(default)s)")
-    add_ranged(ta, "--threads", Range(1, 1024, integer=True), type=int, default=_default(train_many, "threads"),
+    add_ranged(ta, "--threads", Range(1, 1024, integer=True), type=int, default=ENSEMBLE_THREADS,
                help="torch threads of each ensemble (default: %(default)s)")
-    ta.add_argument("--backend", default=_default(train_many, "backend"), choices=BACKENDS,
+    ta.add_argument("--backend", default=BACKENDS[0], choices=BACKENDS,
                     help="local processes, or Ray tasks (pip install 'singlib[cluster]'); the same weights either "
                          "way (default: %(default)s)")
     ta.add_argument("--address", default=None,
@@ -656,6 +666,12 @@ def main(argv=None) -> int:
                 setattr(args, name, str(Path(getattr(args, name)).resolve()))
         with _locks(args):
             return args.func(args) or 0
+    except ModuleNotFoundError as error:
+        if (error.name or "").split(".")[0] != "torch":
+            raise
+        print(f"singlib {args.command}: needs torch, which is not installed here: install it first "
+              "(`pip install \"torch>=2.4\"`, see the README's Install)", file=sys.stderr)
+        return 1
     except (FileNotFoundError, FileExistsError, NotADirectoryError, ValueError) as error:   # bad input: one line
         message = describe_os_error(error) if isinstance(error, OSError) else str(error)
         print(f"singlib {args.command}: {message}", file=sys.stderr)

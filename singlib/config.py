@@ -656,6 +656,13 @@ REPRODUCTION = ReproductionConfig()
 """The reproduction's defaults (seeds, evaluation and validation scenes, workers), the one instance every module
 reads its defaults from."""
 
+DEVICE_CHOICES = ("auto", "cpu", "cuda")
+"""The values of every ``--device`` option (``singlib.device.resolve_device``)."""
+BACKENDS = ("local", "ray")
+"""Where ``singlib.training.train_many`` runs its slices: local processes (the default), or Ray tasks on a cluster."""
+ENSEMBLE_THREADS = 1
+"""Torch threads of each process that ``train_many`` starts (one: a process a core)."""
+
 
 STAGE_CONFIGS = (SingulationConfig, HeuristicsConfig, DatasetConfig, AutoencoderConfig, DDPGConfig,
                  ReproductionConfig)

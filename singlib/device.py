@@ -12,8 +12,7 @@ import contextlib
 
 import torch
 
-DEVICE_CHOICES = ("auto", "cpu", "cuda")
-"""The values of every ``--device`` option."""
+from .config import DEVICE_CHOICES
 
 
 def resolve_device(name: str | torch.device = "auto") -> torch.device:

@@ -20,9 +20,7 @@ from matplotlib.patches import Arc, Polygon, Rectangle
 
 from .actions import action_to_push
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS, POLICY_NAMES, shipped_model
-from .autoencoder import load_autoencoder, reconstruct
 from .config import SingulationConfig
-from .ddpg import read_log
 from .env import SingulationEnv
 from .files import atomic_open
 from .geometry import box_corners
@@ -215,6 +213,8 @@ def visual_state_figure(seed: int = 7, autoencoder_path=None, config: Singulatio
 
 
     _, info = SingulationEnv(config).reset(seed=seed)
+    from .autoencoder import load_autoencoder, reconstruct     # the learning layer (torch): this figure only
+
     model = load_autoencoder(autoencoder_path or shipped_model("autoencoder")).model
     decoded = visual_state_from_codes(reconstruct(model, codes_from_visual_state(info["visual_state"])))
     with paper_style():
@@ -395,6 +395,8 @@ def plot_learning_curves(source, title: str | None = None):
 
     source: a path to log.csv, or a history dict as returned by train_ddpg.
     """
+    from .ddpg import read_log                       # the learning layer (torch): only for a training log
+
     history = read_log(source) if isinstance(source, (str, Path)) else source
     epochs = history["epoch"]
     fig = Figure(figsize=(11, 3.2), layout="constrained")
@@ -427,6 +429,8 @@ def validation_curves_figure(logs: dict, validation_scenes: int | None = None):
     validation_scenes: when given, the binomial standard error of one validation score at 95 % success is
     drawn as a grey band, to show how much of the epoch-to-epoch movement is noise.
     """
+    from .ddpg import read_log                       # the learning layer (torch): only for training logs
+
     histories = {p: [read_log(s) if isinstance(s, (str, Path)) else s for s in sources]
                  for p, sources in logs.items() if sources}
     fig = Figure(figsize=(3.2 * max(len(histories), 1), 3), layout="constrained")

@@ -48,7 +48,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from .actor_input import ActorInput, actor_inputs_per_state
 from .agents import shipped_model
 from .config import REPRODUCTION, SingulationConfig, __version__
 from .dataset import Dataset, EpisodeRecorder, chunk_path, read_chunk, load_dataset
@@ -151,6 +150,8 @@ def per_state_observations(dataset: Dataset, observation: str, autoencoder=None,
     """Every state's observation: float32 (n_states, L + 4) for "latent" (cached like the trainer's, in
     ``cache_dir``), or {"visual_state": uint8 (n_states, 1, 128, 128), "edge_distances": (n_states, 4)}."""
     if observation == "latent":
+        from .actor_input import ActorInput, actor_inputs_per_state     # the learning layer (torch): latent only
+
         return actor_inputs_per_state(dataset, ActorInput(autoencoder), cache_dir=cache_dir)
     image_of_code = visual_image(visual_state_from_codes(np.arange(3, dtype=np.uint8)))[0]   # [0, 128, 255]
     return {"visual_state": image_of_code[dataset.v][:, None],

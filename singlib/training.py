@@ -46,7 +46,7 @@ from .autoencoder import (
     torch_threads,
     train_autoencoder,
 )
-from .config import REPRODUCTION, SingulationConfig
+from .config import BACKENDS, ENSEMBLE_THREADS, REPRODUCTION, SingulationConfig
 from .dataset import load_dataset
 from .ddpg import CHECKPOINT_FORMAT, DDPGAgent, DDPGConfig, load_agent, save_actor, train_ddpg
 from .ensemble import train_ensemble
@@ -479,10 +479,6 @@ def _run_ray(jobs: list[dict], address: str | None, progress: bool) -> list[list
             ray.shutdown()
 
 
-BACKENDS = ("local", "ray")
-"""Where ``train_many`` runs its slices: local processes, or Ray tasks on a cluster."""
-
-
 def epochs_logged(run_dir) -> int:
     """Epochs an agent's run folder has finished so far (rows of its log.csv; 0 before the first)."""
     try:
@@ -498,8 +494,8 @@ PROGRESS_POLL_S = 2.0
 def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, seeds=REPRODUCTION.seeds,
                workers: int = REPRODUCTION.workers, ddpg_overrides: dict | None = None,
                validation_scenes: int = REPRODUCTION.validation_scenes,
-               progress: bool = True, backend: str = "local", address: str | None = None, device="cpu",
-               threads: int = 1, members=None) -> list[dict]:
+               progress: bool = True, backend: str = BACKENDS[0], address: str | None = None, device="cpu",
+               threads: int = ENSEMBLE_THREADS, members=None) -> list[dict]:
     """Train an agent for every (reward, seed) as batched ensembles on ``workers`` cores; each agent resumes from
     its folder.
 

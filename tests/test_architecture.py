@@ -1,8 +1,9 @@
 """The package's imports run one way: down the layers of ``singlib/__init__.py``, with no cycle.
 
 Every module's imports are read from its source (module level and inside functions), so an import hidden in a
-function cannot hide a cycle. An import inside a function is allowed only for a third-party module and only with a
-comment on its line or the line above saying why (a heavy or optional dependency).
+function cannot hide a cycle. An import inside a function is allowed only for a third-party module, or for a
+singlib module that needs torch (it or what it imports: the learning layer, which the CLI's start, the course and
+the world's notebooks do without), and only with a comment on its line or the line above saying why.
 """
 
 import ast
@@ -40,6 +41,8 @@ def imports_of(module: str) -> list[tuple[str, str, bool]]:
 
         def visit(node, in_function, where=where, top_level=top_level, in_package=in_package):
             for child in ast.iter_child_nodes(node):
+                if isinstance(child, ast.If) and getattr(child.test, "id", None) == "TYPE_CHECKING":
+                    continue                                 # for type checkers only: never imported at run time
                 inside = in_function or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
                 line = f"{where}:{getattr(child, 'lineno', 0)}"
                 if isinstance(child, ast.ImportFrom):
@@ -105,19 +108,39 @@ def test_no_import_cycle():
             visit(module, [module])
 
 
+def needs_torch_at_import() -> set[str]:
+    """The singlib modules whose import imports torch: those that import it at module level, and those that import
+    one of them at module level."""
+    top = {m: {i for i, _, inside in imports_of(m) if not inside} for m in MODULES}
+    needing = {m for m, imported in top.items() if "third-party:torch" in imported}
+    while True:
+        more = {m for m, imported in top.items() if imported & needing} - needing
+        if not more:
+            return needing
+        needing |= more
+
+
+TORCH_MODULES = needs_torch_at_import()
+
+
+def test_the_learning_layer_is_what_needs_torch():
+    assert {"ddpg", "autoencoder", "training", "actor_input", "device"} <= TORCH_MODULES
+    assert not {"env", "heuristics", "figures", "agents", "evaluation", "cli", "course", "widgets"} & TORCH_MODULES
+
+
 @pytest.mark.parametrize("module", MODULES)
 def test_imports_inside_functions_say_why(module):
     for imported, where, in_function in imports_of(module):
         if not in_function:
             continue
-        assert imported.startswith("third-party:"), (
+        assert imported.startswith("third-party:") or imported in TORCH_MODULES, (
             f"{where} imports singlib's {imported} inside a function: import it at the top")
         path, line = where.rsplit(":", 1)
         lines = (PACKAGE.parent / path).read_text(encoding="utf-8").splitlines()
         line = int(line)
         here, above = lines[line - 1], lines[line - 2] if line > 1 else ""
         assert "#" in here or re.match(r"\s*#", above), (
-            f"{where} imports {imported[12:]} inside a function without a comment saying why")
+            f"{where} imports {imported.removeprefix('third-party:')} inside a function without a comment saying why")
 
 
 def test_the_checker_sees_a_hidden_upward_import(tmp_path, monkeypatch):
