@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import importlib.util
 import inspect
 import json
 import re
@@ -351,6 +352,9 @@ def _add_export_minari(command):
 def _course(args):
     copy = install_course(args.folder, force=args.force)
     print(f"singlib course: {copy.summary()}")
+    if importlib.util.find_spec("jupyterlab") is None:
+        print("  JupyterLab is not installed in this environment: pip install \"singlib[course]\" (or open the "
+              "notebooks in the Jupyter you have)")
     print(f"  open it with: jupyter lab {shlex.quote(str(args.folder))}")
 
 

@@ -170,6 +170,38 @@ def test_the_wheel_carries_the_course_the_results_and_the_licence(installed_whee
     assert megabytes < 20                                  # the models (~13 MB) + course and results (~3 MB zipped)
 
 
+def test_the_wheel_declares_the_course_extra_the_readme_installs(installed_wheel):
+    """`pip install "singlib[course]"` brings JupyterLab and ipykernel, what `jupyter lab my-course` needs; the
+    README's install line, `singlib course`'s hint and .ci/wheel_lab.py (a fresh venv that installs the wheel alone,
+    then opens the course in JupyterLab) use that extra."""
+    _, site = installed_wheel
+    metadata = next(site.glob("singlib-*.dist-info")).joinpath("METADATA").read_text(encoding="utf-8")
+    assert "Provides-Extra: course" in metadata
+    course_needs = {line.split(";")[0].split(":", 1)[1].strip().split(">")[0]
+                    for line in metadata.splitlines()
+                    if line.startswith("Requires-Dist:") and 'extra == "course"' in line}
+    assert course_needs == {"jupyterlab", "ipykernel"}
+    readme = (REPOSITORY / "README.md").read_text(encoding="utf-8")
+    assert 'pip install "singlib[course] @ git+' in readme
+    assert '[course]"], "pip install the wheel with its course extra"' in \
+        (REPOSITORY / ".ci" / "wheel_lab.py").read_text(encoding="utf-8")
+
+
+def test_the_course_command_says_how_to_get_jupyterlab_when_it_is_missing(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    from singlib.cli import main
+
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "jupyterlab" else real_find_spec(name, *a))
+    assert main(["course", str(tmp_path / "c")]) == 0
+    assert 'JupyterLab is not installed in this environment: pip install "singlib[course]"' in capsys.readouterr().out
+    monkeypatch.setattr(importlib.util, "find_spec", real_find_spec)
+    assert main(["course", str(tmp_path / "c")]) == 0
+    assert "not installed" not in capsys.readouterr().out
+
+
 def test_notebook_08_runs_from_a_course_folder_of_an_installed_wheel(installed_wheel, tmp_path):
     """A pip user: no checkout anywhere on the path; `singlib course DIR`, then the notebook runs from DIR."""
     nbclient = pytest.importorskip("nbclient")
