@@ -1140,14 +1140,8 @@ def test_the_course_guide_states_the_grader_rules():
         assert rule in section, rule
 
 
-STATEMENT_NOTEBOOKS_EDITED_ELSEWHERE = {"06_training_an_agent"}
-"""Notebook 06's primer and statements are being rewritten (issue 36, item 3); they follow these rules there."""
-
-
 def test_the_notebooks_exercise_statements_follow_the_grader_rules():
     for path in sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")):
-        if path.stem in STATEMENT_NOTEBOOKS_EDITED_ELSEWHERE:
-            continue
         cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
         for before, cell in itertools.pairwise(cells):
             name = next((t[len(TAG):] for t in cell.get("metadata", {}).get("tags", []) if t.startswith(TAG)), None)
