@@ -2,6 +2,7 @@
 # Set up singlib in ./.venv (once) and run the main job or the tests.
 #   bash run.sh        - the main job: the quick reproduction (every figure and results.md) into out/reproduce
 #   bash run.sh test   - the tests (unit, property, integration) and the notebooks under nbval
+#   bash run.sh test quick - the quick tier: every module, the tests under a second (tests/durations.py)
 #   bash run.sh demo   - pictures of random and heuristic pushes in out/
 #   bash run.sh lab    - the course: JupyterLab on the notebooks (more arguments go to JupyterLab)
 #   bash run.sh docs   - the site (the course, the docs pages, the API reference) in out/site
@@ -81,6 +82,11 @@ case "$task" in
         echo "[run.sh] installing the cluster (Ray) and minari extras for their tests"
         "$venv/bin/pip" install --progress-bar on -e ".[cluster,minari]"
       fi
+    fi
+    if [ "${2:-}" = quick ]; then
+      # The edit-test loop: the tests that took at most a second when tests/durations.json was recorded, no notebook.
+      "$venv/bin/python" -m pytest -q tests --quick -p no:cacheprovider
+      exit
     fi
     "$venv/bin/python" -m pytest -q tests notebooks --nbval-lax --nbval-current-env -p no:cacheprovider
     ;;

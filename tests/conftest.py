@@ -6,6 +6,8 @@ import sys
 
 import pytest
 
+pytest_plugins = ["durations"]           # tests/durations.py: --record-durations and --quick
+
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
