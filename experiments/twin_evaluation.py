@@ -38,6 +38,7 @@ import itertools
 import math
 import os
 import re
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -355,6 +356,17 @@ def sign_test(differences) -> float:
     return min(1.0, 2 * tail)
 
 
+def committed_file(path: str | None) -> bool | None:
+    """Whether a file (relative to the repository) is committed there (git knows it); None for no file or no git."""
+    if path is None:
+        return None
+    try:
+        done = subprocess.run(["git", "ls-files", "--error-unmatch", path], cwd=ROOT, capture_output=True, check=False)
+    except OSError:
+        return None
+    return done.returncode == 0
+
+
 def actor_pair(a: dict, b: dict) -> dict:
     """Two fixed actors on the same scenes in one world: a - b and the exact McNemar test (unit: scenes)."""
     wins_a = [r["terminal"] == "singulated" for r in a["records"]]
@@ -380,6 +392,8 @@ def build_report(folder: Path, specs: dict[str, dict], committed: Path) -> dict:
         pair = paired_runs([twin], [flat], "3D twin", "2D world")
         row = {"name": name, "policy": spec["policy"], "label": POLICY_LABELS[spec["policy"]], "seed": spec["seed"],
                "model": spec["model"], "model_digest": twin.get("model_digest"), "note": spec["note"],
+               "autoencoder": twin.get("autoencoder"), "autoencoder_digest": twin.get("autoencoder_digest"),
+               "autoencoder_committed": committed_file(twin.get("autoencoder")),
                "episodes": n, "file_3d": relative(path3), "file_2d": relative(path2)}
         for world, res in (("2d", flat), ("3d", twin)):
             wins = res["terminal_counts"]["singulated"]
@@ -671,7 +685,10 @@ def report_markdown(report: dict) -> str:
                          "gives the same episodes" if c["differing_scenes"] == 0 and c["same_actions"] else
                          f"(of {c['model']}, success {pct(c['success_rate'])} %) differs from this 2D side on "
                          f"{c['differing_scenes']} of {c['scenes']} scenes (ending or pushes)"))
-            lines.append(f"- {label(r)}: `{r['model']}` (digest {r['model_digest']}; {r['note']}){check}.")
+            encoder = (f"; behind the autoencoder `{r['autoencoder']}` (digest {r['autoencoder_digest']}"
+                       + (", not committed: playing this actor again needs the run's folder" if
+                          r["autoencoder_committed"] is False else "") + ")")
+            lines.append(f"- {label(r)}: `{r['model']}` (digest {r['model_digest']}; {r['note']}){encoder}{check}.")
         else:
             c = r["committed_2d"]
             lines.append(f"- {label(r)}: no model" + ("" if c is None else (

@@ -5,6 +5,7 @@ used; the push test compares the twin with a one-dimensional rigid model of the 
 law, a box carried by the finger until the finger slows faster than friction slows the box, then sliding).
 """
 
+import json
 import math
 import pickle
 import re
@@ -490,3 +491,82 @@ def test_changing_a_quoted_number_is_caught():
         assert changed.lstrip("+-−") in [n for n in numbers_of(edited) if n not in allowed]
         caught += 1
     assert caught >= 20
+
+
+# --- every policy in both worlds (results/twin/results.md) ----------------------------------------------------------
+TWIN_RESULTS = ROOT / "results" / "twin"
+UNTIED = ("not_evaluated", "seeds_with_records")
+"""What the report reads from the agents' folders rather than from the records (which seeds have a folder, which
+lack a committed actor): a committed actor that is not evaluated yet changes these, not the measured part."""
+
+
+def twin_report():
+    module = load_experiment("twin_evaluation")
+    committed = ROOT / "results" / "paper" / "evaluations"
+    return module, module.build_report(EVALUATIONS, module.available_policies(), committed)
+
+
+def test_the_twin_report_is_what_the_script_makes_of_the_records():
+    """results/twin/results.json and results.md are experiments/twin_evaluation.py's report of the committed
+    evaluations (each loaded with its digest): no hand-typed number."""
+    from singlib.files import json_text, plain
+
+    module, report = twin_report()
+    committed = read_json(TWIN_RESULTS / "results.json", "twin results")
+    rebuilt = json.loads(json_text(plain(report)))
+    assert {k: v for k, v in committed.items() if k not in UNTIED} == {k: v for k, v in rebuilt.items()
+                                                                       if k not in UNTIED}
+    measured = (TWIN_RESULTS / "results.md").read_text(encoding="utf-8").split("## What was evaluated")[0]
+    assert measured == module.report_markdown(report).split("## What was evaluated")[0]
+    assert len(report["rows"]) >= 6 and {"random", "es", "les", "rl_shipped"} <= {r["name"] for r in report["rows"]}
+
+
+def test_each_actor_is_paired_with_its_own_2d_evaluation():
+    """Every 3D evaluation is paired scene by scene with the 2D evaluation of the same file (digest) on the same 200
+    scenes; where the committed 2D record is of the same actor, the recomputed 2D side plays its very episodes."""
+    from singlib.evaluation import load_results
+
+    _, report = twin_report()
+    for row in report["rows"]:
+        twin, flat = (load_results(ROOT / row[f"file_{w}"]) for w in ("3d", "2d"))
+        assert [r["scene_seed"] for r in twin["records"]] == [r["scene_seed"] for r in flat["records"]]
+        assert len(twin["records"]) == 200 and twin["against_2d"]["file"] == row["file_2d"]
+        assert all(len(r["push_stats"]) == r["pushes"] for res in (twin, flat) for r in res["records"])
+        if row["model"] is not None:
+            assert twin["model_digest"] == flat["model_digest"] == row["model_digest"]
+        check = flat["committed_2d"]
+        if row["model"] is None or not row["name"].endswith("_shipped"):      # the same file as the committed record
+            assert check["differing_scenes"] == 0 and check["same_actions"], row["name"]
+
+
+def test_a_fixed_actor_is_tested_over_scenes_and_a_method_only_over_two_seeds_a_side():
+    _, report = twin_report()
+    assert all(r["paired"]["unit"] == "scenes" and r["paired"]["pairs"] == 200 for r in report["rows"])
+    assert all("no method claim" in s["unit"] for s in report["shaping"])
+    for test in report["method_tests"]:
+        assert test["unit"] == "training seeds" and len(test["seeds_a"]) >= 2 and len(test["seeds_b"]) >= 2
+    for pair in report["single_actor_pairs"]:
+        assert min(len(pair["seeds_a"]), len(pair["seeds_b"])) < 2
+
+
+def test_the_push_kinds_are_measured_on_pushes_that_show_them():
+    """The push measures see what they name: a push that hits nothing misses; a box set down on its side is tipped."""
+    module = load_experiment("twin_evaluation")
+    before = {"boxes": [(0.0, 0.0, 0.0, 0.02, 0.015, 0.01)], "terminal": None}
+    after = {"boxes": [(0.001, 0.0, 0.0, 0.02, 0.015, 0.01)], "terminal": None,
+             "push": {"theta": 0.0, "distance": 0.05}}
+    env = SingulationEnv()
+    env.reset(seed=1)
+    measures = module.push_measures(before, after, (0.0, 0.0), env, CONFIG)
+    assert module.episode_kinds({"push_stats": [measures]}) == {"missed": 1, "slid_past": 0, "overshot": 0,
+                                                                 "tipped": 0}
+    world = World3D([Box(0.0, 0.0, 0.0, *TARGET)])
+    pybullet.resetBasePositionAndOrientation(world.bodies[0], [0, 0, 0.02],
+                                             pybullet.getQuaternionFromEuler([math.pi / 2, 0, 0]),
+                                             physicsClientId=world.cid)
+
+    class Twin:
+        sim = world
+
+    assert module.tilts(Twin())[0] > 80
+    world.close()
