@@ -14,6 +14,7 @@ python="${PYTHON:-python3}"
 D3RLPY="d3rlpy==2.8.1"
 GYMNASIUM="gymnasium==1.0.0"     # d3rlpy 2.8.1's own pin: an other version makes pip refuse d3rlpy
 GYM="gym==0.26.2"                # d3rlpy needs gym>=0.26; 0.26.2 is the last release
+MINARI="minari[hdf5]>=0.5.4"     # d3rlpy.datasets.get_minari reads singlib's Minari export (tests/test_d3rlpy.py)
 torch_spec="${SINGLIB_TORCH:-torch>=2.5}"   # d3rlpy 2.8.1 needs torch>=2.5, singlib >=2.4
 
 if [ ! -x "$venv/bin/python" ]; then
@@ -32,7 +33,7 @@ else
   "${pip[@]}" "$torch_spec"
 fi
 # Everything in one resolution, so pip checks d3rlpy's pins against singlib's bounds (gymnasium>=0.29.1, torch>=2.4).
-"${pip[@]}" "$D3RLPY" "$GYMNASIUM" "$GYM" -e .
+"${pip[@]}" "$D3RLPY" "$GYMNASIUM" "$GYM" "$MINARI" "pytest>=7" "hypothesis>=6.80" "psutil>=5.9" -e .   # pytest: tests/test_d3rlpy.py
 "$venv/bin/python" - <<'EOF'
 import d3rlpy, gymnasium, numpy, torch
 import singlib

@@ -6,7 +6,10 @@ Needs d3rlpy, which lives in its own venv (it pins gymnasium 1.0.0): ``bash expe
 
 import json
 import math
+import os
 import shutil
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -349,3 +352,62 @@ def test_labels_bc_cannot_have_are_one_line(run_folder, tmp_path, capsys, monkey
     err = one_line_error(capsys, ["--run", str(run_folder), "--out", str(tmp_path / "out"), "--algorithms", "bc",
                                   "--imitate", "es", *tiny()])
     assert str(run_folder / "dataset") in err and "without a visible target" in err
+
+
+# --- the field's path: d3rlpy's own loader of singlib's Minari export -----------------------------------------------
+
+@pytest.fixture(scope="module")
+def minari_export(run_folder, tmp_path_factory):
+    """The tiny dataset exported as a Minari dataset (latent observations), under a Minari root of its own:
+    (the id, the loaded MinariDataset)."""
+    pytest.importorskip("minari", reason='Minari is not in this venv (bash experiments/d3rlpy_setup.sh installs it)')
+    from singlib.minari_export import export_minari
+
+    root = tmp_path_factory.mktemp("minari_root")
+    dataset_id = "test/d3rlpy-pushes-v0"
+    exported = export_minari(run_folder / "dataset", dataset_id, "latent", run_folder / "autoencoder.pt", root=root)
+    previous = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    yield dataset_id, exported
+    if previous is None:
+        os.environ.pop("MINARI_DATASETS_PATH", None)
+    else:
+        os.environ["MINARI_DATASETS_PATH"] = previous
+
+
+def test_get_minari_loads_the_export_and_td3_plus_bc_fits_on_it(minari_export, tmp_path, monkeypatch):
+    """d3rlpy.datasets.get_minari refused the export before (a step both terminated and truncated); now it loads
+    it, recovers the env, and a TD3+BC fit of a few steps runs on it."""
+    dataset_id, exported = minari_export
+    buffer, env = d3rlpy.datasets.get_minari(dataset_id)
+    episodes = list(exported.iterate_episodes())
+    assert len(buffer.episodes) == len(episodes)
+    assert sum(len(e.actions) for e in buffer.episodes) == sum(len(e.actions) for e in episodes) == exported.total_steps
+    assert env.observation_space.shape == episodes[0].observations.shape[1:]
+    monkeypatch.chdir(tmp_path)                                        # d3rlpy writes its logs into the folder
+    algo = d3rlpy.algos.TD3PlusBCConfig(batch_size=8).create(device="cpu")
+    algo.fit(buffer, n_steps=4, n_steps_per_epoch=2, show_progress=False, save_interval=10,
+             logger_adapter=d3rlpy.logging.NoopAdapterFactory())
+    action = algo.predict(episodes[0].observations[:1].astype(np.float32))
+    assert action.shape == (1, 2) and np.all(np.abs(action) <= 1)
+
+
+def test_get_minari_joins_t_plus_1_observations_with_t_actions(minari_export):
+    """What docs/offline-rl.md warns of, measured: Minari keeps T + 1 observations an episode (the last one after the
+    last action), get_minari concatenates them with the T actions of every episode, so from the second episode on
+    d3rlpy's observation of a step is one earlier step's. experiments/d3rlpy_baselines.py builds its buffer itself
+    (observations without the last of each episode), which test_d3rlpy_transitions_equal_singlibs_training_arrays
+    checks."""
+    dataset_id, exported = minari_export
+    buffer, _ = d3rlpy.datasets.get_minari(dataset_id)
+    episodes = list(exported.iterate_episodes())
+    steps = sum(len(e.actions) for e in episodes)
+    stacked = np.concatenate([e.observations for e in episodes])
+    assert len(stacked) == steps + len(episodes)                      # the extra row of every episode
+    second = buffer.episodes[1]
+    first_length = len(episodes[0].actions)
+    assert np.array_equal(second.observations[0], stacked[first_length])              # episode 1's final observation
+    assert not np.array_equal(second.observations[0], episodes[1].observations[0])    # not episode 2's first
+    measured = f"{len(stacked)} observations with {steps} actions over the {len(episodes)} episodes"
+    guide = " ".join((Path(__file__).parents[1] / "docs" / "offline-rl.md").read_text(encoding="utf-8").split())
+    assert measured in guide, f"docs/offline-rl.md should say what was measured: {measured}"
