@@ -153,7 +153,7 @@ def test_ablation_figure_draws_a_bar_per_group_and_policy():
 
 
 def test_success_figure_keeps_a_learners_own_policy_and_bounds_the_seed_interval():
-    """Notebook 12 puts a learner's policy beside the paper's: it gets its own bar, first, under its name; three
+    """Notebook 13 puts a learner's policy beside the paper's: it gets its own bar, first, under its name; three
     seeds near 100 % get an interval over seeds that stays below 100 % (a t interval would not)."""
     def run(policy, wins, n=20):
         records = [{"terminal": "singulated" if k < wins else "fell", "pushes": 2} for k in range(n)]

@@ -430,14 +430,14 @@ def test_the_policys_process_holds_nothing_of_singlib_before_the_file_runs(tmp_p
     assert report(found_graded) == [[]] * (1 + grade["total_pushes"]) and grade["total_pushes"] > 0
 
 
-def test_check_policy_notebook_12_and_the_course_page_say_what_is_not_checked():
+def test_check_policy_notebook_13_and_the_course_page_say_what_is_not_checked():
     """check_policy is no sandbox, and says so where a learner and an instructor read about it."""
     root = Path(__file__).resolve().parents[1]
-    notebook = json.loads((root / "notebooks" / "12_your_own_policy.ipynb").read_text(encoding="utf-8"))
+    notebook = json.loads((root / "notebooks" / "13_your_own_policy.ipynb").read_text(encoding="utf-8"))
     markdown = "\n".join("".join(c["source"]) for c in notebook["cells"] if c["cell_type"] == "markdown")
     course = (root / "docs" / "course.md").read_text(encoding="utf-8")
     for where, text in (("check_policy's docstring", " ".join(check_policy.__doc__.split())),
-                        ("notebook 12", " ".join(markdown.split())), ("docs/course.md", " ".join(course.split()))):
+                        ("notebook 13", " ".join(markdown.split())), ("docs/course.md", " ".join(course.split()))):
         for phrase in ("sandbox", "sys._getframe", "gc", "rebuilds the scene from the seed `reset` hands it",
                        "singlib grade-policy"):
             assert phrase.replace("`", "``" if where.startswith("check") else "`") in text, (where, phrase)

@@ -1,4 +1,4 @@
-"""A policy of the learner's own (notebook 12): evaluated on the evaluation scenes and checked for its interface and
+"""A policy of the learner's own (notebook 13): evaluated on the evaluation scenes and checked for its interface and
 its honesty (``singlib.evaluation.evaluate_policy``, ``check_policy``)."""
 
 import numpy as np
