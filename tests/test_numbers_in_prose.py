@@ -193,12 +193,47 @@ def shift_record() -> set[str]:
     return found
 
 
+def twin_record() -> set[str]:
+    """results/twin/results.json (experiments/twin_evaluation.py): each actor's success in 2D and in 3D with its
+    interval, the difference 3D - 2D, the discordant scenes and McNemar's p (over scenes), the push kinds' counts and
+    shares, and the seed-level comparisons where there are any."""
+    twin = read_json(RESULTS / "twin" / "results.json", "twin results")
+    found = set()
+    for row in twin["rows"]:
+        for world in ("2d", "3d"):
+            found |= rate(row[world]["success_rate"])
+            for x in row[world]["success_ci"]:
+                found |= rate(x)
+        found |= rate(row["paired"]["difference"]) | p_value(row["paired"]["p"])
+        found |= {str(row["paired"]["only_a"]), str(row["paired"]["only_b"])}
+    for pair in twin["shaping"]:
+        for world in ("2d", "3d"):
+            found |= rate(pair[world]["difference"]) | p_value(pair[world]["p"])
+    for test in twin["method_tests"]:
+        for world in ("2d", "3d"):
+            found |= rate(test[world]["difference"]) | p_value(test[world]["p"])
+    for world in ("2d", "3d"):
+        pooled = twin["pooled"][world]
+        found |= {str(pooled["pushes"])} | {str(pooled[k]) for k in ("missed", "slid_past", "overshot", "tipped")}
+        found |= {normal(f"{100 * pooled[k] / pooled['pushes']:.1f}") for k in ("missed", "slid_past", "overshot",
+                                                                                "tipped")}
+    for key in ("won_2d_lost_3d", "won_3d_lost_2d"):
+        found |= {str(v) for v in twin[key].values() if isinstance(v, int)}
+    found |= {str(len(twin["rows"])), str(twin["rows"][0]["episodes"])}          # actors, scenes
+    learned = [r for r in twin["rows"] if r["seed"] is not None]
+    found |= {str(len(learned)), str(sum(r["paired"]["difference"] > 0 for r in learned))}
+    tier = twin["heuristic_vs_learned"]                                  # ES and LES against each learned actor
+    found |= {str(len(tier))} | {str(sum(t[w]["difference"] > 0 and t[w]["p"] < 0.05 for t in tier))
+                                  for w in ("2d", "3d")}
+    return found
+
+
 PASSAGES = {
     "README Results": (lambda: section(ROOT / "README.md", "## Results", "## Beyond the paper"),
                        lambda: paper_run() | shaping_tests() | shaping_tests(rl_seeds=3) | SEED_NAMES),
     "README Beyond the paper": (lambda: section(ROOT / "README.md", "## Beyond the paper", "## Read more"),
                                 lambda: beyond_record() | offline_record() | shift_record()
-                                | beyond_against_first_rl_seeds() | SEED_NAMES),
+                                | beyond_against_first_rl_seeds() | twin_record() | SEED_NAMES),
     "docs/results.md tables": (lambda: tables_after(ROOT / "docs" / "results.md", "## The paper-schedule run",
                                                     "success %") + "\n" + tables_after(
                                    ROOT / "docs" / "results.md", "## The batch-128 run", "success %"),
@@ -274,3 +309,18 @@ def test_the_reference_scores_docs_quote_are_the_records():
     text = section(ROOT / "docs" / "offline-rl.md", "**Reference scores.**", "**Expert data.**")
     allowed = {normal(f"{v:.4f}") for v in reference_scores().values()} | {"200", "1", "0"}   # scenes, seed, 0-1
     assert unquoted(text, allowed) == [] and len(numbers_in(text)) >= 4
+
+
+def test_the_readme_states_the_twin_answer_from_its_record():
+    """The README's Beyond section answers the 3D twin's question with results/twin's numbers: ES's and LES's success in
+    3D beside 2D, the RL seeds' changes with McNemar's p over scenes (a fixed actor's unit), and links the report."""
+    beyond = " ".join(section(ROOT / "README.md", "## Beyond the paper", "## Read more").split())
+    twin = read_json(RESULTS / "twin" / "results.json", "twin results")
+    rows = {r["name"]: r for r in twin["rows"]}
+    assert "results/twin/results.md" in beyond and "over scenes" in beyond
+    for name, label in (("es", "ES"), ("les", "LES")):
+        assert f"{label} {100 * rows[name]['3d']['success_rate']:.1f}" in beyond, label
+        assert f"{100 * rows[name]['2d']['success_rate']:.1f})" in beyond, label
+    rl = [rows[n] for n in ("rl_shipped", "rl_3", "rl_4")]
+    assert ", ".join(f"{100 * r['paired']['difference']:+.1f}" for r in rl) in beyond
+    assert ", ".join(f"{r['paired']['p']:.3f}" for r in rl) in beyond
