@@ -442,7 +442,7 @@ TIME_LIMIT_RANGE = Range(0, 3600, low_open=True, why="a sanity bound: an hour a 
 
 
 def _add_grade_policy(sub):
-    """grade-policy: the instructor's mode of notebook 12 (singlib.grading)."""
+    """grade-policy: the instructor's mode of notebook 13 (singlib.grading)."""
     gp = _add_command(sub, "grade-policy", "grade a learner's policy class in its own process, which sees only "
                       "observations, on scenes nobody has seen", _grade_policy)
     gp.add_argument("file", metavar="FILE", help="the learner's .py file that defines the policy class")

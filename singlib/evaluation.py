@@ -315,7 +315,7 @@ def first_scenes(results: dict, n: int) -> dict:
     return {**results, **summarize(records), "episodes": n, "records": records}
 
 
-# --- a policy of your own (notebook 12) ------------------------------------------------------------------------
+# --- a policy of your own (notebook 13) ------------------------------------------------------------------------
 OBSERVED_INFO_KEYS = frozenset({"visual_state", "heightmap", "target_mask", "edge_distances", "pushes", "push",
                                 "terminal"})
 """What a policy may read from the env's info without declaring more: what the robot's camera and its own last
