@@ -8,7 +8,8 @@ the checkout it
 1. builds singlib as PyPI would deliver it: an sdist from a copy of the checkout's files (git's tracked and
    untracked-but-not-ignored ones), then the wheel from that sdist (``python -m build``);
 2. makes a fresh venv and installs torch (``SINGLIB_TORCH``, default ``torch==2.13.0``), then the wheel and
-   its ``course`` extra (JupyterLab, ipykernel), as the README's install line does; ``PYTHON`` names the Python the venv is made from (default: the one running this script);
+   its ``course`` extra (JupyterLab, ipykernel), as the README's install line does, and checks ``jupyter lab
+   --version``; ``PYTHON`` names the Python the venv is made from (default: the one running this script);
 3. runs ``singlib course my-course`` from that venv and starts that venv's ``jupyter lab`` in ``my-course`` (on
    127.0.0.1, a free port, a token, no browser, ``SINGLIB_FAST=1``, its own Jupyter, IPython and matplotlib folders,
    no ``PYTHONPATH``);
