@@ -16,9 +16,10 @@ from setuptools.command.build_py import build_py
 HERE = Path(__file__).resolve().parent
 BUNDLED = {"notebooks": "bundled/notebooks", "results": "bundled/results"}   # checkout folder -> inside the package
 SKIPPED_NAMES = shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__", "*.pyc")
-NOT_BUNDLED = {"results/shift/evaluations"}
+NOT_BUNDLED = {"results/shift/evaluations", "results/twin/evaluations/2d"}
 """Checkout folders the wheel leaves out: the shift study's per-cell files (7 MB), which only the study itself reads
-to resume; the course reads the study's results.json."""
+to resume (the course reads the study's results.json), and the twin's 2D side of each actor (1.8 MB), which only
+experiments/twin_evaluation.py reads (notebook 12 reads results.json and the 3D records)."""
 RESULT_FILES_NOT_BUNDLED = shutil.ignore_patterns("*.pt", "*.pt.sha256")
 """The reported agents' actors (float32, a few MB each, kept beside their records in results/): the checkout's, for
 later studies; the wheel ships its own float16 actors in singlib/models."""

@@ -163,6 +163,8 @@ def test_the_wheel_carries_the_course_the_results_and_the_licence(installed_whee
                  "shift/results.json", "beyond/results.json"):
         assert (bundled / "results" / name).exists(), name
     assert not (bundled / "results" / "shift" / "evaluations").exists()    # the study's cells stay in the checkout
+    assert (bundled / "results" / "twin" / "evaluations" / "es.json").exists()             # notebook 12 reads it
+    assert not (bundled / "results" / "twin" / "evaluations" / "2d").exists()             # the script's alone
     assert not list((bundled / "results").rglob("*.pt")), "the reported actors stay in the checkout"
     assert list(site.glob("singlib-*.dist-info/licenses/LICENSE"))
     megabytes = wheel.stat().st_size / 1e6
