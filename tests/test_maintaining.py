@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 GUIDE = (ROOT / "docs" / "maintaining.md").read_text(encoding="utf-8")
 CODE = [" ".join(code.split()) for code in re.findall(r"`([^`]+)`", GUIDE)]
 PATHS = sorted({c for c in CODE if re.fullmatch(r"[\w./-]+\.(py|md|sh|ipynb|toml)|[\w.-]+/[\w./-]*", c)
-                and "NN" not in c and "<" not in c and not c.startswith("runs/")})
+                and "NN" not in c and "<" not in c and not c.startswith(("runs/", ".venv"))})
 COMMANDS = sorted({c for c in CODE if " " in c and c.startswith((".venv/bin/python -m pytest", "python ", "bash ",
                                                                  "OMP_NUM_THREADS=1 python", "SINGLIB_FAST=1 "))})
 
