@@ -63,6 +63,9 @@ def aggregate_numbers(agg: dict) -> set[str]:
 
 def comparison_numbers(test: dict) -> set[str]:
     found = rate(test["difference"]) | p_value(test["p_seeds"])
+    for key in ("p_permutation", "p_permutation_floor"):       # the exact test over seeds, and its smallest p
+        if key in test:
+            found |= p_value(test[key])
     for x in test.get("ci", ()):
         found |= rate(x)
     if "scene_pairs" in test:
@@ -297,7 +300,7 @@ def test_the_readme_headlines_the_seed_level_test():
     beyond = section(ROOT / "README.md", "## Beyond the paper", "## Read more")
     row = next(r for r in read_json(RESULTS / "beyond" / "results.json", "beyond")["paired_last"]
                if r["policy"] == "rl-bc-es" and r["reference"] == "rl")
-    assert f"{row['p_seeds']:.2f}" in beyond and "training seeds" in beyond
+    assert any(f"{row['p_seeds']:.{digits}f}" in beyond for digits in (2, 3)) and "training seeds" in beyond
     assert "McNemar p < 0.001" not in beyond, "the pooled scene pairs are not the headline"
     results = section(ROOT / "README.md", "## Results", "## Beyond the paper")
     assert "over training seeds" in results and "pooled" not in results.split("CI (Wilson, pooled)")[-1]
