@@ -5,13 +5,17 @@ Run: OMP_NUM_THREADS=1 python benchmarks/bench_push_step.py [--pushes 600] [--re
 Random pushes on random scenes (the same ones in every run), each ``env.step`` timed whole (CPU time of the
 process), then once more with the parts timed apart (a few per cent slower, for the timers):
 
-* physics -- pymunk's ``Space.step`` (the C solver), the floor of a push;
+* physics -- Chipmunk's ``cpSpaceStep`` (the C solver), the floor of a push: timed by a stand-in for pymunk's
+  ``_chipmunk.lib`` whose ``cpSpaceStep`` is timed (so the same call is timed whether the code steps through
+  ``Space.step`` or calls the C function), less the timer's own cost a call (calibrated on a trivial C call);
 * stroke and settle loop -- our Python around it: driving the finger, the still-and-overlap checks;
 * p1 search -- where the finger comes down, and the invalid-push check;
 * observation -- the heightmap, the masks, the full state (``observation.observe``);
 * maps -- the ES/LES decision of a shaped reward (none with the sparse reward);
 * end test -- singulated, fell, invalid (``terminal.terminal_reason``);
 * other -- the rest of ``env.step`` (copies of the views into ``info``, the action check).
+
+The last line is the push step's mean over the physics' mean: how many times its floor a push costs.
 
 ``--baseline REF`` times the singlib of another commit the same way, alternating the two in fresh processes
 (``--rounds`` each), so that both see the same machine load; it prints each side's medians and their ratio.
@@ -38,7 +42,7 @@ PARTS = ("physics", "stroke and settle loop", "p1 search", "observation", "maps"
 
 def measure(pushes: int, reward: str, seed: int = 0) -> dict:
     """Median CPU ms a push: whole (uninstrumented), then the parts (their means, which add up to the mean step)."""
-    import pymunk
+    import pymunk.space
 
     from singlib import env as env_module
     from singlib import rewards, sim
@@ -76,7 +80,13 @@ def measure(pushes: int, reward: str, seed: int = 0) -> dict:
         setattr(owner, name, wrapper)
         patched.append((owner, name, original))
 
-    timed(pymunk.Space, "step", "physics")
+    solver_calls = [0]
+    timed_lib = _TimedSolver(pymunk.space.lib, spent, solver_calls)
+    patched.append((pymunk.space, "lib", pymunk.space.lib))
+    pymunk.space.lib = timed_lib                              # what Space.step calls
+    if hasattr(sim, "chipmunk"):                              # what the simulator calls directly, if it does
+        patched.append((sim, "chipmunk", sim.chipmunk))
+        sim.chipmunk = timed_lib
     timed(env_module, "plan_push", "p1 search")
     timed(env_module, "finger_lands_on_object", "p1 search")
     timed(env_module, "observe", "observation")
@@ -92,10 +102,57 @@ def measure(pushes: int, reward: str, seed: int = 0) -> dict:
         for owner, name, original in reversed(patched):
             setattr(owner, name, original)
     total = float(np.sum(parts_run))
-    spent["stroke and settle loop"] -= spent["physics"]      # the physics ran inside push and settle
+    inside, outside = _timer_cost_per_call()
+    spent["physics"] -= solver_calls[0] * inside
+    # The physics ran inside push and settle, and so did the timing of it, outside its own window.
+    spent["stroke and settle loop"] -= spent["physics"] + solver_calls[0] * (inside + outside)
     spent["other"] = total - sum(v for k, v in spent.items() if k != "other")
     return {"push_step_ms": float(np.median(whole) * 1e3), "mean_step_ms": float(np.mean(whole) * 1e3),
-            "parts_ms": {k: v / pushes * 1e3 for k, v in spent.items()}, "pushes": pushes, "reward": reward}
+            "parts_ms": {k: v / pushes * 1e3 for k, v in spent.items()}, "pushes": pushes, "reward": reward,
+            "solver_calls_per_push": solver_calls[0] / pushes}
+
+
+class _TimedSolver:
+    """A stand-in for pymunk's ``_chipmunk.lib``: every C function as it is, ``cpSpaceStep`` timed into
+    ``spent["physics"]`` (CPU seconds) and counted in ``calls[0]``."""
+
+    def __init__(self, lib, spent: dict, calls: list):
+        for name in dir(lib):
+            setattr(self, name, getattr(lib, name))
+        self.cpSpaceStep = _timed(lib.cpSpaceStep, spent, calls)
+
+
+def _timed(function, spent: dict, calls: list):
+    """``function`` with its CPU time added to ``spent["physics"]`` and its calls counted in ``calls[0]``."""
+    def wrapper(*args):
+        start = clock()
+        try:
+            return function(*args)
+        finally:
+            spent["physics"] += clock() - start
+            calls[0] += 1
+    return wrapper
+
+
+def _timer_cost_per_call(calls: int = 200_000) -> tuple[float, float]:
+    """CPU seconds the timing adds to a call, (inside its own window, outside it): a trivial C call
+    (``cpSpaceGetIterations``) timed as ``_timed`` times the solver, against the same calls untimed."""
+    import pymunk
+    from pymunk._chipmunk import lib
+
+    handle = pymunk.Space()._space
+    spent = {"physics": 0.0}
+    timed_trivial = _timed(lib.cpSpaceGetIterations, spent, [0])
+    start = clock()
+    for _ in range(calls):
+        timed_trivial(handle)
+    whole = clock() - start
+    start = clock()
+    for _ in range(calls):
+        lib.cpSpaceGetIterations(handle)
+    alone = clock() - start
+    inside = max(spent["physics"] - alone, 0.0) / calls               # the window held the call, and this
+    return inside, max((whole - alone) / calls - inside, 0.0)         # all the timing added, less the inside
 
 
 def table(results: dict[str, dict]) -> str:
@@ -111,6 +168,8 @@ def table(results: dict[str, dict]) -> str:
     lines.append(row("push step (mean)", [results[n]["mean_step_ms"] for n in names]))
     for part in PARTS:
         lines.append(row(f"  {part} (mean)", [results[n]["parts_ms"][part] for n in names]))
+    lines.append(row("push step / physics (means)",
+                     [results[n]["mean_step_ms"] / results[n]["parts_ms"]["physics"] for n in names]))
     return "\n".join(lines)
 
 

@@ -51,7 +51,12 @@ def validate_action(action) -> np.ndarray:
 
 def action_to_push(action, config: SingulationConfig = SingulationConfig()) -> tuple[float, float]:
     """(theta in rad, d in m) of a normalised action (validated)."""
-    a0, a1 = validate_action(action)
+    return valid_action_to_push(validate_action(action), config)
+
+
+def valid_action_to_push(action: np.ndarray, config: SingulationConfig = SingulationConfig()) -> tuple[float, float]:
+    """``action_to_push`` of an action ``validate_action`` has already returned (float64 (2,)), unchecked."""
+    a0, a1 = action
     d_min, d_max = config.push_distance_range
     return math.pi * a0, d_min + (a1 + 1) / 2 * (d_max - d_min)
 

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import rewards
-from .actions import action_to_push, validate_action
+from .actions import valid_action_to_push, validate_action
 from .config import SingulationConfig
 from .observation import observation_bounds, observe, visual_image
 from .push import finger_lands_on_object, plan_push
@@ -372,7 +372,7 @@ class SingulationEnv(gym.Env):
 
         info holds ``frames`` when the motion is recorded (record_frames, or a render mode that shows it).
         """
-        theta, distance = action_to_push(action, self.config)
+        theta, distance = valid_action_to_push(action, self.config)
         before = self._exact_visual_state        # the rewards are defined on the exact V, not the sensed one
         boxes = self.sim.boxes()
         plan = plan_push(boxes, theta, distance, self.config)
@@ -396,7 +396,8 @@ class SingulationEnv(gym.Env):
                                         self.config.singulation_distance, self.config.max_steps)
         self._see(boxes)
         reward = self.reward_fn(before, action, self.terminal)
-        info = self._info(push=plan.as_dict(), settled=settled, sim_steps=self.sim.steps - steps_before, **extra)
+        info = self._info(boxes, push=plan.as_dict(), settled=settled, sim_steps=self.sim.steps - steps_before,
+                          **extra)
         return reward, info
 
     def _show(self, frames: list, restart: bool = False) -> None:
@@ -426,8 +427,10 @@ class SingulationEnv(gym.Env):
             obs["full_state"] = views["full_state"].copy()
         return obs
 
-    def _info(self, **extra) -> dict:
+    def _info(self, boxes: list | None = None, **extra) -> dict:
+        """The info dict of the state now (class docstring, "Info"); boxes: ``self.sim.boxes()`` if known."""
         views = self._views
+        boxes = self.sim.boxes() if boxes is None else boxes
         maps = {name: views[name].copy() for name in MAP_KEYS} if self.info_maps else {}
         return {
             **maps,
@@ -436,6 +439,6 @@ class SingulationEnv(gym.Env):
             "terminal": self.terminal,
             "pushes": self.pushes,
             "obstacles": len(self.sim.obstacle_indices()),
-            "boxes": [(b.x, b.y, b.yaw, b.half_length, b.half_width, b.half_height) for b in self.sim.boxes()],
+            "boxes": [(b.x, b.y, b.yaw, b.half_length, b.half_width, b.half_height) for b in boxes],
             **extra,
         }

@@ -83,14 +83,14 @@ def penetration_depths(rects_a: np.ndarray, rects_b: np.ndarray) -> np.ndarray:
     minimum over axes). Positive = overlapping that deeply; zero or negative =
     apart (touching at 0; a negative value is a lower bound on the gap).
     """
-    a = np.asarray(rects_a, dtype=float)
-    b = np.asarray(rects_b, dtype=float)
-    ca, sa = np.cos(a[:, 2])[:, None], np.sin(a[:, 2])[:, None]        # a's length axis (ca, sa), (k, 1)
-    cb, sb = np.cos(b[:, 2])[None, :], np.sin(b[:, 2])[None, :]        # b's length axis, (1, n)
-    la, wa = a[:, 3:4], a[:, 4:5]
-    lb, wb = b[None, :, 3], b[None, :, 4]
-    dx = b[None, :, 0] - a[:, 0:1]                                     # centre to centre, (k, n)
-    dy = b[None, :, 1] - a[:, 1:2]
+    # One contiguous row per field (x, y, yaw, half-length, half-width): NumPy broadcasts contiguous rows several
+    # times faster than strided columns, and every element is computed alike either way.
+    ax, ay, ayaw, la, wa = (row[:, None] for row in np.asarray(rects_a, dtype=float).reshape(-1, 5).T.copy())
+    bx, by, byaw, lb, wb = (row[None, :] for row in np.asarray(rects_b, dtype=float).reshape(-1, 5).T.copy())
+    ca, sa = np.cos(ayaw), np.sin(ayaw)                                # a's length axis (ca, sa), (k, 1)
+    cb, sb = np.cos(byaw), np.sin(byaw)                                # b's length axis, (1, n)
+    dx = bx - ax                                                       # centre to centre, (k, n)
+    dy = by - ay
     cos_ab = np.abs(ca * cb + sa * sb)      # |cos| and |sin| of the angle between the two boxes
     sin_ab = np.abs(sa * cb - ca * sb)
     # On each axis: half-width of a's projection + half-width of b's - distance of the projected centres.
@@ -102,25 +102,58 @@ def penetration_depths(rects_a: np.ndarray, rects_b: np.ndarray) -> np.ndarray:
 
 
 def first_free_along_ray(start: np.ndarray, direction: np.ndarray, distances: np.ndarray, yaw: float,
-                         half_length: float, half_width: float, obstacles: np.ndarray, clearance: float = 0.0,
-                         chunk: int = 32) -> int | None:
+                         half_length: float, half_width: float, obstacles: np.ndarray,
+                         clearance: float = 0.0) -> int | None:
     """Slide a rectangle along a ray and return the index of the first free spot, or None.
 
     The rectangle (half_length, half_width, turned by yaw) is centred at
     start + distances[i] * direction for increasing i; a spot is free when its
     SAT overlap with every rectangle in ``obstacles`` (rows as in
-    ``penetration_depths``) is <= -clearance. Spots are tested ``chunk`` at a
-    time because the first few are usually free.
+    ``penetration_depths``) is <= -clearance.
+
+    The spots are walked one at a time in plain Python, each stopping at its first obstacle that overlaps: most
+    spots near the start overlap the obstacle that stopped the spot before (tested first), and the first free
+    spot is usually reached after a dozen. Each overlap is ``penetration_depths``' arithmetic, term by term and
+    in the same order, on the same doubles (Python floats round as NumPy's float64 does), so the answer is the
+    one ``penetration_depths`` gives (tests/test_geometry.py); what depends only on the two shapes (the angle
+    between them, the projected half-widths) is computed once per obstacle.
     """
-    for first in range(0, len(distances), chunk):
-        d = distances[first:first + chunk]
-        centres = start[None, :] + d[:, None] * direction[None, :]
-        rects = np.column_stack([centres, np.tile([yaw, half_length, half_width], (len(d), 1))])
-        if len(obstacles) == 0:
-            return first
-        free = np.all(penetration_depths(rects, obstacles) <= -clearance, axis=1)
-        if free.any():
-            return first + int(np.argmax(free))
+    distances = np.asarray(distances, dtype=float)
+    if len(distances) == 0:
+        return None
+    if len(obstacles) == 0:
+        return 0
+    bx, by, byaw, lb, wb = np.asarray(obstacles, dtype=float).reshape(-1, 5).T.copy()
+    yaws = np.full(1, yaw, dtype=float)
+    ca, sa = float(np.cos(yaws)[0]), float(np.sin(yaws)[0])           # the mover's axis, by NumPy's cos and sin
+    cb, sb = np.cos(byaw), np.sin(byaw)
+    la, wa = float(half_length), float(half_width)
+    cos_ab, sin_ab = np.abs(ca * cb + sa * sb), np.abs(sa * cb - ca * sb)
+    # Per obstacle: its centre, its axis and the four sums of projected half-widths of penetration_depths.
+    rows = list(zip(bx.tolist(), by.tolist(), cb.tolist(), sb.tolist(),
+                    (la + lb * cos_ab + wb * sin_ab).tolist(), (wa + lb * sin_ab + wb * cos_ab).tolist(),
+                    (lb + la * cos_ab + wa * sin_ab).tolist(), (wb + la * sin_ab + wa * cos_ab).tolist(),
+                    strict=True))
+    limit = -clearance
+    (sx, sy), (ux, uy) = np.asarray(start, dtype=float).tolist(), np.asarray(direction, dtype=float).tolist()
+
+    def overlaps(cx: float, cy: float, row: tuple) -> bool:
+        """The rectangle at (cx, cy) overlaps this obstacle by more than -clearance on all four axes."""
+        ox, oy, cos_b, sin_b, on_a_length, on_a_width, on_b_length, on_b_width = row
+        dx, dy = ox - cx, oy - cy
+        return (on_a_length - abs(dx * ca + dy * sa) > limit and on_a_width - abs(dy * ca - dx * sa) > limit
+                and on_b_length - abs(dx * cos_b + dy * sin_b) > limit
+                and on_b_width - abs(dy * cos_b - dx * sin_b) > limit)
+
+    last = 0                                                           # the obstacle that stopped the last spot
+    for index, distance in enumerate(distances.tolist()):
+        cx, cy = sx + distance * ux, sy + distance * uy
+        if overlaps(cx, cy, rows[last]):
+            continue
+        hit = next((j for j, row in enumerate(rows) if j != last and overlaps(cx, cy, row)), None)
+        if hit is None:
+            return index
+        last = hit
     return None
 
 

@@ -120,26 +120,44 @@ def pixel_centres(config: SingulationConfig = SingulationConfig()) -> tuple[np.n
     return xy[..., 0], xy[..., 1]
 
 
-def _footprint_window(box: Box, config: SingulationConfig):
-    """The pixels a footprint covers: a (row slice, col slice) window and a bool mask over it.
+def _footprint_windows(boxes: list[Box], config: SingulationConfig) -> list:
+    """The pixels each footprint covers: for every box, None if it is wholly off the image, else a
+    (row slice, col slice) window of the image and a bool mask over it (True where the pixel centre lies inside).
 
-    A pixel is covered when its centre lies inside the footprint. Returns None
-    if the footprint is entirely off the image.
+    All boxes are tested in one set of array operations: each box's window starts at the first row and column
+    whose centres can be within reach (the half-diagonal) of its centre and is ``size`` pixels a side, the
+    widest window any box needs; the pixels past a box's own reach are more than a pixel from it and so never
+    inside. Every pixel is tested by the same arithmetic, one element at a time, as a window of its own would
+    test it: the masks do not depend on the other boxes.
     """
     n = config.image_size
-    reach = math.hypot(box.half_length, box.half_width)
-    # The pixels whose centres can be within reach of the box centre (floor and ceil: never one too few).
-    c0 = max(math.floor(pixel_column(box.x - reach, config)), 0)
-    c1 = min(math.ceil(pixel_column(box.x + reach, config)) + 1, n)
-    r0 = max(math.floor(pixel_row(box.y + reach, config)), 0)
-    r1 = min(math.ceil(pixel_row(box.y - reach, config)) + 1, n)
-    if c0 >= c1 or r0 >= r1:
-        return None
-    px = pixel_centre_x(np.arange(c0, c1), config)[None, :] - box.x      # pixel-centre x - box x, (1, w)
-    py = pixel_centre_y(np.arange(r0, r1), config)[:, None] - box.y      # pixel-centre y - box y, (h, 1)
-    c, si = math.cos(box.yaw), math.sin(box.yaw)
-    inside = (np.abs(c * px + si * py) <= box.half_length) & (np.abs(c * py - si * px) <= box.half_width)
-    return (slice(r0, r1), slice(c0, c1)), inside
+    starts, ends = [], []                                  # (first row, first col), (row, col) past the reach
+    for box in boxes:
+        reach = math.hypot(box.half_length, box.half_width)
+        # The pixels whose centres can be within reach of the box centre (floor and ceil: never one too few).
+        starts.append((math.floor(pixel_row(box.y + reach, config)),
+                       math.floor(pixel_column(box.x - reach, config))))
+        ends.append((math.ceil(pixel_row(box.y - reach, config)) + 1,
+                     math.ceil(pixel_column(box.x + reach, config)) + 1))
+    first = np.array(starts).reshape(-1, 2)
+    size = int((np.array(ends).reshape(-1, 2) - first).max(initial=1))
+    steps = np.arange(size)
+    poses = np.array([(box.x, box.y, box.yaw, box.half_length, box.half_width) for box in boxes]).reshape(-1, 5)
+    x, y, half_length, half_width = (poses[:, k, None, None] for k in (0, 1, 3, 4))
+    px = pixel_centre_x(first[:, 1, None, None] + steps[None, None, :], config) - x     # (k, 1, size)
+    py = pixel_centre_y(first[:, 0, None, None] + steps[None, :, None], config) - y     # (k, size, 1)
+    c = np.array([math.cos(box.yaw) for box in boxes]).reshape(-1, 1, 1)
+    si = np.array([math.sin(box.yaw) for box in boxes]).reshape(-1, 1, 1)
+    inside = (np.abs(c * px + si * py) <= half_length) & (np.abs(c * py - si * px) <= half_width)
+    windows = []
+    for (r0, c0), (r1, c1), mask in zip(starts, ends, inside, strict=True):
+        top, left = max(r0, 0), max(c0, 0)                 # the window cut at the image border
+        bottom, right = min(r1, n), min(c1, n)
+        if top >= bottom or left >= right:
+            windows.append(None)
+            continue
+        windows.append(((slice(top, bottom), slice(left, right)), mask[top - r0:bottom - r0, left - c0:right - c0]))
+    return windows
 
 
 def heightmap_and_mask(boxes: list[Box], config: SingulationConfig = SingulationConfig()):
@@ -153,8 +171,7 @@ def heightmap_and_mask(boxes: list[Box], config: SingulationConfig = Singulation
     n = config.image_size
     heights = np.zeros((n, n), np.float32)
     owner = np.full((n, n), -1, np.int16)
-    for index, box in enumerate(boxes):
-        window = _footprint_window(box, config)
+    for index, (box, window) in enumerate(zip(boxes, _footprint_windows(boxes, config), strict=True)):
         if window is None:
             continue
         region, inside = window

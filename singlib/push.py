@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import SingulationConfig
-from .geometry import Box, first_free_along_ray, penetration_depths, rectangles_of
+from .geometry import Box, first_free_along_ray, rectangles_of
 
 
 @dataclass(frozen=True)
@@ -45,11 +45,6 @@ class PushPlan:
 def blockers(boxes: list[Box], push_height: float) -> list[Box]:
     """The boxes the finger would hit at push_height: the target and every box taller than it."""
     return [b for i, b in enumerate(boxes) if i == 0 or b.height > push_height]
-
-
-def _squares(centres: np.ndarray, theta: float, side: float) -> np.ndarray:
-    """Squares of this side (m) at these centres (k, 2), turned by theta, as rectangle rows (k, 5)."""
-    return np.column_stack([centres, np.tile([theta, side / 2, side / 2], (len(centres), 1))])
 
 
 def find_p1_offset(boxes: list[Box], theta: float, push_height: float,
@@ -87,5 +82,7 @@ def finger_lands_on_object(boxes: list[Box], plan: PushPlan, config: Singulation
 
     The p1 search makes this impossible in practice; the check stays as the code's safety net.
     """
-    finger = _squares(plan.p1[None], plan.theta, config.finger_size)
-    return bool((penetration_depths(finger, rectangles_of(blockers(boxes, plan.push_height))) > 0).any())
+    # The finger lands on a box when the spot p1 is not free: an overlap > 0 with a box it would hit.
+    half = config.finger_size / 2
+    return first_free_along_ray(plan.p1, np.zeros(2), np.zeros(1), plan.theta, half, half,
+                                rectangles_of(blockers(boxes, plan.push_height)), clearance=0.0) is None

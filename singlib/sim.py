@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk import lib as chipmunk
 
 from .config import SingulationConfig
 from .geometry import Box, effective_friction_radius, penetration_depths, rectangles_of
@@ -36,6 +37,12 @@ ALL_OBJECTS = TARGET_LAYER | TALL_LAYER | SHORT_LAYER
 
 FRAME_RATE = 24.0
 """Frames per simulated second of a recorded push (every 10th physics step at 240 Hz)."""
+
+# The hot loops of a push (the finger's stroke, the settle test, every physics step) read and write the bodies
+# through Chipmunk's C functions (pymunk's ``_chipmunk.lib``) on the C handles pymunk keeps (``body._body``,
+# ``space._space``), not through pymunk's properties: ``body.position`` builds a Vec2d (~2 us), the C getter
+# returns the same two doubles in ~0.3 us; ``space.step(dt)`` adds ~1 us of bookkeeping (for callbacks, which
+# this world does not use) around ``cpSpaceStep``. The numbers are the very same doubles either way.
 
 
 def quintic(tau: float) -> float:
@@ -57,8 +64,10 @@ class SimObject:
 
     def box(self) -> Box:
         """The object's current footprint pose as a Box (metres, radians)."""
-        x, y = self.body.position
-        return Box(x / MM, y / MM, self.body.angle, self.half_length, self.half_width, self.half_height)
+        handle = self.body._body
+        position = chipmunk.cpBodyGetPosition(handle)
+        return Box(position.x / MM, position.y / MM, chipmunk.cpBodyGetAngle(handle), self.half_length,
+                   self.half_width, self.half_height)
 
 
 @dataclass(frozen=True)
@@ -185,22 +194,23 @@ class Simulator:
         still_linear, still_angular = cfg.settle_speed * MM, cfg.settle_angular_speed
         half = cfg.half_workspace * MM
         settled, peak = True, 0.0
-        # The hottest loop of a push (every settle_check_every physics steps): _off_table inlined, one read of
-        # each pymunk property.
+        get_position, get_velocity = chipmunk.cpBodyGetPosition, chipmunk.cpBodyGetVelocity
+        # The hottest loop of a push (every settle_check_every physics steps): _off_table inlined, the C getters.
         for i, obj in enumerate(self.objects):
             if not obj.on_table:
                 continue
-            body = obj.body
+            handle = obj.body._body
             if i > 0:
-                x, y = body.position
-                if abs(x) > half or abs(y) > half:
+                position = get_position(handle)
+                if abs(position.x) > half or abs(position.y) > half:
                     self.remove(i)
                     continue
-            speed = math.hypot(*body.velocity)
+            velocity = get_velocity(handle)
+            speed = math.hypot(velocity.x, velocity.y)
             if speed > peak:
                 peak = speed
             if settled:
-                settled = speed <= still_linear and abs(body.angular_velocity) <= still_angular
+                settled = speed <= still_linear and abs(chipmunk.cpBodyGetAngularVelocity(handle)) <= still_angular
         self.max_speed_seen = max(self.max_speed_seen, peak / MM)
         return settled
 
@@ -242,14 +252,14 @@ class Simulator:
     # --- time ------------------------------------------------------------------------------
     def step(self, n: int = 1):
         """Advance the physics by n steps of time_step (recording a frame on the interval when recording)."""
-        dt = self.config.time_step
+        dt, space_step, space = self.config.time_step, chipmunk.cpSpaceStep, self.space._space
         if self.recording is None:
             for _ in range(n):
-                self.space.step(dt)
+                space_step(space, dt)
         else:
             start, every = self.steps, self._frame_every
             for k in range(1, n + 1):
-                self.space.step(dt)
+                space_step(space, dt)
                 if (start + k) % every == 0:
                     self.recording.append(self.frame(self.time + k * dt))
                     self._recorded_step = start + k
@@ -333,17 +343,20 @@ class Simulator:
         body.angular_velocity = 0.0
         self.space.add(body, self.finger)
         (x1, y1), (dx, dy), dt = p1, stroke, cfg.time_step
-        every, space_step, recording = cfg.settle_check_every, self.space.step, self.recording is not None
+        every, recording = cfg.settle_check_every, self.recording is not None
+        space, finger = self.space._space, body._body
+        space_step, get_position = chipmunk.cpSpaceStep, chipmunk.cpBodyGetPosition
+        set_velocity = chipmunk.cpBodySetVelocity
         try:
             for k in range(n):
                 s = quintic((k + 1) / n)
-                x, y = body.position
+                position = get_position(finger)
                 # A kinematic body moves by its velocity: aim to be exactly on the path after this step.
-                body.velocity = ((x1 + s * dx - x) / dt, (y1 + s * dy - y) / dt)
+                set_velocity(finger, ((x1 + s * dx - position.x) / dt, (y1 + s * dy - position.y) / dt))
                 if recording:
                     self.step()
                 else:                                   # self.step() without its per-call overhead
-                    space_step(dt)
+                    space_step(space, dt)
                     self.time += dt
                     self.steps += 1
                 if k % every == 0:

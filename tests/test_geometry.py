@@ -1,4 +1,4 @@
-"""Geometry: the SAT overlap depth against Shapely, footprint distances, the friction radius."""
+"""Geometry: the SAT overlap depth against Shapely, the walk along a ray, footprint distances, the friction radius."""
 
 import math
 
@@ -7,8 +7,8 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from singlib.geometry import (Box, effective_friction_radius, footprint_distances, footprint_polygons,
-                              penetration_depths, rectangles_of)
+from singlib.geometry import (Box, effective_friction_radius, first_free_along_ray, footprint_distances,
+                              footprint_polygons, penetration_depths, rectangles_of)
 
 coordinate = st.floats(-0.05, 0.05)
 half = st.floats(0.003, 0.03)
@@ -69,3 +69,33 @@ def test_friction_radius_matches_numerical_integration():
         u = (np.arange(n) + 0.5) / n * 2 - 1
         gx, gy = np.meshgrid(u * a, u * b)
         assert math.isclose(effective_friction_radius(a, b), np.mean(np.hypot(gx, gy)), rel_tol=1e-4)
+
+
+def _first_free_by_penetration_depths(start, direction, distances, yaw, half_length, half_width, obstacles,
+                                      clearance):
+    """The first free spot by the definition: every spot's penetration_depths against every obstacle at once."""
+    centres = start[None, :] + distances[:, None] * direction[None, :]
+    spots = np.column_stack([centres, np.tile([yaw, half_length, half_width], (len(distances), 1))])
+    free = np.all(penetration_depths(spots, obstacles) <= -clearance, axis=1)
+    return int(np.argmax(free)) if free.any() else None
+
+
+def test_the_walk_along_a_ray_finds_the_spot_penetration_depths_finds():
+    """first_free_along_ray walks spot by spot in Python floats; it must stop where the definition does, also
+    when a spot touches an obstacle exactly (axis-aligned boxes on a grid) and for a clearance."""
+    rng = np.random.default_rng(41)
+    for trial in range(400):
+        grid = trial % 2 == 0             # axis-aligned boxes on a grid of 2^-8 m (exact doubles): exact touches
+        n = int(rng.integers(1, 14))
+        yaws = np.zeros(n) if grid else rng.uniform(-math.pi, math.pi, n)
+        centres = (rng.integers(-16, 17, (n, 2)) * 2.0 ** -8) if grid else rng.uniform(-0.06, 0.06, (n, 2))
+        sizes = (rng.integers(1, 7, (n, 2)) * 2.0 ** -8) if grid else rng.uniform(0.003, 0.03, (n, 2))
+        obstacles = np.column_stack([centres, yaws, sizes])
+        yaw = 0.0 if grid else float(rng.uniform(-math.pi, math.pi))
+        direction = np.array([1.0, 0.0]) if grid else np.array([math.cos(yaw), math.sin(yaw)])
+        start = np.zeros(2) if grid else rng.uniform(-0.02, 0.02, 2)
+        distances = (2.0 ** -8 if grid else 0.0025) * np.arange(int(rng.integers(1, 60)))
+        half_length, half_width = (2.0 ** -8 * int(rng.integers(1, 5)),) * 2 if grid else rng.uniform(0.003, 0.02, 2)
+        clearance = 0.0 if trial % 3 else 2.0 ** -9
+        args = (start, direction, distances, yaw, half_length, half_width, obstacles, clearance)
+        assert first_free_along_ray(*args) == _first_free_by_penetration_depths(*args), trial
