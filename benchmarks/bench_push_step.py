@@ -101,8 +101,8 @@ def measure(pushes: int, reward: str, seed: int = 0) -> dict:
     finally:
         for owner, name, original in reversed(patched):
             setattr(owner, name, original)
-    total = float(np.sum(parts_run))
     inside, outside = _timer_cost_per_call()
+    total = float(np.sum(parts_run)) - solver_calls[0] * (inside + outside)     # the push steps, less the timing
     spent["physics"] -= solver_calls[0] * inside
     # The physics ran inside push and settle, and so did the timing of it, outside its own window.
     spent["stroke and settle loop"] -= spent["physics"] + solver_calls[0] * (inside + outside)

@@ -45,8 +45,10 @@ FRAME_RATE = 24.0
 # this world does not use) around ``cpSpaceStep``. The numbers are the very same doubles either way.
 
 
-def quintic(tau: float) -> float:
-    """Minimum-jerk time law s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1], zero speed at both ends."""
+def quintic(tau):
+    """Minimum-jerk time law s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1], zero speed at both ends.
+
+    tau: a float or an array of them (each element computed alike)."""
     return tau * tau * tau * (10 + tau * (-15 + 6 * tau))
 
 
@@ -347,12 +349,14 @@ class Simulator:
         space, finger = self.space._space, body._body
         space_step, get_position = chipmunk.cpSpaceStep, chipmunk.cpBodyGetPosition
         set_velocity = chipmunk.cpBodySetVelocity
+        # Where the finger is to be after each step k (mm): p1 + s((k + 1) / n) (p2 - p1), all n points at once.
+        s = quintic(np.arange(1, n + 1) / n)
+        path = zip((x1 + s * dx).tolist(), (y1 + s * dy).tolist(), strict=True)
         try:
-            for k in range(n):
-                s = quintic((k + 1) / n)
+            for k, (x, y) in enumerate(path):
                 position = get_position(finger)
                 # A kinematic body moves by its velocity: aim to be exactly on the path after this step.
-                set_velocity(finger, ((x1 + s * dx - position.x) / dt, (y1 + s * dy - position.y) / dt))
+                set_velocity(finger, ((x - position.x) / dt, (y - position.y) / dt))
                 if recording:
                     self.step()
                 else:                                   # self.step() without its per-call overhead
