@@ -292,10 +292,22 @@ def target_centroid(V) -> tuple[float, float]:
 
 
 def _target_centroid(v: np.ndarray) -> tuple[float, float]:
-    rows, cols = np.nonzero(v == TARGET)
+    rows, cols = pixels_where(v == TARGET).T
     if rows.size == 0:
         raise ValueError("visual state has no target pixel (value 0.5): the target is not visible")
     return float(rows.mean()), float(cols.mean())
+
+
+def pixels_where(mask: np.ndarray) -> np.ndarray:
+    """The True pixels of a 2-D bool mask as int (k, 2) rows of (row, col), row-major: ``np.argwhere(mask)``.
+
+    The same array (values, dtype, order) by way of the flat indices, several times faster than ``np.argwhere``
+    on a 128 x 128 mask (NumPy's 2-D ``nonzero`` is slow).
+    """
+    flat = np.flatnonzero(mask)
+    pixels = np.empty((flat.size, 2), np.intp)
+    np.divmod(flat, mask.shape[1], out=(pixels[:, 0], pixels[:, 1]))
+    return pixels
 
 
 def local_window(centroid, n: int, window_fraction: float = DEFAULT_WINDOW_FRACTION) -> tuple[int, int, int, int]:
@@ -394,10 +406,23 @@ def _validated_map(V, config: SingulationConfig, threshold: float, window_fracti
         raise ValueError(f"threshold must be in [0, 1), got {threshold!r}")
     if not 0 < window_fraction <= 1:
         raise ValueError(f"window_fraction must be in (0, 1], got {window_fraction!r}")
+    last = _last_map[0]
+    if last is not None and np.array_equal(last[0], v):
+        return last                                  # the same V as the call before: the same (read-only) map
     centroid = _target_centroid(v)
     esm, has_obstacles = _empty_space_map(v)
     esm.setflags(write=False)
+    key = v.copy()                                   # v may be the caller's own array, which may change
+    key.setflags(write=False)
+    _last_map[0] = (key, centroid, esm, has_obstacles)
     return v, centroid, esm, has_obstacles
+
+
+_last_map: list = [None]
+"""The last ``_validated_map`` answer (v, centroid, ESM, has obstacles), all read-only. An evaluation decides
+twice on every state (its record's ``decide_both``, then an ES or LES policy's own decision), and a shaped
+reward a third time: the map, most of a decision's time, is then computed once. Kept as one tuple, so a reader
+sees a matching V and map."""
 
 
 def decide(V, local: bool = False, config: SingulationConfig = SingulationConfig(),
@@ -440,11 +465,12 @@ def _decide_on_map(v: np.ndarray, centroid, esm: np.ndarray, has_obstacles: bool
         local_map.setflags(write=False)
         peak = local_map.max()
         if peak > 0:
-            candidates = np.argwhere(local_map > threshold * peak)
+            # The window's pixels above the level are the local map's (it is 0 outside the window), row-major.
+            candidates = pixels_where(esm[r0:r1, c0:c1] > threshold * peak) + np.array([r0, c0])
         else:
             fallbacks.append(EMPTY_WINDOW)
     if candidates is None:
-        candidates = np.argwhere(esm > threshold)
+        candidates = pixels_where(esm > threshold)
     candidates.setflags(write=False)
 
     d_min = config.push_distance_range[0]

@@ -524,3 +524,32 @@ def test_decision_arrays_are_read_only():
             array[0] = 0
     action = es_action(V, config_for(32))
     action[0] = 0.25                                 # the plain action is the caller's own copy
+
+
+def test_a_decision_is_the_same_whether_or_not_its_map_was_kept_from_the_call_before():
+    """The last empty space map is kept for the next decision on the same V (an evaluation decides twice on
+    every state): every field must be what a fresh computation gives, also after the caller changed V in place."""
+    import singlib.heuristics as heuristics
+    from singlib.env import SingulationEnv
+
+    def fields(decision):
+        return (decision.action.tobytes(), decision.theta, decision.distance, decision.distance_px,
+                decision.centroid, decision.best_pixel, decision.candidates.tobytes(), decision.esm.tobytes(),
+                None if decision.local_map is None else decision.local_map.tobytes(), decision.window,
+                decision.fallbacks)
+
+    def fresh(V, local):
+        heuristics._last_map[0] = None
+        return fields(decide(V, local=local))
+
+    env = SingulationEnv()
+    _, info = env.reset(seed=11)
+    V = info["visual_state"].astype(np.float64)          # float64 and contiguous: validation does not copy it
+    for local in (False, True):
+        expected = fresh(V, local)
+        assert fields(decide(V, local=local)) == expected                   # kept from the call before
+        assert fields(decide_both(V)[int(local)]) == expected
+    V[:10, :10] = 1.0                                                        # the caller's array changes
+    for local in (False, True):
+        changed = fields(decide(V, local=local))
+        assert changed == fresh(V, local) and changed != fresh(info["visual_state"], local)
