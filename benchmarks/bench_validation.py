@@ -13,15 +13,27 @@ Then why the rest is not cached, measured on the rl-les actor: where an episode'
 act, the env's step); how many of ``--copies`` episodes repeat exactly when they start from a deep copy of the
 reset environment instead of a reset (a copied pymunk space has no contact cache); and the largest difference
 between the first actions of all scenes computed in one batched forward and one row at a time.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_validation.py --baseline main [--scenes 40] [--repeats 3] [--rounds 3]
+
+times validation as training runs it (cached) for the singlib of another commit and for this tree, alternating the
+two in fresh processes (``--rounds`` each) so that both see the same machine load: CPU seconds an agent-epoch
+(best of ``--repeats`` within a process, median over the rounds), their ratio, where an episode's time goes on
+each side, and whether every actor got the same score on both.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import json
 import math
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -46,7 +58,12 @@ def main():
     parser.add_argument("--scenes", type=int, default=40)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--copies", type=int, default=15)
+    parser.add_argument("--baseline", help="a git ref whose singlib to time beside this one (e.g. main)")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating fresh processes per side (--baseline)")
     args = parser.parse_args()
+    if args.baseline:
+        compare_with(args.baseline, args.scenes, args.repeats, args.rounds)
+        return
     torch.set_num_threads(1)
     actor_input = ActorInput(shipped_model("autoencoder"))
     actors = [load_actor(shipped_model(policy)).actor for policy in LEARNED_POLICIES]
@@ -74,6 +91,83 @@ def main():
     print(f"scores uncached {scores['uncached']}, cached {scores['cached']}: "
           f"{'the same' if scores['uncached'] == scores['cached'] else 'DIFFERENT'}")
     anatomy(actor_input, actors[-1], cached, args.copies)
+
+
+def validation_cost(scenes: int, repeats: int) -> dict:
+    """Cached validation of the three shipped actors on ``scenes`` scenes, as training runs it: CPU seconds an
+    agent-epoch (best of ``repeats``), their scores, and an episode's reset, act and step (ms, the rl-les actor)."""
+    torch.set_num_threads(1)
+    actor_input = ActorInput(shipped_model("autoencoder"))
+    actors = [load_actor(shipped_model(policy)).actor for policy in LEARNED_POLICIES]
+    agents = [type("Agent", (), {"actor": actor})() for actor in actors]       # what validate reads: .actor
+    validator = Validator(actor_input, scenes)
+    validator.first_inputs()
+    best = math.inf
+    for _ in range(repeats):
+        start = time.process_time()
+        scores = [validator(agent, 1) for agent in agents]
+        best = min(best, (time.process_time() - start) / len(agents))
+    return {"seconds": best, "scores": scores, "episode_ms": episode_anatomy(actor_input, actors[-1], validator)}
+
+
+def episode_anatomy(actor_input, actor, validator: Validator) -> dict:
+    """Mean ms an episode of the reset, the policy's acts and the env's steps, and pushes an episode."""
+    policy = LearnedPolicy(actor, actor_input)
+    env = SingulationEnv()
+    seeds = scene_seeds("validation", len(validator.seeds))
+    times, pushes = {"reset": 0.0, "act": 0.0, "step": 0.0}, 0
+    for scene_seed in seeds:
+        start = time.process_time()
+        _, info = env.reset(seed=scene_seed)
+        times["reset"] += time.process_time() - start
+        done = False
+        while not done:
+            start = time.process_time()
+            action = np.asarray(policy.act(info["visual_state"], info), np.float32)
+            times["act"] += time.process_time() - start
+            start = time.process_time()
+            _, _, terminated, truncated, info = env.step(action)
+            times["step"] += time.process_time() - start
+            pushes += 1
+            done = terminated or truncated
+    return {**{k: v / len(seeds) * 1000 for k, v in times.items()}, "pushes": pushes / len(seeds)}
+
+
+def compare_with(baseline: str, scenes: int, repeats: int, rounds: int) -> None:
+    """``validation_cost`` of the baseline's singlib and of this tree's, alternating fresh processes."""
+    here = Path(__file__).resolve().parents[1]
+
+    def measure(root: Path) -> dict:
+        benchmarks = str(Path(__file__).parent)
+        code = (f"import json, sys; sys.path.insert(0, {str(root)!r}); sys.path.insert(1, {benchmarks!r}); "
+                "from bench_validation import validation_cost; "
+                f"print(json.dumps(validation_cost({scenes}, {repeats})))")
+        env = {**os.environ, "PYTHONPATH": str(root), "OMP_NUM_THREADS": "1"}
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    with tempfile.TemporaryDirectory() as folder:
+        archive = subprocess.run(["git", "-C", str(here), "archive", baseline, "singlib"], capture_output=True,
+                                 check=True).stdout
+        subprocess.run(["tar", "-x", "-C", folder], input=archive, check=True)
+        runs = {f"baseline {baseline}": [], "this tree": []}
+        for _ in range(rounds):
+            runs[f"baseline {baseline}"].append(measure(Path(folder)))
+            runs["this tree"].append(measure(here))
+    names = list(runs)
+    seconds = {name: float(np.median([r["seconds"] for r in runs[name]])) for name in names}
+    print(f"validation of the {len(LEARNED_POLICIES)} shipped actors on {scenes} scenes (cached, as training runs "
+          f"it), CPU seconds, best of {repeats} a process, medians of {rounds} alternating processes a side")
+    for name in names:
+        episode = {k: float(np.median([r["episode_ms"][k] for r in runs[name]])) for k in runs[name][0]["episode_ms"]}
+        project = seconds[name] * SCENES / scenes * AGENT_EPOCHS / 60
+        print(f"{name:16s}: {seconds[name]:6.3f} s an agent-epoch ({seconds[name] / scenes * 1000:5.1f} ms a scene; "
+              f"{SCENES} scenes x {AGENT_EPOCHS} agent-epochs: {project / 2:5.1f} min on 2 cores); an episode: reset "
+              f"{episode['reset']:.1f}, act {episode['act']:.1f}, step {episode['step']:.1f} ms "
+              f"({episode['pushes']:.2f} pushes)")
+    print(f"ratio this tree / baseline: {seconds[names[1]] / seconds[names[0]]:.3f}")
+    scores = [r["scores"] for name in names for r in runs[name]]
+    print(f"scores {scores[0]} on both sides in every round: {'yes' if all(s == scores[0] for s in scores) else 'NO'}")
 
 
 def anatomy(actor_input, actor, validator: Validator, copies: int):
