@@ -1,7 +1,12 @@
 """Time the empty space map and the ES / LES decisions on 128 x 128 cluttered scenes.
 
-Run: OMP_NUM_THREADS=1 python benchmarks/bench_heuristics.py [--calls 500]
+Run: OMP_NUM_THREADS=1 python benchmarks/bench_heuristics.py [--calls 500] [--episodes 30]
 Prints the median (and 90th percentile) time per call in milliseconds.
+
+``--episodes N`` also runs the ES and the LES policy on N evaluation scenes as an evaluation does (the record's
+``decide_both`` on every state, then the policy's own decision, then the push) and prints the CPU ms a push of
+each part, the pushes an episode and the ms an episode. For a before / after, run it with ``PYTHONPATH`` at
+another checkout's root and at this one, alternating.
 """
 
 from __future__ import annotations
@@ -11,8 +16,11 @@ import time
 
 import numpy as np
 
+import singlib
 from singlib.config import SingulationConfig
-from singlib.heuristics import empty_space_map, es_action, les_action
+from singlib.env import SingulationEnv
+from singlib.heuristics import decide_both, empty_space_map, es_action, les_action
+from singlib.rollout import scene_seeds
 
 
 def random_scene(rng: np.random.Generator, n: int = 128, n_obstacles: int = 13) -> np.ndarray:
@@ -48,6 +56,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--calls", type=int, default=500, help="calls per function (>= 200)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=0, help="evaluation scenes for the per-push cost (0: none)")
     args = parser.parse_args()
     config = SingulationConfig()
     rng = np.random.default_rng(args.seed)
@@ -59,6 +68,39 @@ def main() -> None:
                            ("les_action", les_action)]:
         median, p90 = median_ms(function, scenes, None if function is empty_space_map else config)
         print(f"{name:16s} median {median:.3f} ms   p90 {p90:.3f} ms")
+    if args.episodes:
+        evaluation_pushes(args.episodes, config)
+
+
+def evaluation_pushes(episodes: int, config: SingulationConfig) -> None:
+    """ES's and LES's evaluation episodes on the first ``episodes`` evaluation scenes: CPU ms a push of the
+    record (``decide_both``), the policy's act and the env's step, pushes an episode, ms an episode (reset too)."""
+    env = SingulationEnv(config)
+    seeds = scene_seeds("evaluation", episodes)
+    print(f"singlib from {singlib.__file__}; {episodes} evaluation episodes a policy, CPU ms")
+    for name, act in (("es", es_action), ("les", les_action)):
+        spent, pushes = {"reset": 0.0, "record": 0.0, "act": 0.0, "step": 0.0}, 0
+        for seed in seeds:
+            start = time.process_time()
+            _, info = env.reset(seed=seed)
+            spent["reset"] += time.process_time() - start
+            done = False
+            while not done:
+                visual_state = info["visual_state"]
+                start = time.process_time()
+                decide_both(visual_state, config)
+                middle = time.process_time()
+                action = act(visual_state, config)
+                end = time.process_time()
+                _, _, terminated, truncated, info = env.step(action)
+                spent["record"] += middle - start
+                spent["act"] += end - middle
+                spent["step"] += time.process_time() - end
+                pushes += 1
+                done = terminated or truncated
+        per_push = ", ".join(f"{part} {spent[part] / pushes * 1e3:.2f}" for part in ("record", "act", "step"))
+        print(f"{name:4s}: a push: {per_push}; {pushes / len(seeds):.2f} pushes an episode; an episode "
+              f"{sum(spent.values()) / len(seeds) * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":
