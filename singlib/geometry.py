@@ -157,6 +157,15 @@ def first_free_along_ray(start: np.ndarray, direction: np.ndarray, distances: np
     return None
 
 
+def overlaps_any(centre, yaw: float, half_length: float, half_width: float, obstacles: np.ndarray,
+                 clearance: float = 0.0) -> bool:
+    """Whether the rectangle (half_length, half_width, turned by yaw, centred at ``centre`` (2,)) overlaps some
+    rectangle of ``obstacles`` (rows as in ``penetration_depths``) by more than -clearance: a
+    ``penetration_depths`` > -clearance, decided as ``first_free_along_ray`` decides a spot."""
+    return first_free_along_ray(np.asarray(centre, dtype=float), np.zeros(2), np.zeros(1), yaw, half_length,
+                                half_width, obstacles, clearance) is None
+
+
 def footprint_polygons(boxes: list[Box]) -> np.ndarray:
     """Shapely polygons of the footprints, an object array of length len(boxes)."""
     if not boxes:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import SingulationConfig
-from .geometry import Box, first_free_along_ray, rectangles_of
+from .geometry import Box, first_free_along_ray, overlaps_any, rectangles_of
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,5 @@ def finger_lands_on_object(boxes: list[Box], plan: PushPlan, config: Singulation
 
     The p1 search makes this impossible in practice; the check stays as the code's safety net.
     """
-    # The finger lands on a box when the spot p1 is not free: an overlap > 0 with a box it would hit.
     half = config.finger_size / 2
-    return first_free_along_ray(plan.p1, np.zeros(2), np.zeros(1), plan.theta, half, half,
-                                rectangles_of(blockers(boxes, plan.push_height)), clearance=0.0) is None
+    return overlaps_any(plan.p1, plan.theta, half, half, rectangles_of(blockers(boxes, plan.push_height)))

@@ -26,7 +26,8 @@ import numbers
 import numpy as np
 
 from .config import SingulationConfig
-from .geometry import Box, first_free_along_ray, footprint_distances, penetration_depths, rectangles_of
+from .geometry import (Box, first_free_along_ray, footprint_distances, overlaps_any, penetration_depths,
+                       rectangles_of)
 from .sim import Simulator
 
 OVERLAP_TOLERANCE = 1e-4
@@ -75,7 +76,8 @@ def place_obstacle(placed: list[Box], size: tuple[float, float, float], gap: flo
     start = gap + target.half_length + max(half_length, half_width)
     direction = np.array([math.cos(angle), math.sin(angle)])
     first = Box(target.x + start * direction[0], target.y + start * direction[1], yaw, *size)
-    if penetration_depths(rectangles_of([first]), rectangles_of([shrunk(target, config.target_inset)]))[0, 0] > 0:
+    if overlaps_any((first.x, first.y), yaw, half_length, half_width,
+                    rectangles_of([shrunk(target, config.target_inset)])):
         return None
     # Only spots whose centre is on the table: an obstacle beyond the edge would fall.
     if max(abs(first.x), abs(first.y)) > config.half_workspace:
