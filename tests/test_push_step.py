@@ -34,8 +34,10 @@ def episodes_digest(first_seed: int, episodes: int, reward: str = "sparse") -> s
 RECORDED = {
     (0, 25, "sparse"): "a46f8c13317730dfe05c0ddbb8506202d0f13fc12f32ee6ed5a2f6dc8ce4d68b",
     (1000, 15, "es"): "c21badc7df5ca643a41e5033727dfebe5eedfe30024a93c3013d3a64b2ced48c",
+    (2000, 20, "les"): "b8c9f967dba3e147dfaa0f7647c67c81231a04fe4ac7f5483fa57386ca974ec7",
 }
-"""Digests recorded with the push step as it was before its overhead was cut (commit 6886d6e)."""
+"""Digests recorded with the push step as it was before its overhead was cut (commit 6886d6e; the LES one at
+8620f6b, before the second cut and the heuristics' kept map)."""
 
 
 @pytest.mark.parametrize("first_seed, episodes, reward", list(RECORDED))
