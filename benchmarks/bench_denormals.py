@@ -22,7 +22,7 @@ from bench_ensemble import SingleRunner
 from bench_learning import synthetic_transitions
 
 from singlib.config import DDPGConfig
-from singlib.ddpg import CHECKPOINT_FORMAT
+from singlib.ddpg_training import CHECKPOINT_FORMAT
 from singlib.files import load_torch_file
 
 SMALLEST_NORMAL = torch.finfo(torch.float32).tiny

@@ -4,7 +4,8 @@
 
 * DDPG at the paper's sizes (batch 32; actor 260 -> 512 -> 512 -> 512 -> 2, critic 146 -> 512 -> 512 -> 512 -> 1),
   one torch thread, each variant with its batch gather:
-  - ``single agent``: the single-agent trainer's step (``ddpg.AgentLearner``: ``ddpg_step`` on nn.Linear layers);
+  - ``single agent``: the single-agent trainer's step (``ddpg_training.AgentLearner``: ``ddpg_step`` on nn.Linear
+    layers);
   - ``K=k``: the batched trainer's step (``ensemble.EnsembleLearner``: ``ddpg_step`` on stacked networks);
   - ``K=k before``: the batched step as the trainer had it before the update was written once (its own copy of
     the arithmetic, kept here for the side-by-side comparison: the same operations, so the same cost is expected);
@@ -44,16 +45,15 @@ from bench_learning import synthetic_codes, synthetic_transitions
 
 from singlib.autoencoder import AutoencoderConfig, train_autoencoder
 from singlib.ddpg import (
-    AgentLearner,
     DDPGConfig,
     actor_loss,
     critic_loss,
     critic_target,
-    epoch_order,
     preactivation_magnitude,
     preactivation_penalty,
     soft_update,
 )
+from singlib.ddpg_training import AgentLearner, epoch_order
 from singlib.device import flushed_denormals
 from singlib.ensemble import EnsembleLearner, EnsembleNetworks, StackedData
 

@@ -24,7 +24,8 @@ import numpy as np
 import torch
 
 from singlib.autoencoder import AutoencoderConfig, encode, train_autoencoder
-from singlib.ddpg import DDPGConfig, train_ddpg
+from singlib.ddpg import DDPGConfig
+from singlib.ddpg_training import train_ddpg
 
 DATASET = 100_000
 """Transitions (and, for the AE, images) the projections are made for (the paper's 100 K transitions, section IV-B)."""

@@ -30,7 +30,7 @@ import torch
 
 from singlib.actor_input import ActorInput
 from singlib.agents import LEARNED_POLICIES, LearnedPolicy, shipped_model
-from singlib.ddpg import load_actor
+from singlib.ddpg_training import load_actor
 from singlib.env import SingulationEnv
 from singlib.rollout import run_episode, scene_seeds
 from singlib.training import Validator

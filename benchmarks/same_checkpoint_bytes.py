@@ -3,7 +3,7 @@
     OMP_NUM_THREADS=1 python benchmarks/same_checkpoint_bytes.py OTHER_CHECKOUT
 
 Trains the same tiny agent (tests/test_ddpg.py's TINY config and data, with a validation callback) with each
-checkout's ``singlib.ddpg.train_ddpg``, and three such agents (seeds 5, 6, 7, two rewards) with its
+checkout's ``singlib.ddpg_training.train_ddpg``, and three such agents (seeds 5, 6, 7, two rewards) with its
 ``singlib.ensemble.train_ensemble``, in a fresh process, and prints the SHA-256 of every file written: last.pt,
 best.pt, log.csv, config.json and the saved actor of each. The per-epoch ``seconds`` of the log are wall times,
 so both runs read a frozen clock (``time.perf_counter`` returns 0): everything else in the files is what
@@ -33,7 +33,10 @@ torch.set_num_threads(1)
 import singlib
 assert singlib.__file__.startswith(root), singlib.__file__
 from test_ddpg import TINY, random_transitions
-from singlib.ddpg import save_actor, train_ddpg
+try:                                                   # the trainer's module since the split of singlib.ddpg
+    from singlib.ddpg_training import save_actor, train_ddpg
+except ModuleNotFoundError:                            # a checkout from before it
+    from singlib.ddpg import save_actor, train_ddpg
 agent, _ = train_ddpg(random_transitions(300), TINY, validate=lambda a, e: float(e == 1), checkpoint_dir=out,
                       progress=False)
 save_actor(out + "/actor.pt", agent)

@@ -32,7 +32,7 @@ import numpy as np
 
 from singlib.agents import LEARNED_POLICIES, parse_run_name
 from singlib.dataset import load_dataset, outcomes_by_agreement
-from singlib.ddpg import REGENERATE_CHECKPOINT, read_log
+from singlib.ddpg_training import REGENERATE_CHECKPOINT, read_log
 from singlib.evaluation import aggregate, compare_success, evaluate, load_results, save_results
 from singlib.figures import ablation_figure, save_figure
 from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, read_json, write_digest

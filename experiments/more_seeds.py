@@ -34,7 +34,7 @@ from singlib.actor_input import ActorInput, training_arrays
 from singlib.autoencoder import load_autoencoder
 from singlib.config import REPRODUCTION, AutoencoderConfig, DatasetConfig
 from singlib.dataset import collect, load_dataset
-from singlib.ddpg import data_fingerprint
+from singlib.ddpg_training import data_fingerprint
 from singlib.evaluation import evaluate, load_results, save_results
 from singlib.beyond import write_beyond_records
 from singlib.files import atomic_copy, atomic_write_text, json_text, read_json

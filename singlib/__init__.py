@@ -19,8 +19,9 @@ below it, never from above, so each layer can be read, tested and reused without
 4. **task** -- what the paper defines on top of the world and the heuristics: ``rewards`` (the shaped ones need
    the heuristics' direction), ``env`` (the Gymnasium environment), ``policies`` (the interface, random, ES/LES)
    and ``rollout`` (the scene sets and one recorded episode);
-5. **learning** -- ``device`` (CPU or GPU), ``dataset``, ``autoencoder``, ``ddpg``, ``ensemble`` (K agents
-   as one batched model), ``actor_input``, ``agents`` (learned policies, ``make_policy``, the shipped models),
+5. **learning** -- ``device`` (CPU or GPU), ``dataset``, ``autoencoder``, ``ddpg`` (the algorithm: networks,
+   losses, one step), ``ddpg_training`` (its epoch loop, checkpoints, resume, agent files, log), ``ensemble`` (K
+   agents as one batched model), ``actor_input``, ``agents`` (learned policies, ``make_policy``, the shipped models),
    ``training``, ``wrappers`` (the actor's input as a Gymnasium observation);
 6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``, ``beyond`` (the agents beyond the
    paper: behaviour cloning and DDPG+BC on the run's data);
@@ -44,8 +45,8 @@ LAYERS = (
                "shifts")),
     ("heuristics", ("heuristics",)),
     ("task", ("rewards", "env", "policies", "rollout", "twin")),
-    ("learning", ("device", "dataset", "autoencoder", "ddpg", "ensemble", "actor_input", "agents", "training",
-                  "wrappers")),
+    ("learning", ("device", "dataset", "autoencoder", "ddpg", "ddpg_training", "ensemble", "actor_input", "agents",
+                  "training", "wrappers")),
     ("paper", ("evaluation", "similarity", "figures", "reproduce", "beyond", "minari_export")),
     ("front", ("cli", "course", "demo", "widgets", "bench", "exercises", "grading", "grading_child")),
 )

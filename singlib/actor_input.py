@@ -5,7 +5,8 @@
   the digests of the autoencoder file and of the dataset's chunks, and checked against its own digest.
 * ``heuristic_actions_per_state``: ES's and LES's full action (angle and distance) on every state of a dataset,
   cached the same way (the dataset stores only their angles): what behaviour cloning and DDPG+BC imitate.
-* ``training_arrays``: the dataset relabelled for one reward scheme, in the form ``singlib.ddpg.train_ddpg`` takes.
+* ``training_arrays``: the dataset relabelled for one reward scheme, in the form
+  ``singlib.ddpg_training.train_ddpg`` takes.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ import numpy as np
 from .actor_input import ActorInput
 from .autoencoder import AUTOENCODER_FORMAT, REGENERATE_AUTOENCODER
 from .config import SingulationConfig
-from .ddpg import ACTOR_FORMAT, REGENERATE_ACTOR, load_actor
+from .ddpg_training import ACTOR_FORMAT, REGENERATE_ACTOR, load_actor
 from .device import resolve_device
 from .files import atomic_copy, atomic_torch_save, file_digest, load_torch_file
 from .observation import codes_from_visual_state

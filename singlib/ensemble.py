@@ -1,4 +1,4 @@
-"""K DDPG agents trained at once as one batched model: the same agents as ``singlib.ddpg.train_ddpg``, faster.
+"""K DDPG agents trained at once as one batched model: the same agents as ``singlib.ddpg_training.train_ddpg``, faster.
 
 Why. A batch-32 step of one agent (3 x 512 networks) is too small to keep a CPU core busy: per-operation
 overhead, the optimiser and the target update take a large share beside the matrix multiplies. Stacking the
@@ -8,7 +8,7 @@ optimiser steps into one fused Adam step over the stacked tensors, and the K tar
 
 This module holds only the stacked networks and data: the arithmetic of a step is ``singlib.ddpg.ddpg_step``
 (``critic_target``, ``critic_loss``, ``actor_loss`` with ``preactivation_penalty``, ``soft_update``) run on
-(K, B, ...) tensors, and the epochs are ``singlib.ddpg.train_epochs``, the loop of the single-agent trainer.
+(K, B, ...) tensors, and the epochs are ``singlib.ddpg_training.train_epochs``, the loop of the single-agent trainer.
 For member k with config k:
 
 * initial weights: those of ``DDPGAgent(config_k)`` (drawn under ``torch.manual_seed(config_k.seed)``),
@@ -44,20 +44,15 @@ import torch
 from torch import nn
 
 from .config import DDPGConfig
-from .ddpg import (
-    IMITATION_KEY,
-    Batch,
+from .ddpg import IMITATION_KEY, Batch, DDPGAgent, critic_view, ddpg_step, to_tensors
+from .ddpg_training import (
     Checkpoint,
-    DDPGAgent,
     check_data,
     checkpoint_epochs,
-    critic_view,
     data_fingerprint,
-    ddpg_step,
     empty_history,
     read_checkpoint,
     settle_checkpoints,
-    to_tensors,
     train_epochs,
 )
 from .device import resolve_device
@@ -220,7 +215,7 @@ class EnsembleNetworks:
         return states[0], states[1]
 
     def load_member(self, k: int, checkpoint: Checkpoint) -> None:
-        """Member k's networks and Adam states from its single-trainer checkpoint (``ddpg.read_checkpoint``).
+        """Member k's networks and Adam states from its single-trainer checkpoint (``ddpg_training.read_checkpoint``).
 
         The stacked optimisers hold one step count for all members: every member loaded must be at the same step
         (ValueError otherwise), which the members of one group, all at one epoch, are."""
@@ -325,7 +320,8 @@ class StackedData:
 
 
 class EnsembleLearner:
-    """K stacked members as ``ddpg.train_epochs`` trains them (the interface of ``ddpg.AgentLearner``)."""
+    """K stacked members as ``ddpg_training.train_epochs`` trains them (the interface of
+    ``ddpg_training.AgentLearner``)."""
 
     def __init__(self, nets: EnsembleNetworks, data: StackedData):
         self.nets, self.data = nets, data

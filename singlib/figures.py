@@ -22,7 +22,7 @@ from .actions import action_to_push
 from .agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS, POLICY_NAMES, shipped_model
 from .autoencoder import load_autoencoder, reconstruct
 from .config import SingulationConfig
-from .ddpg import read_log
+from .ddpg_training import read_log
 from .env import SingulationEnv
 from .files import atomic_open
 from .geometry import box_corners

@@ -418,7 +418,8 @@ def remove_stale_temp_files(folder, recursive: bool = False, target: str | None 
 def replace_pair(source, target) -> Path:
     """Move ``source`` onto ``target`` (``os.replace``) and give it ``source``'s digest in ``target``'s sidecar, with
     Ctrl-C held back and under the target pair's lock. A kill between the two (SIGKILL cannot be held back) leaves
-    ``target`` new beside ``source``'s sidecar still waiting, which ``singlib.ddpg.settle_checkpoints`` completes."""
+    ``target`` new beside ``source``'s sidecar still waiting, which ``singlib.ddpg_training.settle_checkpoints``
+    completes."""
     source, target = Path(source), Path(target)
     digest = recorded_digest(source)
     if digest is None:

@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from . import figures
 from .agents import LEARNED_POLICIES, make_policy, run_name, shipped_model
-from .ddpg import load_actor
+from .ddpg_training import load_actor
 from .autoencoder import load_autoencoder
 from .config import PRESETS, AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig, __version__
 from .dataset import collect

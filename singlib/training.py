@@ -48,7 +48,8 @@ from .autoencoder import (
 )
 from .config import REPRODUCTION, SingulationConfig
 from .dataset import load_dataset
-from .ddpg import CHECKPOINT_FORMAT, DDPGAgent, DDPGConfig, load_agent, save_actor, train_ddpg
+from .ddpg import DDPGAgent, DDPGConfig
+from .ddpg_training import CHECKPOINT_FORMAT, load_agent, save_actor, train_ddpg
 from .ensemble import train_ensemble
 from .env import SingulationEnv
 from .files import atomic_write_text, check_writable, file_digest, json_text, load_torch_file

@@ -20,17 +20,8 @@ from singlib.beyond import write_beyond_records
 from singlib.reproduce import write_run_records
 from singlib.config import DDPGConfig
 from singlib.dataset import load_dataset
-from singlib.ddpg import (
-    IMITATION_KEY,
-    Actor,
-    Critic,
-    DDPGAgent,
-    actor_loss,
-    imitation_distance,
-    imitation_loss,
-    read_log,
-    train_ddpg,
-)
+from singlib.ddpg import IMITATION_KEY, Actor, Critic, DDPGAgent, actor_loss, imitation_distance, imitation_loss
+from singlib.ddpg_training import read_log, train_ddpg
 from singlib.ensemble import train_ensemble
 from singlib.evaluation import paired_runs
 from singlib.files import atomic_torch_save, file_digest, verify_digest

@@ -1,28 +1,21 @@
 """Offline asymmetric DDPG: target, penalty, polyak direction, training files, resume, a bandit."""
 
+import ast
 import csv
 import math
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from torch import nn
 
-from singlib import ddpg
+from singlib import ddpg, ddpg_training
 from singlib.figures import plot_learning_curves
 from singlib.files import write_digest
-from singlib.ddpg import (
-    DDPGAgent,
-    DDPGConfig,
-    critic_target,
-    load_actor,
-    load_agent,
-    preactivation_penalty,
-    save_actor,
-    soft_update,
-    train_ddpg,
-)
+from singlib.ddpg import DDPGAgent, DDPGConfig, critic_target, preactivation_penalty, soft_update
+from singlib.ddpg_training import load_actor, load_agent, save_actor, train_ddpg
 
 torch.set_num_threads(1)
 
@@ -68,6 +61,36 @@ def test_soft_update_moves_by_exactly_the_fraction(convention, polyak, fraction)
         assert torch.equal(o.detach(), o0)                  # the online network is not touched
     with pytest.raises(ValueError, match="convention"):
         soft_update(target, online, polyak, "other")
+
+
+def test_soft_update_gives_the_bits_of_the_private_foreach_call_it_replaced():
+    """soft_update is a loop of the public ``Tensor.lerp_``; until this split it was one ``torch._foreach_lerp_``
+    call, and the checkpoints of before and after are the same bytes (benchmarks/same_checkpoint_bytes.py)."""
+    torch.manual_seed(0)
+    target, online = nn.Linear(7, 5), nn.Linear(7, 5)
+    expected = [t.detach().clone() for t in target.parameters()]
+    if hasattr(torch, "_foreach_lerp_"):                 # the private reference, where this torch still has it
+        torch._foreach_lerp_(expected, [o.detach() for o in online.parameters()], 0.001)
+    else:
+        expected = [torch.lerp(t, o.detach(), 0.001) for t, o in zip(expected, online.parameters(), strict=True)]
+    soft_update(target, online, 0.999)
+    for t, e in zip(target.parameters(), expected, strict=True):
+        assert torch.equal(t.detach(), e)
+
+
+def test_the_algorithm_module_is_torch_and_the_config_alone():
+    """singlib.ddpg is what a learner reads beside notebook 06: no checkpoint, file or loop code, no private torch
+    API, and short enough to read in one sitting."""
+    source = Path(ddpg.__file__).read_text(encoding="utf-8")
+    imported = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            imported |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add(("." if node.level else "") + node.module.split(".")[0])
+    assert imported <= {"__future__", "copy", "math", "typing", "numpy", "torch", ".config"}, imported
+    assert "torch._" not in source
+    assert len(source.splitlines()) < 450
 
 
 def test_done_transitions_are_not_bootstrapped_and_time_limits_are():
@@ -130,19 +153,19 @@ def test_agent_act_and_q_value_shapes():
 
 def test_check_data_rejects_bad_datasets():
     good = random_transitions(20)
-    assert ddpg.check_data(good, TINY) == 20
+    assert ddpg_training.check_data(good, TINY) == 20
     with pytest.raises(ValueError, match="missing"):
-        ddpg.check_data({k: v for k, v in good.items() if k != "done"}, TINY)
+        ddpg_training.check_data({k: v for k, v in good.items() if k != "done"}, TINY)
     with pytest.raises(ValueError, match="shape"):
-        ddpg.check_data({**good, "full_state": good["full_state"][:, :100]}, TINY)
+        ddpg_training.check_data({**good, "full_state": good["full_state"][:, :100]}, TINY)
     with pytest.raises(ValueError, match=r"\[-1, 1\]"):
-        ddpg.check_data({**good, "action": good["action"] * 3}, TINY)
+        ddpg_training.check_data({**good, "action": good["action"] * 3}, TINY)
     with pytest.raises(ValueError, match="done"):
-        ddpg.check_data({**good, "done": np.full(20, 0.5)}, TINY)
+        ddpg_training.check_data({**good, "done": np.full(20, 0.5)}, TINY)
     bad = good["reward"].copy()
     bad[3] = np.nan
     with pytest.raises(ValueError, match="NaN"):
-        ddpg.check_data({**good, "reward": bad}, TINY)
+        ddpg_training.check_data({**good, "reward": bad}, TINY)
 
 
 # --- training, files, resume ---------------------------------------------------------------------
@@ -275,7 +298,7 @@ def test_actor_learns_the_better_action_on_a_bandit():
 
 
 def test_epoch_order_shuffles_by_seed_and_epoch_or_keeps_the_stored_order():
-    from singlib.ddpg import epoch_order
+    from singlib.ddpg_training import epoch_order
 
     first, second = epoch_order(TINY, 50, 1), epoch_order(TINY, 50, 2)
     assert sorted(first) == list(range(50)) and not np.array_equal(first, second)
@@ -327,7 +350,8 @@ def test_a_non_finite_loss_stops_training_naming_the_epoch_and_keeps_the_files(t
     # A learning rate that blows up is refused when the config is made (DDPGConfig's ranges); a loss that turns
     # non-finite anyway (here patched from the first step) stops the run.
     monkeypatch.setattr(ddpg, "critic_loss", lambda q, y: healthy(q, y) * math.nan)
-    with pytest.raises(ddpg.DivergedError, match=r"diverged in epoch 1: .*critic_loss is nan.*no epoch") as error:
+    with pytest.raises(ddpg_training.DivergedError,
+                       match=r"diverged in epoch 1: .*critic_loss is nan.*no epoch") as error:
         train_ddpg(data, TINY, checkpoint_dir=tmp_path / "wild", progress=False)
     assert "\n" not in str(error.value) and str(tmp_path / "wild") in str(error.value)
     assert not (tmp_path / "wild" / "last.pt").exists()

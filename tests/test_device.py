@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from singlib.ddpg import train_ddpg
+from singlib.ddpg_training import train_ddpg
 from singlib.device import resolve_device, to_cpu
 from singlib.ensemble import train_ensemble
 

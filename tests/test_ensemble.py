@@ -8,17 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from singlib.ddpg import (
-    STAT_NAMES,
-    Batch,
-    DDPGAgent,
-    epoch_order,
-    load_agent,
-    make_optimizers,
-    to_tensors,
-    train_ddpg,
-    update,
-)
+from singlib.ddpg import STAT_NAMES, Batch, DDPGAgent, make_optimizers, to_tensors, update
+from singlib.ddpg_training import epoch_order, load_agent, train_ddpg
 from singlib.ensemble import EnsembleNetworks, StackedData, train_ensemble
 from singlib.files import verify_digest
 
@@ -187,10 +178,10 @@ class Stop(BaseException):
 
 
 def stop_at(monkeypatch, name: str, epoch: int, member: int, partial=None):
-    """Patch singlib.ddpg's ``name`` (write_epoch_checkpoint, commit_epoch or replace_pair) to stop the run at its
-    call for ``member`` in ``epoch``; ``partial(args)`` does part of that call first."""
-    import singlib.ddpg as ddpg
-    real, calls = getattr(ddpg, name), []
+    """Patch singlib.ddpg_training's ``name`` (write_epoch_checkpoint, commit_epoch or replace_pair) to stop the
+    run at its call for ``member`` in ``epoch``; ``partial(args)`` does part of that call first."""
+    import singlib.ddpg_training as ddpg_training
+    real, calls = getattr(ddpg_training, name), []
 
     def patched(*args, **kwargs):
         calls.append(args)
@@ -199,7 +190,7 @@ def stop_at(monkeypatch, name: str, epoch: int, member: int, partial=None):
                 partial(args)
             raise Stop
         return real(*args, **kwargs)
-    monkeypatch.setattr(ddpg, name, patched)
+    monkeypatch.setattr(ddpg_training, name, patched)
 
 
 def move_the_file_only(args):
@@ -241,18 +232,18 @@ def test_a_single_agent_stopped_before_its_commit_resumes_bit_for_bit(tmp_path, 
     data = random_transitions(N)
     config = replace(CONFIGS[0], epochs=2)
     whole, _ = train_ddpg(data, config, checkpoint_dir=tmp_path / "a", progress=False)
-    import singlib.ddpg as ddpg
-    real = ddpg.commit_epoch
+    import singlib.ddpg_training as ddpg_training
+    real = ddpg_training.commit_epoch
 
     def stop_at_the_last(folder, history):
         if len(history["epoch"]) == 2:
             raise Stop
         real(folder, history)
     with monkeypatch.context() as patch:
-        patch.setattr(ddpg, "commit_epoch", stop_at_the_last)
+        patch.setattr(ddpg_training, "commit_epoch", stop_at_the_last)
         with pytest.raises(Stop):
             train_ddpg(data, config, checkpoint_dir=tmp_path / "b", progress=False)
-    assert (tmp_path / "b" / ddpg.PENDING_CHECKPOINT).exists()
+    assert (tmp_path / "b" / ddpg_training.PENDING_CHECKPOINT).exists()
     resumed, history = train_ddpg(data, config, checkpoint_dir=tmp_path / "b", progress=False)
     assert max_difference(whole, resumed) == 0.0 and history["epoch"] == [1, 2]
-    assert not (tmp_path / "b" / ddpg.PENDING_CHECKPOINT).exists()
+    assert not (tmp_path / "b" / ddpg_training.PENDING_CHECKPOINT).exists()

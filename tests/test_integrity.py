@@ -14,7 +14,8 @@ from singlib.actor_input import ActorInput, actor_inputs_per_state
 from singlib.agents import MODEL_DIR, LearnedPolicy
 from singlib.autoencoder import AutoencoderConfig, ConvAutoencoder, LatentScaler, load_autoencoder, save_autoencoder
 from singlib.dataset import collect, load_dataset
-from singlib.ddpg import DDPGAgent, DDPGConfig, load_actor, save_actor, train_ddpg
+from singlib.ddpg import DDPGAgent, DDPGConfig
+from singlib.ddpg_training import load_actor, save_actor, train_ddpg
 from singlib.evaluation import load_results, save_results
 from singlib.files import digest_path, recorded_digest, sha256_file, trust, verify_digest
 
