@@ -107,7 +107,7 @@ def add_config_options(parser, config_class, only=None, skip=(), prefix: str = "
         if isinstance(f.default, bool):
             options["action"] = argparse.BooleanOptionalAction
         elif isinstance(f.default, tuple):
-            options.update(nargs="+", type=type(f.default[0]), metavar=f.name.upper())
+            options.update(nargs=meta["length"] or "+", type=type(f.default[0]), metavar=f.name.upper())
         else:
             options["type"] = type(f.default)
         if meta.get("choices"):

@@ -15,10 +15,12 @@
 ``describe()`` prints a config's table; ``singlib config`` prints them all, and the
 ``singlib`` command derives its options from these fields (``singlib.cli``).
 
-A numeric field of the stages a user sets from the command line (dataset, autoencoder, DDPG, reproduction)
-carries its valid range (``Range``: bounds, integer or not, finite always), checked when a config is made
-and by the ``singlib`` command before any work starts. A count that costs memory carries the bytes one unit
-costs (``Range.bytes_each``, measured), so ``check_memory`` refuses a count the machine cannot hold.
+Every field declares the values it takes, once: a number its ``Range`` (bounds, integer or not, finite always),
+a string its choices or its format, a tuple its length (a (low, high) pair, no value twice). ``field_problem``
+applies the declaration, to every field when a config is made (``DictConfig.check_fields``) and to every option
+the ``singlib`` command derives from a field, before any work starts; hand-written code is left only for the
+rules between fields (``check_rules``). A count that costs memory carries the bytes one unit costs
+(``Range.bytes_each``, measured), so ``check_memory`` refuses a count the machine cannot hold.
 """
 
 from __future__ import annotations
@@ -39,14 +41,16 @@ FAST = os.environ.get("SINGLIB_FAST") == "1"
 @dataclass(frozen=True)
 class Range:
     """The valid values of a numeric config field: finite, ``low <= v`` (``low < v`` if ``low_open``),
-    ``v <= high`` (``v < high`` if ``high_open``), a whole number if ``integer``. ``bytes_each``: memory one unit
-    of the count costs (bytes), for ``check_memory``; ``why`` says how the bounds were chosen."""
+    ``v <= high`` (``v < high`` if ``high_open``), a whole number if ``integer``, a multiple of ``multiple_of``
+    if set. ``bytes_each``: memory one unit of the count costs (bytes), for ``check_memory``; ``why`` says how the
+    bounds were chosen."""
 
     low: float | None = None
     high: float | None = None
     integer: bool = False
     low_open: bool = False
     high_open: bool = False
+    multiple_of: int = 0
     bytes_each: int = 0
     why: str = ""
 
@@ -56,6 +60,8 @@ class Range:
             return str(int(bound)) if float(bound).is_integer() else f"{bound:g}"
 
         parts = ["an integer" if self.integer else "a finite number"]
+        if self.multiple_of:
+            parts = [f"a multiple of {self.multiple_of}"]
         if self.low is not None:
             parts.append(f"{'>' if self.low_open else '>='} {show(self.low)}")
         if self.high is not None:
@@ -66,20 +72,61 @@ class Range:
     def problem(self, value) -> str | None:
         """None if ``value`` is valid, else what is wrong, e.g. "must be an integer >= 1, got 0"."""
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        ok = ok and not (self.integer and int(value) != value)
+        ok = ok and not ((self.integer or self.multiple_of) and int(value) != value)
+        ok = ok and not (self.multiple_of and value % self.multiple_of)
         ok = ok and not (self.low is not None and (value <= self.low if self.low_open else value < self.low))
         ok = ok and not (self.high is not None and (value >= self.high if self.high_open else value > self.high))
         return None if ok else f"must be {self.describe()}, got {value!r}"
 
 
 COUNT_LIMIT_WHY = "a sanity bound; the memory check (check_memory) is the real limit"
+POSITIVE = Range(0, low_open=True)
+NON_NEGATIVE = Range(0)
+FRACTION = Range(0, 1)
+"""A probability or a fraction, both ends included."""
+POSITIVE_INTEGER = Range(1, integer=True)
+COUNT = Range(0, integer=True)
 
 
-def _const(default, unit: str, source: str, doc: str, choices: tuple | None = None, valid: Range | None = None):
-    """A config field: its default, unit, source (paper / code / ours), meaning, for a string its choices, and
-    for a number its valid ``Range``."""
+def _const(default, unit: str, source: str, doc: str, choices: tuple | None = None, valid: Range | None = None,
+           length: int | None = None, pair: bool = False, distinct: bool = False, problem=None):
+    """A config field: its default, unit, source (paper / code / ours) and meaning, and what values it takes:
+
+    choices: a string's allowed values. valid: a number's ``Range`` (for a tuple, every element's). length: a
+    tuple's exact number of elements (else at least one). pair: a (low, high) tuple with low <= high. distinct: no
+    element twice. problem: ``problem(value) -> str | None``, what is wrong with a string of a format of its own.
+    ``DictConfig.check_fields`` applies them all when a config is made; the ``singlib`` command reads the same
+    declaration for its options (``singlib.cli.add_config_options``)."""
     return field(default=default, metadata={"unit": unit, "source": source, "doc": doc, "choices": choices,
-                                            "valid": valid})
+                                            "valid": valid, "length": 2 if pair else length, "pair": pair,
+                                            "distinct": distinct, "problem": problem})
+
+
+def field_problem(config_field: dataclasses.Field, value) -> str | None:
+    """None if ``value`` is one the field declares valid (its type, choices, ``Range``, tuple shape), else what is
+    wrong, e.g. "must be an integer >= 1, got 0"."""
+    meta, default = config_field.metadata, config_field.default
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else f"must be True or False, got {value!r}"
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            return f"must be a string, got {value!r}"
+        if meta["choices"] and value not in meta["choices"]:
+            return f"must be one of {', '.join(map(repr, meta['choices']))}, got {value!r}"
+        return meta["problem"](value) if meta["problem"] else None
+    if isinstance(default, tuple):
+        length = meta["length"]
+        shape = "a (low, high) pair" if meta["pair"] else f"{length} values" if length else "one value or more"
+        if not isinstance(value, (tuple, list)) or len(value) != (length or max(1, len(value))):
+            return f"must be {shape}, each {meta['valid'].describe()}, got {value!r}"
+        if any(meta["valid"].problem(element) for element in value):
+            return f"must be {shape}, each {meta['valid'].describe()}, got {value!r}"
+        if meta["pair"] and not value[0] <= value[1]:
+            return f"must be a (low, high) pair with low <= high, got {value!r}"
+        if meta["distinct"] and len(set(value)) != len(value):
+            return f"must name each value once, got {list(value)!r}"
+        return None
+    return meta["valid"].problem(value) if meta["valid"] else None
 
 
 def available_memory() -> int | None:
@@ -114,14 +161,19 @@ class DictConfig:
 
     kind = "config"
 
-    def check_ranges(self) -> None:
-        """ValueError naming the first field outside its ``Range`` (tuples: every element)."""
-        for f in dataclasses.fields(self):
-            valid = f.metadata.get("valid")
-            value = getattr(self, f.name)
-            for v in (value if isinstance(value, (tuple, list)) else (value,)):
-                if valid is not None and (problem := valid.problem(v)):
-                    raise ValueError(f"{self.kind}: {f.name} {problem}")
+    def __post_init__(self):
+        self.check_fields()
+        self.check_rules()
+
+    def check_fields(self) -> None:
+        """ValueError naming the first field whose value its declaration refuses (``field_problem``)."""
+        for config_field in dataclasses.fields(self):
+            if problem := field_problem(config_field, getattr(self, config_field.name)):
+                raise ValueError(f"{self.kind}: {config_field.name} {problem}")
+
+    def check_rules(self) -> None:
+        """ValueError if the fields, each valid, cannot go together; the rules between fields of a config class
+        (none here). Runs after ``check_fields``, so a rule can trust every field's own range."""
 
     @classmethod
     def field_range(cls, name: str) -> Range | None:
@@ -159,140 +211,115 @@ class SingulationConfig(DictConfig):
     kind = "world config"
 
     # --- the table and the camera ------------------------------------------------
-    workspace_size: float = _const(0.5, "m", "paper", "side of the square table; world origin at its centre")
-    image_size: int = _const(128, "px", "paper", "side of the heightmap, mask and visual state")
+    workspace_size: float = _const(0.5, "m", "paper", "side of the square table; world origin at its centre",
+                                   valid=POSITIVE)
+    image_size: int = _const(128, "px", "paper", "side of the heightmap, mask and visual state", valid=POSITIVE_INTEGER)
 
     # --- scene distribution (environment.md, "Starting state"); sizes are HALF-extents
-    half_length_range: tuple = _const((0.01, 0.03), "m", "code", "half-length ~ U(low, high)")
-    half_width_min: float = _const(0.01, "m", "code", "half-width ~ U(half_width_min, half-length)")
-    half_height_range: tuple = _const((0.005, 0.02), "m", "code", "half-height ~ U(low, high)")
-    n_obstacles_range: tuple = _const((8, 13), "count", "paper", "number of obstacles, uniform, both ends included")
+    half_length_range: tuple = _const((0.01, 0.03), "m", "code", "half-length ~ U(low, high)",
+                                      valid=POSITIVE, pair=True)
+    half_width_min: float = _const(0.01, "m", "code", "half-width ~ U(half_width_min, half-length)", valid=POSITIVE)
+    half_height_range: tuple = _const((0.005, 0.02), "m", "code", "half-height ~ U(low, high)",
+                                      valid=POSITIVE, pair=True)
+    n_obstacles_range: tuple = _const((8, 13), "count", "paper", "number of obstacles, uniform, both ends included",
+                                      valid=COUNT, pair=True)
     prob_max_obstacles: float = _const(0.2, "probability", "code",
-                                       "with this probability exactly the maximum number of obstacles")
-    obstacle_gap_mean: float = _const(0.01, "m", "code", "mean of the exponential gap of an obstacle from the target")
+                                       "with this probability exactly the maximum number of obstacles", valid=FRACTION)
+    obstacle_gap_mean: float = _const(0.01, "m", "code", "mean of the exponential gap of an obstacle from the target",
+                                      valid=POSITIVE)
     obstacle_gap_mean_spread: float = _const(0.1, "m", "code",
-                                             "the gap's mean when the maximum count was drawn and the scene is hugged")
+                                             "the gap's mean when the maximum count was drawn and the scene is hugged",
+                                             valid=POSITIVE)
     target_radius_sigma: float = _const(0.5, "1", "code",
-                                        "target radius = min(1, |N(0, sigma)|) x free distance along its direction")
-    hug_probability: float = _const(0.5, "probability", "code", "probability that obstacles are pulled to the target")
-    hug_force: float = _const(20.0, "N", "code", "force pulling each obstacle toward the target")
-    hug_duration: float = _const(1.25, "s", "code", "how long the hug force acts (300 steps)")
+                                        "target radius = min(1, |N(0, sigma)|) x free distance along its direction",
+                                        valid=POSITIVE)
+    hug_probability: float = _const(0.5, "probability", "code", "probability that obstacles are pulled to the target",
+                                    valid=FRACTION)
+    hug_force: float = _const(20.0, "N", "code", "force pulling each obstacle toward the target", valid=NON_NEGATIVE)
+    hug_duration: float = _const(1.25, "s", "code", "how long the hug force acts (300 steps)", valid=NON_NEGATIVE)
     target_inset: float = _const(0.003, "m", "code",
-                                 "obstacles entering the target footprint shrunk by this are removed")
+                                 "obstacles entering the target footprint shrunk by this are removed",
+                                 valid=NON_NEGATIVE)
     placement_clearance: float = _const(0.0005, "m", "ours",
-                                        "initial gap kept between footprints when obstacles are placed")
+                                        "initial gap kept between footprints when obstacles are placed",
+                                        valid=NON_NEGATIVE)
     placement_step: float = _const(0.001, "m", "ours",
-                                   "an overlapping obstacle slides outward along its ray in steps of this")
-    max_scene_attempts: int = _const(200, "count", "ours", "scene redraws allowed before reset gives up")
+                                   "an overlapping obstacle slides outward along its ray in steps of this",
+                                   valid=POSITIVE)
+    max_scene_attempts: int = _const(200, "count", "ours", "scene redraws allowed before reset gives up",
+                                     valid=POSITIVE_INTEGER)
 
     # --- physics -------------------------------------------------------------------
-    object_mass: float = _const(1.0, "kg", "code", "mass of every box, whatever its size")
-    gravity: float = _const(9.81, "m/s^2", "ours", "only sets the friction forces (code: 10)")
-    table_friction: float = _const(0.5, "1", "code", "Coulomb coefficient object-table")
+    object_mass: float = _const(1.0, "kg", "code", "mass of every box, whatever its size", valid=POSITIVE)
+    gravity: float = _const(9.81, "m/s^2", "ours", "only sets the friction forces (code: 10)", valid=POSITIVE)
+    table_friction: float = _const(0.5, "1", "code", "Coulomb coefficient object-table", valid=NON_NEGATIVE)
     shape_friction: float = _const(0.5, "1", "code",
-                                   "per-shape coefficient; pairs multiply: object-object and finger-object 0.25")
-    time_step: float = _const(1.0 / 240.0, "s", "code", "physics step")
-    solver_iterations: int = _const(10, "count", "ours", "pymunk solver iterations per step")
-    settle_speed: float = _const(0.001, "m/s", "code", "settled when every body is slower than this ...")
-    settle_angular_speed: float = _const(0.1, "rad/s", "code", "... and turns slower than this")
-    settle_timeout: float = _const(3.0, "s", "ours", "a settle gives up after this much simulated time")
-    settle_check_every: int = _const(6, "steps", "ours", "how often the settle test looks at the velocities")
+                                   "per-shape coefficient; pairs multiply: object-object and finger-object 0.25",
+                                   valid=NON_NEGATIVE)
+    time_step: float = _const(1.0 / 240.0, "s", "code", "physics step", valid=POSITIVE)
+    solver_iterations: int = _const(10, "count", "ours", "pymunk solver iterations per step", valid=POSITIVE_INTEGER)
+    settle_speed: float = _const(0.001, "m/s", "code", "settled when every body is slower than this ...",
+                                 valid=POSITIVE)
+    settle_angular_speed: float = _const(0.1, "rad/s", "code", "... and turns slower than this", valid=POSITIVE)
+    settle_timeout: float = _const(3.0, "s", "ours", "a settle gives up after this much simulated time", valid=POSITIVE)
+    settle_check_every: int = _const(6, "steps", "ours", "how often the settle test looks at the velocities",
+                                     valid=POSITIVE_INTEGER)
     settle_overlap: float = _const(0.001, "m", "ours",
                                    "a settle also waits (within settle_timeout) until no two footprints overlap "
-                                   "by more than this: the solver separates still boxes slowly")
+                                   "by more than this: the solver separates still boxes slowly", valid=NON_NEGATIVE)
 
     # --- the push-target primitive (the paper's section III-C; environment.md, "Action space")
-    finger_size: float = _const(0.015, "m", "code", "side of the square finger")
+    finger_size: float = _const(0.015, "m", "code", "side of the square finger", valid=POSITIVE)
     patch_size: float = _const(0.017, "m", "code",
-                               "free-space check size; the patch tested is a square of side patch_size * sqrt(2)")
-    p1_search_step: float = _const(0.0025, "m", "code", "step of the walk back from the target (code: 2 px)")
-    push_distance_range: tuple = _const((0.02, 0.10), "m", "code", "d = low + (a1 + 1) / 2 * (high - low)")
-    push_speed: float = _const(0.3, "m/s", "code", "mean finger speed; the time law is quintic")
+                               "free-space check size; the patch tested is a square of side patch_size * sqrt(2)",
+                               valid=POSITIVE)
+    p1_search_step: float = _const(0.0025, "m", "code", "step of the walk back from the target (code: 2 px)",
+                                   valid=POSITIVE)
+    push_distance_range: tuple = _const((0.02, 0.10), "m", "code", "d = low + (a1 + 1) / 2 * (high - low)",
+                                        valid=POSITIVE, pair=True)
+    push_speed: float = _const(0.3, "m/s", "code", "mean finger speed; the time law is quintic", valid=POSITIVE)
     p2_from: str = _const("target", "-", "code",
                           "'target': p2 = target centre + d u (code); 'p1': p2 = p1 + d u (paper)",
                           choices=("target", "p1"))
 
     # --- episode end (the paper's section IV-B, "Terminal states"; environment.md, "Episode end")
-    singulation_distance: float = _const(0.03, "m", "paper", "singulated when every obstacle is farther than this")
-    max_steps: int = _const(15, "pushes", "code", "T_max; the paper never gives the number")
+    singulation_distance: float = _const(0.03, "m", "paper", "singulated when every obstacle is farther than this",
+                                         valid=NON_NEGATIVE)
+    max_steps: int = _const(15, "pushes", "code", "T_max; the paper never gives the number", valid=POSITIVE_INTEGER)
 
     # --- full state (environment.md, "Observation space") ------------------------------------
     full_state_radius: float = _const(0.16, "m", "code",
-                                      "obstacles within this footprint distance enter the full state")
-    max_objects: int = _const(14, "rows", "code", "rows of the full state (target + 13 obstacles)")
-    edge_scale: float = _const(0.5, "m", "code", "edge distances are divided by this")
+                                      "obstacles within this footprint distance enter the full state",
+                                      valid=NON_NEGATIVE)
+    max_objects: int = _const(14, "rows", "code", "rows of the full state (target + 13 obstacles)",
+                              valid=POSITIVE_INTEGER)
+    edge_scale: float = _const(0.5, "m", "code", "edge distances are divided by this", valid=POSITIVE)
 
     # --- shifted worlds (singlib.shifts; environment.md, "Shifted worlds"): the paper's world is the default --
-    target_scale: float = _const(1.0, "x", "ours", "the drawn target's half-length and half-width are scaled by this")
-    obstacle_height_scale: float = _const(1.0, "x", "ours", "every drawn obstacle's height is scaled by this")
+    target_scale: float = _const(1.0, "x", "ours", "the drawn target's half-length and half-width are scaled by this",
+                                 valid=POSITIVE)
+    obstacle_height_scale: float = _const(1.0, "x", "ours", "every drawn obstacle's height is scaled by this",
+                                          valid=POSITIVE)
     target_margin_scale: float = _const(1.0, "x", "ours",
                                         "the free distance between the drawn target and the table's border is "
-                                        "scaled by this (0: at the border)")
+                                        "scaled by this (0: at the border)", valid=FRACTION)
     sensing: str = _const("none", "-", "ours",
                           "sensing errors 'NAME=LEVEL' of singlib.shifts joined by ',' (the physics unchanged); "
                           "'none': the exact views")
 
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("p2_from", "sensing"):
-                continue
-            values = value if isinstance(value, tuple) else (value,)
-            for v in values:
-                if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-                    raise ValueError(f"config field {f.name!r} must be finite numbers, got {value!r}")
-            if isinstance(value, tuple) and (len(value) != 2 or not value[0] <= value[1]):
-                raise ValueError(f"config field {f.name!r} must be a (low, high) pair with low <= high, "
-                                 f"got {value!r}")
-        positive = ["workspace_size", "image_size", "obstacle_gap_mean", "obstacle_gap_mean_spread", "object_mass",
-                    "gravity", "time_step", "solver_iterations", "settle_speed", "settle_angular_speed",
-                    "settle_timeout", "settle_check_every", "finger_size", "patch_size", "p1_search_step",
-                    "push_speed", "max_steps", "max_objects", "edge_scale", "placement_step",
-                    "max_scene_attempts", "target_radius_sigma"]
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"config field {name!r} must be > 0, got {getattr(self, name)!r}")
-        non_negative = ["hug_force", "hug_duration", "target_inset", "placement_clearance", "table_friction",
-                        "shape_friction", "singulation_distance", "full_state_radius", "settle_overlap"]
-        for name in non_negative:
-            if getattr(self, name) < 0:
-                raise ValueError(f"config field {name!r} must be >= 0, got {getattr(self, name)!r}")
-        for name in ["prob_max_obstacles", "hug_probability"]:
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"config field {name!r} must be a probability in [0, 1], got {getattr(self, name)!r}")
-        for name in ["half_length_range", "half_height_range", "push_distance_range"]:
-            if getattr(self, name)[0] <= 0:
-                raise ValueError(f"config field {name!r} must be positive, got {getattr(self, name)!r}")
-        if not 0 < self.half_width_min <= self.half_length_range[1]:
-            raise ValueError("config field 'half_width_min' must be in (0, max half-length], "
-                             f"got {self.half_width_min!r}")
+    def check_rules(self):
+        """The sizes must fit together: a half-width no larger than the largest half-length, a box much smaller
+        than the table, a full state with a row for the target and each obstacle."""
+        if self.half_width_min > self.half_length_range[1]:
+            raise ValueError(f"{self.kind}: half_width_min {self.half_width_min!r} is larger than the largest "
+                             f"half-length {self.half_length_range[1]!r}; half-width ~ U(half_width_min, half-length)")
         if self.half_length_range[1] * 4 >= self.workspace_size:
-            raise ValueError("config field 'half_length_range' is too large for the workspace")
-        low, high = self.n_obstacles_range
-        if low < 0 or int(low) != low or int(high) != high:
-            raise ValueError(f"config field 'n_obstacles_range' must be non-negative integers, got {(low, high)!r}")
-        if high + 1 > self.max_objects:
-            raise ValueError(f"config field 'n_obstacles_range' allows {high} obstacles but max_objects is "
-                             f"{self.max_objects}; max_objects must be at least the obstacle count + 1")
-        for name in ["image_size", "solver_iterations", "settle_check_every", "max_steps", "max_objects",
-                     "max_scene_attempts"]:
-            if int(getattr(self, name)) != getattr(self, name):
-                raise ValueError(f"config field {name!r} must be an integer, got {getattr(self, name)!r}")
-        if self.p2_from not in ("target", "p1"):
-            raise ValueError(f"config field 'p2_from' must be 'target' or 'p1', got {self.p2_from!r}")
-        self._check_shift_fields()
-
-    def _check_shift_fields(self):
-        """The shifted-world fields: positive scales, a margin scale in [0, 1], a string of sensing errors (its
-        names and levels are checked by singlib.shifts when an env is made)."""
-        for name in ("target_scale", "obstacle_height_scale"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"config field {name!r} must be > 0, got {getattr(self, name)!r}")
-        if not 0 <= self.target_margin_scale <= 1:
-            raise ValueError(f"config field 'target_margin_scale' must be in [0, 1], got {self.target_margin_scale!r}")
-        if not isinstance(self.sensing, str):
-            raise ValueError(f"config field 'sensing' must be a string such as 'flips=0.01' or 'none', "
-                             f"got {self.sensing!r}")
+            raise ValueError(f"{self.kind}: half_length_range {self.half_length_range!r} is too large for the "
+                             f"workspace: 4 x {self.half_length_range[1]!r} must be < workspace_size "
+                             f"{self.workspace_size!r}")
+        if self.n_obstacles_range[1] + 1 > self.max_objects:
+            raise ValueError(f"{self.kind}: n_obstacles_range allows {self.n_obstacles_range[1]} obstacles but "
+                             f"max_objects is {self.max_objects}; max_objects must be at least the obstacle count + 1")
 
     # --- derived quantities ---------------------------------------------------------
     @property
@@ -306,18 +333,28 @@ class SingulationConfig(DictConfig):
         return self.workspace_size / self.image_size
 
 
-def parse_class_weights(spec: str):
-    """None for the named class weightings, else the 3 explicit weights of a 'a,b,c' string; ValueError if bad."""
-    if spec in ("inverse_sqrt_frequency", "none"):
-        return None
+def _explicit_class_weights(spec: str) -> list[float] | None:
+    """The 3 weights of a 'a,b,c' string of positive numbers, else None."""
     try:
         weights = [float(w) for w in spec.split(",")]
     except (AttributeError, ValueError):
-        weights = []
-    if len(weights) != 3 or not all(math.isfinite(w) and w > 0 for w in weights):
-        raise ValueError(f"class_weighting must be 'inverse_sqrt_frequency', 'none' or three positive numbers "
-                         f"'w_table,w_target,w_obstacle', got {spec!r}")
-    return weights
+        return None
+    return weights if len(weights) == 3 and all(math.isfinite(w) and w > 0 for w in weights) else None
+
+
+def class_weighting_problem(spec: str) -> str | None:
+    """None if ``spec`` is a class weighting (a name, or three positive numbers 'a,b,c'), else what is wrong."""
+    if spec in ("inverse_sqrt_frequency", "none") or _explicit_class_weights(spec) is not None:
+        return None
+    return (f"must be 'inverse_sqrt_frequency', 'none' or three positive numbers 'w_table,w_target,w_obstacle', "
+            f"got {spec!r}")
+
+
+def parse_class_weights(spec: str):
+    """None for the named class weightings, else the 3 explicit weights of a 'a,b,c' string; ValueError if bad."""
+    if problem := class_weighting_problem(spec):
+        raise ValueError(f"class_weighting {problem}")
+    return None if spec in ("inverse_sqrt_frequency", "none") else _explicit_class_weights(spec)
 
 
 @dataclass(frozen=True)
@@ -328,15 +365,10 @@ class HeuristicsConfig(DictConfig):
 
     threshold: float = _const(0.9, "1", "paper",
                               "ES keeps the pixels with ESM > threshold (the top 10 %); LES those of its window above "
-                              "threshold x the window's maximum")
+                              "threshold x the window's maximum", valid=Range(0, 1, high_open=True))
     window_fraction: float = _const(0.25, "fraction", "paper",
-                                    "LES window area / table area: a square of side image_size * sqrt(fraction)")
-
-    def __post_init__(self):
-        if not 0 <= self.threshold < 1:
-            raise ValueError(f"threshold must be in [0, 1), got {self.threshold!r}")
-        if not 0 < self.window_fraction <= 1:
-            raise ValueError(f"window_fraction must be in (0, 1], got {self.window_fraction!r}")
+                                    "LES window area / table area: a square of side image_size * sqrt(fraction)",
+                                    valid=Range(0, 1, low_open=True))
 
 
 SEED_RANGE = Range(0, 2 ** 63 - 1, integer=True, why="numpy seeds are non-negative; torch's are 64-bit")
@@ -371,13 +403,6 @@ class DatasetConfig(DictConfig):
     workers: int = _const(2, "processes", "ours", "collection processes; the data do not depend on it",
                           valid=WORKERS_RANGE)
 
-    def __post_init__(self):
-        self.check_ranges()
-        for name in ("transitions", "episodes_per_chunk", "workers"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-
 
 @dataclass(frozen=True)
 class AutoencoderConfig(DictConfig):
@@ -387,10 +412,12 @@ class AutoencoderConfig(DictConfig):
 
     image_size: int = _const(128, "px", "paper",
         "Side of V (px). paper: 128. Must be a multiple of 16 (four stride-2 convolutions).",
-        valid=Range(16, 1024, integer=True, why="memory grows with the square: 1024 px is 64 times the default"))
+        valid=Range(16, 1024, multiple_of=16,
+                    why="memory grows with the square: 1024 px is 64 times the default"))
     channels: tuple = _const((16, 32, 64, 128), "channels", "code",
         "Output channels of the 4 encoder convolutions; the decoder mirrors them. code: 16-32-64-128.",
-        valid=Range(1, 1024, integer=True, why="activations grow with the channels: 1024 is 8-64 times the default"))
+        valid=Range(1, 1024, integer=True, why="activations grow with the channels: 1024 is 8-64 times the default"),
+        length=4)
     latent_dim: int = _const(256, "units", "ours",
         ("Size of the latent vector. code: 512. ours: 256 -- the released 512-unit ReLU latent had only 154 live "
         "units, so 256 is still well above what the authors' model used, and a smaller actor input."),
@@ -427,29 +454,14 @@ class AutoencoderConfig(DictConfig):
         "nothing: on 3 000 scenes from singlib.scene.draw_scene (300 more held out), after 4 epochs, the target "
         "IoU was 0.00 unweighted (either latent choice) and 0.19 weighted (0.44 after 12 epochs). Full inverse "
         "frequency (weights 0.35 / 66 / 7) reached the same target IoU after 12 epochs but lower obstacle (0.36 "
-        "vs 0.46) and table (0.91 vs 0.94) IoU, so the square root is the default."))
+        "vs 0.46) and table (0.91 vs 0.94) IoU, so the square root is the default."),
+        problem=class_weighting_problem)
     val_fraction: float = _const(0.1, "fraction", "ours",
         ("Fraction of the images held out for validation by ``split_train_val``. code (predecessor): 0.2 ordered "
         "split. ours: 0.1, random by group (episode) when groups are given."),
         valid=Range(0, 1, low_open=True, high_open=True))
     seed: int = _const(0, "-", "ours",
         "Seeds the weight initialisation (torch) and the per-epoch shuffles (numpy). ours.", valid=SEED_RANGE)
-
-    def __post_init__(self):
-        self.check_ranges()
-        if self.image_size <= 0 or self.image_size % 16:
-            raise ValueError(f"image_size must be a positive multiple of 16, got {self.image_size!r}")
-        if len(self.channels) != 4 or any(int(c) != c or c <= 0 for c in self.channels):
-            raise ValueError(f"channels must be 4 positive integers, got {self.channels!r}")
-        if self.latent_dim <= 0:
-            raise ValueError(f"latent_dim must be > 0, got {self.latent_dim!r}")
-        if self.latent_activation not in ("none", "relu", "tanh", "layernorm"):
-            raise ValueError(f"latent_activation must be 'none', 'relu', 'tanh' or 'layernorm', "
-                             f"got {self.latent_activation!r}")
-
-        if not 0 < self.val_fraction < 1:
-            raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction!r}")
-        parse_class_weights(self.class_weighting)  # raises on a malformed string
 
 
 @dataclass(frozen=True)
@@ -528,34 +540,13 @@ class DDPGConfig(DictConfig):
         """Width of the critic's state input: full_state_dim, or actor_dim with critic_input='actor'."""
         return self.actor_dim if self.critic_input == "actor" else self.full_state_dim
 
-    def __post_init__(self):
-        self.check_ranges()
-        for name in ("actor_dim", "full_state_dim", "action_dim", "batch_size"):
-            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
-        if not self.hidden or any(int(h) != h or h <= 0 for h in self.hidden):
-            raise ValueError(f"hidden must be positive integers, got {self.hidden!r}")
-        if not 0 <= self.gamma <= 1:
-            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
-        if not 0 <= self.polyak <= 1:
-            raise ValueError(f"polyak must be in [0, 1], got {self.polyak!r}")
-        if self.polyak_convention not in ("conventional", "authors"):
-            raise ValueError(f"polyak_convention must be 'conventional' or 'authors', got {self.polyak_convention!r}")
-        if self.critic_input not in ("full_state", "actor"):
-            raise ValueError(f"critic_input must be 'full_state' or 'actor', got {self.critic_input!r}")
-        if not isinstance(self.shuffle, bool):
-            raise ValueError(f"shuffle must be True or False, got {self.shuffle!r}")
-        if not (self.actor_lr > 0 and self.critic_lr > 0 and self.preactivation_weight >= 0):
-            raise ValueError("learning rates must be > 0 and preactivation_weight >= 0")
-        for name, allowed in (("method", ("ddpg", "bc")), ("imitation", ("none", "es", "les"))):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
+    def check_rules(self):
+        """Behaviour cloning needs a heuristic; DDPG+BC needs a heuristic and a weight, plain DDPG neither."""
         if self.method == "bc" and self.imitation == "none":
             raise ValueError("method 'bc' needs a heuristic to imitate: imitation must be 'es' or 'les'")
         if self.method == "ddpg" and (self.imitation == "none") != (self.imitation_weight == 0):
             raise ValueError(f"imitation {self.imitation!r} with imitation_weight {self.imitation_weight!r}: DDPG+BC "
                              "needs both a heuristic and a weight > 0, plain DDPG neither")
-
 
 
 FLOAT_BYTES = 4
@@ -609,7 +600,7 @@ class ReproductionConfig(DictConfig):
     kind = "reproduction config"
 
     seeds: tuple = _const((0, 1, 2), "seeds", "ours", "training seeds of every learned policy (paper: one agent "
-                          "each); no seed twice", valid=SEED_RANGE)
+                          "each); no seed twice", valid=SEED_RANGE, distinct=True)
     episodes: int = _const(200, "scenes", "paper", "evaluation scenes of every policy (the same scenes for all)",
                            valid=SCENES_LIMIT)
     quick_episodes: int = _const(50, "scenes", "ours", "evaluation scenes of --quick (the shipped models)",
@@ -628,24 +619,7 @@ class ReproductionConfig(DictConfig):
     imitation_weights: tuple = _const((0.1, 1.0, 10.0), "1", "ours",
                                       "--beyond: the lambdas of DDPG+BC tried on the first seed of each heuristic; "
                                       "the best on the validation scenes trains the other seeds (Q is O(1) here, "
-                                      "the imitation loss 0-8)", valid=Range(0, 1e6))
-
-    def __post_init__(self):
-        self.check_ranges()
-        if not self.imitation_weights or any(w <= 0 for w in self.imitation_weights):
-            raise ValueError(f"imitation_weights must be numbers > 0, got {self.imitation_weights!r}")
-        if len(set(self.seeds)) != len(self.seeds):
-            raise ValueError(f"seeds must differ (a seed twice would train one folder twice at once), got "
-                             f"{list(self.seeds)}")
-        if self.preset not in PRESETS:
-            raise ValueError(f"preset must be one of {list(PRESETS)}, got {self.preset!r}")
-        if not self.seeds or any(isinstance(s, bool) or int(s) != s or s < 0 for s in self.seeds):
-            raise ValueError(f"seeds must be non-negative integers, got {self.seeds!r}")
-        for name in ("episodes", "quick_episodes", "workers"):
-            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
-                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
-        if self.validation_scenes < 0:
-            raise ValueError(f"validation_scenes must be >= 0, got {self.validation_scenes!r}")
+                                      "the imitation loss 0-8)", valid=Range(0, 1e6, low_open=True))
 
     def ddpg_overrides(self) -> dict:
         """The preset's changes to DDPGConfig's defaults."""

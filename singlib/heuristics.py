@@ -390,10 +390,7 @@ def _validated_map(V, config: SingulationConfig, threshold: float, window_fracti
     n = v.shape[0]
     if n != config.image_size:
         raise ValueError(f"visual state is {n} x {n} but config.image_size is {config.image_size}")
-    if not 0 <= threshold < 1:
-        raise ValueError(f"threshold must be in [0, 1), got {threshold!r}")
-    if not 0 < window_fraction <= 1:
-        raise ValueError(f"window_fraction must be in (0, 1], got {window_fraction!r}")
+    HeuristicsConfig(threshold=threshold, window_fraction=window_fraction)     # ValueError naming a bad one
     centroid = _target_centroid(v)
     esm, has_obstacles = _empty_space_map(v)
     esm.setflags(write=False)

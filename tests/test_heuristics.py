@@ -503,9 +503,10 @@ def test_bad_parameters_raise():
     V[5, 5] = 0.5
     with pytest.raises(ValueError, match="image_size"):
         es_action(V, config_for(64))
-    with pytest.raises(ValueError, match="threshold"):
+    # the heuristics' parameters are HeuristicsConfig's fields: its declaration refuses them, in its words
+    with pytest.raises(ValueError, match=r"^heuristics config: threshold must be a finite number >= 0 and < 1"):
         es_action(V, threshold=1.0)
-    with pytest.raises(ValueError, match="window_fraction"):
+    with pytest.raises(ValueError, match=r"^heuristics config: window_fraction must be a finite number > 0"):
         les_action(V, window_fraction=0)
     with pytest.raises(ValueError, match="mask"):
         obstacle_distance_map(np.zeros(5))

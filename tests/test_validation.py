@@ -176,7 +176,7 @@ def test_configs_carry_their_ranges():
         assert config_class.field_range(field) is not None
         with pytest.raises(ValueError, match=field):
             config_class(**{field: bad})
-    with pytest.raises(ValueError, match="seeds must differ"):
+    with pytest.raises(ValueError, match="seeds must name each value once"):
         ReproductionConfig(seeds=(0, 0))
     assert "Valid: an integer >= 1" in DDPGConfig.describe()
 
