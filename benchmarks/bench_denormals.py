@@ -21,8 +21,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_ensemble import SingleRunner
 from bench_learning import synthetic_transitions
 
-from singlib.config import DDPGConfig
-from singlib.ddpg_training import CHECKPOINT_FORMAT
+from singlib.ddpg_training import CHECKPOINT_FORMAT, read_saved_config
 from singlib.files import load_torch_file
 
 SMALLEST_NORMAL = torch.finfo(torch.float32).tiny
@@ -36,8 +35,8 @@ def main() -> int:
     args = parser.parse_args()
     torch.set_num_threads(1)
     checkpoint = load_torch_file(args.checkpoint, CHECKPOINT_FORMAT, "DDPG checkpoint")
-    config = DDPGConfig.from_dict(checkpoint["config"])
-    data = synthetic_transitions(32 * 200, config.actor_dim)
+    config, sizes = read_saved_config(checkpoint["config"])
+    data = synthetic_transitions(32 * 200, sizes.actor_dim)
     fresh, trained = SingleRunner(config, data), SingleRunner(config, data)
     trained.agent.load_state_dict(checkpoint["networks"])
     for optimizer, key in zip(trained.opts, ("actor_optimizer", "critic_optimizer"), strict=True):

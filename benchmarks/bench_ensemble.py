@@ -56,6 +56,7 @@ from singlib.ddpg import (
 from singlib.ddpg_training import AgentLearner, epoch_order
 from singlib.device import flushed_denormals
 from singlib.ensemble import EnsembleLearner, EnsembleNetworks, StackedData
+from singlib.config import DEFAULT_SIZES
 
 DATASET = 100_000
 """Transitions the projections are made for."""
@@ -140,8 +141,8 @@ class MatmulRunner:
 
     def __init__(self, config: DDPGConfig, members: int):
         b = config.batch_size
-        actor = [config.actor_dim, *config.hidden, config.action_dim]
-        critic = [config.critic_state_dim + config.action_dim, *config.hidden, 1]
+        actor = [DEFAULT_SIZES.actor_dim, *config.hidden, DEFAULT_SIZES.action_dim]
+        critic = [DEFAULT_SIZES.critic_state_dim(config) + DEFAULT_SIZES.action_dim, *config.hidden, 1]
 
         def forward(sizes):
             return [(b, i, o) for i, o in itertools.pairwise(sizes)]
@@ -174,7 +175,8 @@ def runners_for(config: DDPGConfig, data: dict, ks) -> dict:
         rewards = member_rewards(data, k)
 
         for suffix, step in (("", None), (" before", update_before), (" targets early", update_targets_early)):
-            learner = EnsembleLearner(EnsembleNetworks(configs), StackedData(data, rewards, config, "cpu"))
+            learner = EnsembleLearner(EnsembleNetworks(configs, DEFAULT_SIZES),
+                                      StackedData(data, rewards, config, "cpu"))
             out[f"K={k}{suffix}"] = (Runner(learner, configs, n, step), k)
         out[f"K={k} matmuls"] = (MatmulRunner(config, k), k)
     return out
@@ -190,7 +192,7 @@ def member_rewards(data: dict, k: int) -> list:
 def bench_ddpg(steps: int, repeats: int, ks) -> dict:
     """{variant: (CPU ms a step, K)}, the best of ``repeats`` interleaved windows of about ``steps`` agent-steps."""
     config = DDPGConfig(batch_size=32)
-    data = synthetic_transitions(32 * 200, config.actor_dim)
+    data = synthetic_transitions(32 * 200, DEFAULT_SIZES.actor_dim)
     runners = runners_for(config, data, ks)
     with flushed_denormals():                         # as both trainers run
         for runner, _ in runners.values():            # warm-up
@@ -215,11 +217,12 @@ def weight_difference(a, b) -> float:
 def equivalence(steps: int) -> tuple[float, float]:
     """Largest |weight difference| between 3 stacked members and 3 single agents after 1 and ``steps`` steps."""
     config = DDPGConfig(batch_size=32)
-    data = synthetic_transitions(32 * steps, config.actor_dim)
+    data = synthetic_transitions(32 * steps, DEFAULT_SIZES.actor_dim)
     configs = [replace(config, seed=s) for s in range(3)]
     rewards = member_rewards(data, 3)
     n = len(data["reward"])
-    ensemble = Runner(EnsembleLearner(EnsembleNetworks(configs), StackedData(data, rewards, config, "cpu")), configs, n)
+    stacked = StackedData(data, rewards, config, "cpu")
+    ensemble = Runner(EnsembleLearner(EnsembleNetworks(configs, DEFAULT_SIZES), stacked), configs, n)
     singles = [Runner(AgentLearner(c, {**data, "reward": r}), [c], n) for c, r in zip(configs, rewards, strict=True)]
     after = []
     for step in range(steps):
@@ -236,7 +239,7 @@ def rounding_reference(steps: int) -> tuple[float, float]:
     """The same largest difference between a single agent and itself with every critic weight moved by one ulp
     (the next float32): how far float rounding alone carries two runs apart, for comparison with ``equivalence``."""
     config = DDPGConfig(batch_size=32)
-    data = synthetic_transitions(32 * steps, config.actor_dim)
+    data = synthetic_transitions(32 * steps, DEFAULT_SIZES.actor_dim)
     n = len(data["reward"])
     a, b = Runner(AgentLearner(config, data), [config], n), Runner(AgentLearner(config, data), [config], n)
     with torch.no_grad():

@@ -25,6 +25,7 @@ from bench_learning import synthetic_transitions
 
 from singlib.ddpg import Batch, DDPGAgent, DDPGConfig, make_optimizers, to_tensors, update
 from singlib.ensemble import EnsembleNetworks, StackedData
+from singlib.config import DEFAULT_SIZES
 
 DATASET = 100_000
 """Transitions of the paper's dataset: 3 125 steps an epoch at batch 32."""
@@ -55,12 +56,12 @@ def main() -> int:
     print(f"torch {torch.__version__}, {torch.cuda.get_device_name(device)}, TF32 matmul "
           f"{torch.backends.cuda.matmul.allow_tf32}")
     config = DDPGConfig(batch_size=32)
-    data = synthetic_transitions(32 * 400, config.actor_dim)
+    data = synthetic_transitions(32 * 400, DEFAULT_SIZES.actor_dim)
     n = len(data["reward"])
     rng = np.random.default_rng(0)
     configs = [replace(config, seed=s) for s in range(args.members)]
     rewards = [data["reward"], rng.normal(size=n).astype(np.float32), rng.normal(size=n).astype(np.float32)]
-    nets = EnsembleNetworks(configs, device=device)
+    nets = EnsembleNetworks(configs, DEFAULT_SIZES, device=device)
     stacked = StackedData(data, [rewards[k % 3] for k in range(args.members)], config, device)
     orders = torch.stack([torch.randperm(n, device=device) for _ in configs])
     position = [0]

@@ -26,6 +26,7 @@ import torch
 from singlib.autoencoder import AutoencoderConfig, encode, train_autoencoder
 from singlib.ddpg import DDPGConfig
 from singlib.ddpg_training import train_ddpg
+from singlib.config import DEFAULT_SIZES
 
 DATASET = 100_000
 """Transitions (and, for the AE, images) the projections are made for (the paper's 100 K transitions, section IV-B)."""
@@ -92,7 +93,7 @@ def bench_encode(n_images: int, repeats: int) -> float:
 def bench_ddpg(batch_size: int, steps: int, repeats: int) -> float:
     """Gradient steps per second of train_ddpg (3 x 512, actor input 260) at this batch size."""
     config = DDPGConfig(batch_size=batch_size, epochs=1)
-    data = synthetic_transitions(batch_size * steps, config.actor_dim)
+    data = synthetic_transitions(batch_size * steps, DEFAULT_SIZES.actor_dim)
     small = {k: v[:batch_size * 5] for k, v in data.items()}
     train_ddpg(small, config, progress=False)                                        # warm-up
 
@@ -117,7 +118,7 @@ def matmul_share(batch_size: int, steps: int = 100) -> tuple[float, float]:
     config = DDPGConfig(batch_size=batch_size)
     agent = DDPGAgent(config)
     actor_opt, critic_opt = make_optimizers(agent)
-    data = synthetic_transitions(batch_size, config.actor_dim)
+    data = synthetic_transitions(batch_size, DEFAULT_SIZES.actor_dim)
     batch = to_tensors(data)
     for _ in range(20):
         update(agent, actor_opt, critic_opt, batch)
@@ -140,7 +141,7 @@ def step_ms(batch_size: int, threads: int, bf16: bool, steps: int = 150, repeats
         config = DDPGConfig(batch_size=batch_size)
         agent = DDPGAgent(config)
         actor_opt, critic_opt = make_optimizers(agent)
-        batch = to_tensors(synthetic_transitions(batch_size, config.actor_dim))
+        batch = to_tensors(synthetic_transitions(batch_size, DEFAULT_SIZES.actor_dim))
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             for _ in range(30):
                 update(agent, actor_opt, critic_opt, batch)

@@ -28,6 +28,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import torch
 
+from singlib.config import DEFAULT_SIZES
 from singlib.ddpg import DDPGConfig
 from singlib.device import flushed_denormals
 
@@ -40,7 +41,8 @@ def stacked_parameters(members: int) -> list[torch.Tensor]:
     """The actor's and the critic's stacked weights and biases, (K, in, out) and (K, out)."""
     c = DDPGConfig()
     tensors = []
-    for sizes in ([c.actor_dim, *c.hidden, c.action_dim], [c.critic_state_dim + c.action_dim, *c.hidden, 1]):
+    d = DEFAULT_SIZES
+    for sizes in ([d.actor_dim, *c.hidden, d.action_dim], [d.critic_state_dim(c) + d.action_dim, *c.hidden, 1]):
         for fan_in, fan_out in itertools.pairwise(sizes):
             tensors += [torch.randn(members, fan_in, fan_out) * 0.05, torch.randn(members, fan_out) * 0.05]
     return tensors

@@ -19,7 +19,7 @@ CONFIGS = [((16, 16), 32), ((512, 512, 512), 32), ((2048, 2048, 2048), 1024), ((
 
 ONE = """
 import resource, sys, torch
-from singlib.config import DDPGConfig, training_memory_bytes
+from singlib.config import DEFAULT_SIZES, DDPGConfig, training_memory_bytes
 from singlib.ddpg import Batch, DDPGAgent, ddpg_step
 torch.set_num_threads(1)
 hidden, size = tuple(int(x) for x in sys.argv[1].split(",")), int(sys.argv[2])
@@ -28,9 +28,9 @@ before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 agent = DDPGAgent(config)
 actor_opt = torch.optim.Adam(agent.actor.parameters(), lr=1e-4)
 critic_opt = torch.optim.Adam(agent.critic.parameters(), lr=1e-3)
-batch = Batch(torch.rand(size, config.actor_dim), torch.rand(size, config.critic_state_dim), torch.rand(size, 2),
-              torch.rand(size), torch.zeros(size), torch.rand(size, config.actor_dim),
-              torch.rand(size, config.critic_state_dim), None)
+actor_dim, state_dim = DEFAULT_SIZES.actor_dim, DEFAULT_SIZES.critic_state_dim(config)
+batch = Batch(torch.rand(size, actor_dim), torch.rand(size, state_dim), torch.rand(size, 2), torch.rand(size),
+              torch.zeros(size), torch.rand(size, actor_dim), torch.rand(size, state_dim), None)
 for _ in range(2):
     ddpg_step(agent, actor_opt, critic_opt, batch, config)
 grown = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024   # ru_maxrss: kB on Linux

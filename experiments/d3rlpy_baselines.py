@@ -44,7 +44,7 @@ import torch
 
 from singlib.actor_input import ActorInput, actor_inputs_per_state, heuristic_actions
 from singlib.agents import BEYOND_POLICIES, LEARNED_POLICIES, POLICY_LABELS
-from singlib.config import REPRODUCTION, DDPGConfig, Range, ReproductionConfig
+from singlib.config import DEFAULT_SIZES, REPRODUCTION, DDPGConfig, Range, ReproductionConfig
 from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
@@ -311,15 +311,16 @@ def bench(buffers: dict, steps: int, batch_size: int, actor_dim: int, repeats: i
         return min(times)
 
     # singlib's DDPG, the paper's networks, on synthetic rows of the same widths
-    config = DDPGConfig(batch_size=batch_size, actor_dim=actor_dim)
-    agent = DDPGAgent(config)
+    config = DDPGConfig(batch_size=batch_size)
+    sizes = DEFAULT_SIZES._replace(actor_dim=actor_dim)
+    agent = DDPGAgent(config, sizes)
     actor_opt, critic_opt = make_optimizers(agent)
     rng = np.random.default_rng(0)
     n = 4096
     table = Batch(*(torch.as_tensor(x, dtype=torch.float32) for x in (
-        rng.normal(size=(n, config.actor_dim)), rng.normal(size=(n, config.full_state_dim)),
+        rng.normal(size=(n, sizes.actor_dim)), rng.normal(size=(n, sizes.full_state_dim)),
         rng.uniform(-1, 1, (n, 2)), rng.normal(size=n), (rng.random(n) < 0.2),
-        rng.normal(size=(n, config.actor_dim)), rng.normal(size=(n, config.full_state_dim)))))
+        rng.normal(size=(n, sizes.actor_dim)), rng.normal(size=(n, sizes.full_state_dim)))))
 
     def ddpg_step():
         rows = torch.from_numpy(rng.integers(0, n, batch_size))

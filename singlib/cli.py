@@ -55,8 +55,6 @@ from .rollout import SCENE_SET_OFFSETS
 from .shifts import describe_shifts, shifted_config
 from .training import BACKENDS, train_agent, train_autoencoder_on_dataset, train_many
 
-DATA_DEPENDENT_DDPG_FIELDS = ("actor_dim", "full_state_dim", "action_dim", "seed")
-"""DDPGConfig fields that are not options: the input sizes come from the data, the seed from --seed(s)."""
 AE_THREADS_RANGE = Range(0, 1024, integer=True)
 """--threads of train-ae, --ae-threads of reproduce: 0 = every core."""
 AE_THREADS_HELP = ("torch threads of the autoencoder's training, 0 = every core (default: %(default)s). The stage "
@@ -456,7 +454,7 @@ def _add_agent_options(parser):
     add_ranged(parser, "--validation-scenes", ReproductionConfig.field_range("validation_scenes"), type=int,
                default=REPRODUCTION.validation_scenes,
                help="validation scenes that pick the best epoch; 0: keep the last (default: %(default)s)")
-    add_config_options(parser, DDPGConfig, skip=DATA_DEPENDENT_DDPG_FIELDS)
+    add_config_options(parser, DDPGConfig, skip=("seed",))        # the seed is --seed / --seeds
     _add_device(parser, "the agents train")
     _add_quiet(parser)
 
@@ -572,8 +570,8 @@ record still finds them from another folder."""
 
 def check_configs(args) -> None:
     """Build the configs a command will use, now: a field outside its range, an impossible combination, or agents
-    that together cannot fit in memory (``config.check_training_memory``) is a ValueError before anything is loaded
-    or written."""
+    that together cannot fit in memory (``config.check_training_memory``, on the default data's sizes) is a
+    ValueError before anything is loaded or written."""
     if args.command in ("collect", "reproduce"):
         config_from_args(DatasetConfig, args)
     if args.command == "train-ae":

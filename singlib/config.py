@@ -30,6 +30,7 @@ import itertools
 import math
 import os
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 __version__ = "0.1.0"
 
@@ -466,17 +467,11 @@ class AutoencoderConfig(DictConfig):
 
 @dataclass(frozen=True)
 class DDPGConfig(DictConfig):
-    """Networks, losses and training schedule. Saved beside every checkpoint and inside every agent file."""
+    """Networks, losses and training schedule: what a user chooses. The widths the data set are ``NetworkSizes``;
+    every checkpoint and agent file saves both (``singlib.ddpg_training.saved_config``)."""
 
     kind = "DDPG config"
 
-    actor_dim: int = _const(260, "inputs", "ours",
-        "Actor input size = AE latent + 4 edge distances. code: 512 + 4 = 516. ours: 256 + 4 (our AE default).",
-        valid=Range(1, 1_000_000, integer=True))
-    full_state_dim: int = _const(144, "inputs", "code",
-        "Critic state size = 14 objects x 10 + 4 edge distances. code.", valid=Range(1, 1_000_000, integer=True))
-    action_dim: int = _const(2, "outputs", "paper",
-        "(a0, a1) in [-1, 1]^2: push direction and distance. paper.", valid=Range(1, 1000, integer=True))
     hidden: tuple = _const((512, 512, 512), "units", "paper",
         "Hidden layer widths of both actor and critic (ReLU). paper / code: 3 x 512.",
         valid=Range(1, 8192, integer=True, why="an 8192 x 8192 layer is 256 MB of weights, 1 GB with Adam's "
@@ -535,11 +530,6 @@ class DDPGConfig(DictConfig):
          "ReproductionConfig.imitation_weights. Ignored by method 'bc' (its loss is the imitation loss alone)."),
         valid=Range(0, 1e6))
 
-    @property
-    def critic_state_dim(self) -> int:
-        """Width of the critic's state input: full_state_dim, or actor_dim with critic_input='actor'."""
-        return self.actor_dim if self.critic_input == "actor" else self.full_state_dim
-
     def check_rules(self):
         """Behaviour cloning needs a heuristic; DDPG+BC needs a heuristic and a weight, plain DDPG neither."""
         if self.method == "bc" and self.imitation == "none":
@@ -547,6 +537,27 @@ class DDPGConfig(DictConfig):
         if self.method == "ddpg" and (self.imitation == "none") != (self.imitation_weight == 0):
             raise ValueError(f"imitation {self.imitation!r} with imitation_weight {self.imitation_weight!r}: DDPG+BC "
                              "needs both a heuristic and a weight > 0, plain DDPG neither")
+
+
+class NetworkSizes(NamedTuple):
+    """The widths of the networks' inputs and outputs. The data set them, not the user: they are read from the
+    training arrays (``singlib.ddpg_training.data_sizes``) and saved with the config in every agent file."""
+
+    actor_dim: int
+    """Actor input: the AE latent + 4 edge distances. code: 512 + 4 = 516. ours: 256 + 4 (our AE default)."""
+    full_state_dim: int
+    """Critic state: 14 objects x 10 + 4 edge distances (code)."""
+    action_dim: int
+    """(a0, a1) in [-1, 1]^2: push direction and distance (paper)."""
+
+    def critic_state_dim(self, config: DDPGConfig) -> int:
+        """Width of the critic's state input: full_state_dim, or actor_dim with ``config.critic_input='actor'``."""
+        return self.actor_dim if config.critic_input == "actor" else self.full_state_dim
+
+
+DEFAULT_SIZES = NetworkSizes(actor_dim=260, full_state_dim=144, action_dim=2)
+"""The sizes of the default data: the default autoencoder's 256 latent units + 4 edge distances, the full state of
+the paper's world (``singlib.observation.full_state``), the two action numbers (tests/test_ddpg.py checks them)."""
 
 
 FLOAT_BYTES = 4
@@ -559,22 +570,22 @@ ACTIVATION_COPIES = 4
 network's pass and the actor's pass through the critic (measured: ``benchmarks/bench_training_memory.py``)."""
 
 
-def training_memory_bytes(config: DDPGConfig, agents: int = 1) -> int:
-    """Estimated memory (bytes) of training ``agents`` DDPG agents of ``config`` at once: every parameter of the
-    actor and the critic ``PARAMETER_COPIES`` times, plus one batch's activations of every layer
+def training_memory_bytes(config: DDPGConfig, agents: int = 1, sizes: NetworkSizes = DEFAULT_SIZES) -> int:
+    """Estimated memory (bytes) of training ``agents`` DDPG agents of ``config`` at once on data of ``sizes``: every
+    parameter of the actor and the critic ``PARAMETER_COPIES`` times, plus one batch's activations of every layer
     ``ACTIVATION_COPIES`` times, float32. The dataset's arrays are counted where they are loaded."""
-    actor = [config.actor_dim, *config.hidden, config.action_dim]
-    critic = [config.critic_state_dim + config.action_dim, *config.hidden, 1]
+    actor = [sizes.actor_dim, *config.hidden, sizes.action_dim]
+    critic = [sizes.critic_state_dim(config) + sizes.action_dim, *config.hidden, 1]
     parameters = sum(a * b + b for sizes in (actor, critic) for a, b in itertools.pairwise(sizes))
     activations = config.batch_size * sum(sum(sizes[1:]) for sizes in (actor, critic))
     return agents * FLOAT_BYTES * (PARAMETER_COPIES * parameters + ACTIVATION_COPIES * activations)
 
 
-def check_training_memory(config: DDPGConfig, agents: int = 1) -> None:
+def check_training_memory(config: DDPGConfig, agents: int = 1, sizes: NetworkSizes = DEFAULT_SIZES) -> None:
     """ValueError (one line) if training ``agents`` agents of ``config`` at once cannot fit in the available memory:
     each field may be in its range while together they ask for gigabytes (8 layers of 8192 units, a batch of
     65 536)."""
-    need, have = training_memory_bytes(config, agents), available_memory()
+    need, have = training_memory_bytes(config, agents, sizes), available_memory()
     if have is not None and need > have:
         raise ValueError(f"training {agents} agent(s) with --hidden {' '.join(map(str, config.hidden))} and "
                          f"--batch-size {config.batch_size} needs about {need / 1e9:.1f} GB of memory (weights, "

@@ -44,7 +44,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .config import DDPGConfig
+from .config import DEFAULT_SIZES, DDPGConfig, NetworkSizes
 
 DATA_KEYS = ("actor_obs", "full_state", "action", "reward", "done", "next_actor_obs", "next_full_state")
 """The arrays a training dataset must hold (more keys are ignored)."""
@@ -69,9 +69,9 @@ def mlp(sizes) -> nn.Sequential:
 class Actor(nn.Module):
     """mu(o): actor observation (B, actor_dim) -> action (B, action_dim) in (-1, 1) (tanh)."""
 
-    def __init__(self, config: DDPGConfig):
+    def __init__(self, config: DDPGConfig, sizes: NetworkSizes = DEFAULT_SIZES):
         super().__init__()
-        self.net = mlp([config.actor_dim, *config.hidden, config.action_dim])
+        self.net = mlp([sizes.actor_dim, *config.hidden, sizes.action_dim])
 
     def preactivation(self, obs: torch.Tensor) -> torch.Tensor:
         """(B, actor_dim) -> (B, action_dim), the output before tanh (what the penalty looks at)."""
@@ -96,9 +96,9 @@ class Critic(nn.Module):
     The state is the full state (default) or, with critic_input='actor', the actor's observation.
     """
 
-    def __init__(self, config: DDPGConfig):
+    def __init__(self, config: DDPGConfig, sizes: NetworkSizes = DEFAULT_SIZES):
         super().__init__()
-        self.net = mlp([config.critic_state_dim + config.action_dim, *config.hidden, 1])
+        self.net = mlp([sizes.critic_state_dim(config) + sizes.action_dim, *config.hidden, 1])
 
     def forward(self, full_state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         # squeeze to (B,): a (B, 1) Q against a (B,) target would broadcast to (B, B) in the MSE
@@ -106,18 +106,19 @@ class Critic(nn.Module):
 
 
 class DDPGAgent:
-    """The four networks and the config. ``act`` is what a policy needs; the rest is for training.
+    """The four networks, the config and the sizes. ``act`` is what a policy needs; the rest is for training.
 
+    sizes: the widths the data set (``singlib.ddpg_training.data_sizes``; default: those of the default data).
     actor, critic: online networks. actor_target, critic_target: the trailing copies used only in
     the critic's target; they start as exact copies (the authors' code did not copy them).
     """
 
-    def __init__(self, config: DDPGConfig = DDPGConfig()):
-        self.config = config
+    def __init__(self, config: DDPGConfig = DDPGConfig(), sizes: NetworkSizes = DEFAULT_SIZES):
+        self.config, self.sizes = config, NetworkSizes(*sizes)
         with torch.random.fork_rng(devices=[]):        # seeded init that leaves the caller's RNG alone
             torch.manual_seed(config.seed)
-            self.actor = Actor(config)
-            self.critic = Critic(config)
+            self.actor = Actor(config, self.sizes)
+            self.critic = Critic(config, self.sizes)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.extra: dict = {}
@@ -133,10 +134,9 @@ class DDPGAgent:
         critic_state is the full state, or the actor observation with critic_input='actor'.
         """
         s, a = np.asarray(critic_state, np.float32), np.asarray(action, np.float32)
-        c = self.config
-        width = c.critic_state_dim
-        if s.shape[-1:] != (width,) or a.shape[-1:] != (c.action_dim,) or s.shape[:-1] != a.shape[:-1]:
-            raise ValueError(f"critic state (..., {width}) and action (..., {c.action_dim}) must share "
+        width, action_dim = self.sizes.critic_state_dim(self.config), self.sizes.action_dim
+        if s.shape[-1:] != (width,) or a.shape[-1:] != (action_dim,) or s.shape[:-1] != a.shape[:-1]:
+            raise ValueError(f"critic state (..., {width}) and action (..., {action_dim}) must share "
                              f"leading dims, got {s.shape} and {a.shape}")
         device = self.critic.net[0].weight.device
         with torch.no_grad():

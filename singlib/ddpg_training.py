@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .config import DDPGConfig
+from .config import DEFAULT_SIZES, DDPGConfig, NetworkSizes
 from .ddpg import (DATA_KEYS, IMITATION_KEY, STAT_NAMES, Actor, Batch, DDPGAgent, critic_view, ddpg_step,
                    make_optimizers, to_tensors, unused_stats)
 from .device import flushed_denormals, resolve_device, to_cpu
@@ -48,19 +48,33 @@ the critic's of behaviour cloning, the imitation loss of plain DDPG)."""
 # Data
 # ------------------------------------------------------------------------------------------------
 
+SIZE_KEYS = ("actor_obs", "full_state", "action")
+"""The arrays whose widths are the networks' sizes, in ``NetworkSizes`` order."""
+
+
+def data_sizes(data: dict) -> NetworkSizes:
+    """The networks' widths a training dataset sets: its actor_obs, full_state and action columns (each (N, width))."""
+    for key in SIZE_KEYS:
+        if np.ndim(data[key]) != 2:
+            raise ValueError(f"data[{key!r}] must be 2-D (N, width), got shape {np.shape(data[key])}")
+    return NetworkSizes(*(int(np.shape(data[key])[1]) for key in SIZE_KEYS))
+
+
 def check_data(data: dict, config: DDPGConfig) -> int:
-    """Validate a dataset dict of numpy arrays against the config; returns the number of rows N.
+    """Validate a dataset dict of numpy arrays for training with this config; returns the number of rows N.
 
     actor_obs, next_actor_obs (N, actor_dim); full_state, next_full_state (N, full_state_dim);
-    action (N, action_dim) in [-1, 1]; reward (N,); done (N,) bool (or 0/1). All finite.
+    action (N, action_dim) in [-1, 1]; reward (N,); done (N,) bool (or 0/1). All finite. The widths are the
+    data's own (``data_sizes``): the next state's must be the state's.
     """
     missing = [k for k in DATA_KEYS if k not in data]
     if missing:
         raise ValueError(f"training data is missing arrays {missing}; it needs {list(DATA_KEYS)}")
     n = len(data["reward"])
-    widths = {"actor_obs": config.actor_dim, "next_actor_obs": config.actor_dim,
-              "full_state": config.full_state_dim, "next_full_state": config.full_state_dim,
-              "action": config.action_dim}
+    sizes = data_sizes(data)
+    widths = {"actor_obs": sizes.actor_dim, "next_actor_obs": sizes.actor_dim,
+              "full_state": sizes.full_state_dim, "next_full_state": sizes.full_state_dim,
+              "action": sizes.action_dim}
     for key in DATA_KEYS:
         a = np.asarray(data[key])
         want = (n, widths[key]) if key in widths else (n,)
@@ -80,8 +94,8 @@ def check_data(data: dict, config: DDPGConfig) -> int:
             raise ValueError(f"imitation {config.imitation!r} needs data[{IMITATION_KEY!r}], the heuristic's action "
                              "(N, 2) on every state (``singlib.actor_input.training_arrays(..., imitation=...)``)")
         a = np.asarray(data[IMITATION_KEY])
-        if a.shape != (n, config.action_dim):
-            raise ValueError(f"data[{IMITATION_KEY!r}] must have shape {(n, config.action_dim)}, got {a.shape}")
+        if a.shape != (n, sizes.action_dim):
+            raise ValueError(f"data[{IMITATION_KEY!r}] must have shape {(n, sizes.action_dim)}, got {a.shape}")
         if not np.isfinite(a).all() or np.abs(a).max() > 1 + 1e-6:
             raise ValueError(f"data[{IMITATION_KEY!r}] must be finite and lie in [-1, 1]")
     return n
@@ -115,10 +129,22 @@ def with_every_log_column(history: dict) -> dict:
     return history
 
 
-def _comparable(config_dict: dict) -> dict:
+def saved_config(config: DDPGConfig, sizes: NetworkSizes) -> dict:
+    """The "config" of every agent file and checkpoint: the sizes, then the config's fields (plain values). Files
+    written before the sizes left DDPGConfig hold the same keys in the same order."""
+    return {**NetworkSizes(*sizes)._asdict(), **config.to_dict()}
+
+
+def read_saved_config(saved: dict) -> tuple[DDPGConfig, NetworkSizes]:
+    """Inverse of ``saved_config``: (config, sizes). A field added to the config later takes its default."""
+    sizes = NetworkSizes(*(saved.get(name, default) for name, default in DEFAULT_SIZES._asdict().items()))
+    return DDPGConfig.from_dict({k: v for k, v in saved.items() if k not in NetworkSizes._fields}), sizes
+
+
+def _comparable(saved: dict) -> dict:
     # epochs may grow on resume ("train 10 more"); everything else must match. Fields added to the config
     # later take their defaults in a checkpoint that predates them.
-    full = DDPGConfig.from_dict(config_dict).to_dict()
+    full = saved_config(*read_saved_config(saved))
     return {k: v for k, v in full.items() if k != "epochs"}
 
 
@@ -143,14 +169,15 @@ class Checkpoint(NamedTuple):
     best_epoch: int
 
 
-def read_checkpoint(last: Path, config: DDPGConfig, fingerprint: str) -> Checkpoint:
-    """Read last.pt for resuming a run of this config on this data (fingerprint); one-line ValueError naming the
-    file if it was trained with another config (``epochs`` may differ), on other data, or is inconsistent."""
+def read_checkpoint(last: Path, config: DDPGConfig, sizes: NetworkSizes, fingerprint: str) -> Checkpoint:
+    """Read last.pt for resuming a run of this config on this data (its sizes and fingerprint); one-line ValueError
+    naming the file if it was trained with another config (``epochs`` may differ), on other data, or is
+    inconsistent."""
     ck = load_torch_file(last, CHECKPOINT_FORMAT, "DDPG checkpoint", REGENERATE_CHECKPOINT)
     try:
-        saved = ck["config"]
-        if _comparable(saved) != _comparable(config.to_dict()):
-            diff = sorted(k for k, v in _comparable(config.to_dict()).items() if saved.get(k) != v)
+        saved, wanted = ck["config"], _comparable(saved_config(config, sizes))
+        if _comparable(saved) != wanted:
+            diff = sorted(k for k, v in wanted.items() if saved.get(k) != v)
             raise ValueError(f"cannot resume, the checkpoint was trained with another config (fields {diff} "
                              f"differ); use another checkpoint_dir or the same config")
         if ck["data_fingerprint"] != fingerprint:
@@ -172,10 +199,11 @@ def checkpoint_epochs(folder) -> int:
                                REGENERATE_CHECKPOINT).get("epoch", 0))
 
 
-def write_run_config(folder: Path, config: DDPGConfig, rows: int, fingerprint: str) -> None:
-    """folder/config.json: the config (seed included), the number of rows and the data fingerprint."""
+def write_run_config(folder: Path, config: DDPGConfig, sizes: NetworkSizes, rows: int, fingerprint: str) -> None:
+    """folder/config.json: the config (seed included) with the data's sizes, the number of rows and the data
+    fingerprint."""
     atomic_write_json(folder / "config.json", {
-        "format": CHECKPOINT_FORMAT, "config": config.to_dict(), "seed": config.seed,
+        "format": CHECKPOINT_FORMAT, "config": saved_config(config, sizes), "seed": config.seed,
         "data_rows": rows, "data_fingerprint": fingerprint, "torch_version": str(torch.__version__)}, digest=True)
 
 
@@ -199,7 +227,7 @@ def write_epoch_checkpoint(folder: Path, agent: DDPGAgent, actor_optimizer: dict
     if improved:
         save_agent(folder / "best.pt", agent, {"epoch": epoch, "validation": history["validation"][-1]})
     atomic_torch_save({
-        "format": CHECKPOINT_FORMAT, "config": agent.config.to_dict(), "epoch": epoch,
+        "format": CHECKPOINT_FORMAT, "config": saved_config(agent.config, agent.sizes), "epoch": epoch,
         "networks": agent.state_dict(), "actor_optimizer": to_cpu(actor_optimizer),
         "critic_optimizer": to_cpu(critic_optimizer), "history": history,
         "best_score": best_score, "best_epoch": best_epoch, "data_fingerprint": fingerprint,
@@ -287,8 +315,8 @@ class AgentLearner:
     members = 1
 
     def __init__(self, config: DDPGConfig, train_data: dict, device="cpu"):
-        self.config, self.device = config, resolve_device(device)
-        self.agent = DDPGAgent(config).to(self.device)
+        self.config, self.device, self.sizes = config, resolve_device(device), data_sizes(train_data)
+        self.agent = DDPGAgent(config, self.sizes).to(self.device)
         self.actor_opt, self.critic_opt = make_optimizers(self.agent)
         self.data = to_tensors(critic_view(train_data, config), self.device)
 
@@ -346,12 +374,12 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
             continue
         last = Path(folder) / "last.pt"
         if last.exists():
-            checkpoint = read_checkpoint(last, configs[k], fingerprints[k])
+            checkpoint = read_checkpoint(last, configs[k], learner.sizes, fingerprints[k])
             learner.load_member(k, checkpoint)
             histories[k], start_epoch = with_every_log_column(checkpoint.history), checkpoint.epoch
             best[k] = (checkpoint.best_score, checkpoint.best_epoch)
             resumed.append(k)
-        write_run_config(Path(folder), configs[k], n, fingerprints[k])
+        write_run_config(Path(folder), configs[k], learner.sizes, n, fingerprints[k])
     if resumed and len(resumed) != k_members:
         raise ValueError("members of one group must all resume or all start fresh")
 
@@ -444,7 +472,7 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
 
 def save_agent(path, agent: DDPGAgent, extra: dict | None = None) -> Path:
     """Actor, critic and targets + config + metadata in one file, atomically (no optimiser state)."""
-    return atomic_torch_save({"format": AGENT_FORMAT, "config": agent.config.to_dict(),
+    return atomic_torch_save({"format": AGENT_FORMAT, "config": saved_config(agent.config, agent.sizes),
                               "networks": agent.state_dict(), "extra": plain(extra or {}),
                               "torch_version": str(torch.__version__)}, path)
 
@@ -453,7 +481,7 @@ def load_agent(path) -> DDPGAgent:
     """Read save_agent's file (e.g. best.pt) -> DDPGAgent. Clear ValueError / FileNotFoundError naming the file."""
     payload = load_torch_file(path, AGENT_FORMAT, "DDPG agent", REGENERATE_AGENT)
     try:
-        agent = DDPGAgent(DDPGConfig.from_dict(payload["config"]))
+        agent = DDPGAgent(*read_saved_config(payload["config"]))
         agent.load_state_dict(payload["networks"])
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
         raise ValueError(f"{path}: DDPG agent file is inconsistent: {type(error).__name__}: {error}") from None
@@ -467,7 +495,8 @@ def save_actor(path, agent: DDPGAgent, extra: dict | None = None) -> Path:
     extra: JSON-like metadata, e.g. {"reward": "rl_les", "epoch": 37, "autoencoder": "ae.pt"}.
     """
     weights = {k: v.detach().to("cpu", copy=True) for k, v in agent.actor.state_dict().items()}
-    return atomic_torch_save({"format": ACTOR_FORMAT, "config": agent.config.to_dict(), "actor": weights,
+    return atomic_torch_save({"format": ACTOR_FORMAT, "config": saved_config(agent.config, agent.sizes),
+                              "actor": weights,
                               "extra": plain(extra or {}), "torch_version": str(torch.__version__)}, path)
 
 
@@ -498,8 +527,8 @@ def load_actor(path) -> LoadedActor:
             raise actor_error from None
         weights = payload["networks"]["actor"]
     try:
-        config = DDPGConfig.from_dict(payload["config"])
-        actor = Actor(config)
+        config, sizes = read_saved_config(payload["config"])
+        actor = Actor(config, sizes)
         actor.load_state_dict(weights)
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
         raise ValueError(f"{path}: actor file is inconsistent: {type(error).__name__}: {error}") from None

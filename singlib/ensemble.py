@@ -43,13 +43,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from .config import DDPGConfig
+from .config import DDPGConfig, NetworkSizes
 from .ddpg import IMITATION_KEY, Batch, DDPGAgent, critic_view, ddpg_step, to_tensors
 from .ddpg_training import (
     Checkpoint,
     check_data,
     checkpoint_epochs,
     data_fingerprint,
+    data_sizes,
     empty_history,
     read_checkpoint,
     settle_checkpoints,
@@ -143,21 +144,24 @@ NETWORK_NAMES = ("actor", "critic", "actor_target", "critic_target")
 class EnsembleNetworks:
     """The stacked actor, critic and their targets of K members, and their two Adam optimisers.
 
-    configs: one DDPGConfig per member, equal except ``seed``. Member k starts from ``DDPGAgent(configs[k])``.
+    configs: one DDPGConfig per member, equal except ``seed``; sizes: the data's widths (``data_sizes``). Member k
+    starts from ``DDPGAgent(configs[k], sizes)``.
     ``agents[k]`` is a single-agent ``DDPGAgent`` of member k on the CPU, kept for files and validation:
     ``sync_member(k)`` copies the stacked weights into it. ``update(batch)`` is ``ddpg.ddpg_step`` on them.
     """
 
-    def __init__(self, configs: Sequence[DDPGConfig], device="cpu", fused: bool | None = None):
+    def __init__(self, configs: Sequence[DDPGConfig], sizes: NetworkSizes, device="cpu", fused: bool | None = None):
         self.configs = list(configs)
         if not self.configs:
             raise ValueError("an ensemble needs at least one member")
         check_compatible(self.configs)
         c = self.configs[0]
         self.config, self.members, self.device = c, len(self.configs), resolve_device(device)
-        self.actor = StackedActor([c.actor_dim, *c.hidden, c.action_dim], self.members)
-        self.critic = StackedCritic([c.critic_state_dim + c.action_dim, *c.hidden, 1], self.members)
-        self.agents = [DDPGAgent(config) for config in self.configs]        # the single trainer's initial weights
+        self.sizes = NetworkSizes(*sizes)
+        sizes = self.sizes
+        self.actor = StackedActor([sizes.actor_dim, *c.hidden, sizes.action_dim], self.members)
+        self.critic = StackedCritic([sizes.critic_state_dim(c) + sizes.action_dim, *c.hidden, 1], self.members)
+        self.agents = [DDPGAgent(config, sizes) for config in self.configs]   # the single trainer's initial weights
         for k, agent in enumerate(self.agents):
             self.actor.set_member(k, agent.actor.net)
             self.critic.set_member(k, agent.critic.net)
@@ -325,7 +329,7 @@ class EnsembleLearner:
 
     def __init__(self, nets: EnsembleNetworks, data: StackedData):
         self.nets, self.data = nets, data
-        self.members, self.device = nets.members, nets.device
+        self.members, self.device, self.sizes = nets.members, nets.device, nets.sizes
 
     def step(self, idx: torch.Tensor) -> torch.Tensor:
         """One step of every member on its rows idx (K, B) -> statistics (K, 6)."""
@@ -399,6 +403,7 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
     n = 0
     for data in member_data:
         n = check_data(data, configs[0])
+    sizes = data_sizes(train_data)
     fingerprints = [data_fingerprint(data) if folder is not None else None
                     for data, folder in zip(member_data, folders, strict=True)]
     stacked_data = None
@@ -418,7 +423,7 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
         stop = min([*ahead, *(until[k] for k in group)])
         if stacked_data is None:
             stacked_data = StackedData(shared, rewards, configs[0], resolve_device(device), heuristic_actions)
-        nets = EnsembleNetworks([configs[k] for k in group], device, fused)
+        nets = EnsembleNetworks([configs[k] for k in group], sizes, device, fused)
         learner = EnsembleLearner(nets, stacked_data.for_members(group))
         histories = train_epochs(learner, [configs[k] for k in group], n, stop,
                                  validates=[validates[k] for k in group], folders=[folders[k] for k in group],
@@ -429,9 +434,9 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
                 results[k] = (nets.sync_member(i), histories[i])
     for k in range(k_members):
         if results[k] is None:                            # finished before this call: read it back like train_ddpg
-            agent, history = DDPGAgent(configs[k]), empty_history()
+            agent, history = DDPGAgent(configs[k], sizes), empty_history()
             if folders[k] is not None and (folders[k] / "last.pt").exists():
-                checkpoint = read_checkpoint(folders[k] / "last.pt", configs[k], fingerprints[k])
+                checkpoint = read_checkpoint(folders[k] / "last.pt", configs[k], sizes, fingerprints[k])
                 agent.load_state_dict(checkpoint.networks)
                 history = checkpoint.history
             results[k] = (agent, history)

@@ -49,7 +49,7 @@ from .autoencoder import (
 from .config import REPRODUCTION, SingulationConfig
 from .dataset import load_dataset
 from .ddpg import DDPGAgent, DDPGConfig
-from .ddpg_training import CHECKPOINT_FORMAT, load_agent, save_actor, train_ddpg
+from .ddpg_training import CHECKPOINT_FORMAT, load_agent, read_saved_config, save_actor, train_ddpg
 from .ensemble import train_ensemble
 from .env import SingulationEnv
 from .files import atomic_write_text, check_writable, file_digest, json_text, load_torch_file
@@ -216,7 +216,7 @@ def save_last_actor(out_dir, report: dict, regenerate: str | None = None) -> Pat
     out_dir = Path(out_dir)
     hint = {} if regenerate is None else {"regenerate": regenerate}
     checkpoint = load_torch_file(out_dir / "last.pt", CHECKPOINT_FORMAT, "DDPG checkpoint", **hint)
-    last = DDPGAgent(DDPGConfig.from_dict(checkpoint["config"]))
+    last = DDPGAgent(*read_saved_config(checkpoint["config"]))
     last.load_state_dict(checkpoint["networks"])
     path = out_dir / "actor_last.pt"
     save_actor(path, last, extra={**actor_provenance(report), "checkpoint": "last", "epoch": checkpoint["epoch"]})
@@ -235,13 +235,13 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
     """
     _check_scheme(scheme)
     out_dir = check_writable(out_dir, "agent's checkpoints", folder=True)    # before the training, not after it
-    config = DDPGConfig(**{"seed": seed, **(ddpg_overrides or {})})            # a bad combination fails here, early
+    config = DDPGConfig(**{"seed": seed, **(ddpg_overrides or {})})            # a bad combination fails here, early;
+    # the networks' widths are the data's (singlib.ddpg_training.data_sizes)
     start = time.perf_counter()
     actor_input = ActorInput(autoencoder_path)
     dataset = load_dataset(dataset_dir)
     data = training_arrays(dataset, actor_input, scheme, cache_dir=dataset_dir, imitation=config.imitation,
                            progress=progress)
-    config = DDPGConfig(**{"actor_dim": data["actor_obs"].shape[1], "seed": seed, **(ddpg_overrides or {})})
     validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
     _, history = train_ddpg(data, config, validate=validate, checkpoint_dir=Path(out_dir), progress=progress,
                             device=device)
@@ -272,9 +272,9 @@ class Member(NamedTuple):
     def reward(self) -> str:
         return AGENT_KINDS[self.policy].reward
 
-    def config(self, actor_dim: int, ddpg_overrides: dict | None = None) -> DDPGConfig:
+    def config(self, ddpg_overrides: dict | None = None) -> DDPGConfig:
         """The member's DDPGConfig: the overrides, then its kind's method and imitation, then its lambda."""
-        changes = {"actor_dim": actor_dim, "seed": self.seed, **(ddpg_overrides or {}), **kind_overrides(self.policy)}
+        changes = {"seed": self.seed, **(ddpg_overrides or {}), **kind_overrides(self.policy)}
         if changes["imitation"] == "none":
             changes["imitation_weight"] = 0.0
         elif self.imitation_weight is not None:
@@ -301,7 +301,7 @@ def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg_overrides:
     in member order.
     """
     members = [Member.of(m) for m in members]
-    configs = [m.config(1, ddpg_overrides) for m in members]       # a bad combination fails here, before the work
+    configs = [m.config(ddpg_overrides) for m in members]          # a bad combination fails here, before the work
     start = time.perf_counter()
     with torch_threads(threads):
         actor_input = ActorInput(autoencoder_path)
@@ -310,7 +310,6 @@ def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg_overrides:
         rewards = {scheme: dataset.rewards(scheme) for scheme in dict.fromkeys(m.reward for m in members)}
         imitated = {c.imitation for c in configs} - {"none"}
         heuristic = {h: heuristic_actions(dataset, h, cache_dir=dataset_dir) for h in sorted(imitated)}
-        configs = [m.config(data["actor_obs"].shape[1], ddpg_overrides) for m in members]
         folders = [Path(out_dir) / m.folder_name() for m in members]
         # one validator for the slice: its scenes' first actor inputs are encoded once for every member and epoch
         validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
@@ -525,7 +524,7 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
         raise ValueError("the ray backend needs Ray, which is not installed: pip install 'singlib[cluster]'")
     check_writable(out_dir, "agents", folder=True)
     members = [Member.of(m) for m in (members if members is not None else [(r, s) for r in rewards for s in seeds])]
-    configs = [m.config(1, ddpg_overrides) for m in members]        # a bad combination fails here, before the work
+    configs = [m.config(ddpg_overrides) for m in members]           # a bad combination fails here, before the work
     if len(set(members)) != len(members):
         raise ValueError("an agent is listed twice (one folder would be trained twice at once)")
     dataset = load_dataset(dataset_dir)

@@ -18,7 +18,7 @@ from singlib.actor_input import HEURISTIC_INDEX, heuristic_actions, heuristic_ac
 from singlib.agents import AGENT_KINDS, BEYOND_POLICIES, make_policy, parse_run_name, policy_of, recorded_policy
 from singlib.beyond import write_beyond_records
 from singlib.reproduce import write_run_records
-from singlib.config import DDPGConfig
+from singlib.config import DDPGConfig, NetworkSizes
 from singlib.dataset import load_dataset
 from singlib.ddpg import IMITATION_KEY, Actor, Critic, DDPGAgent, actor_loss, imitation_distance, imitation_loss
 from singlib.ddpg_training import read_log, train_ddpg
@@ -49,7 +49,11 @@ def synthetic_data(n: int = 192, actor_dim: int = 6, seed: int = 0) -> dict:
 
 
 def small_config(**changes) -> DDPGConfig:
-    return DDPGConfig(**{"actor_dim": 6, "hidden": (16, 16), "epochs": 3, "batch_size": 32, **changes})
+    return DDPGConfig(**{"hidden": (16, 16), "epochs": 3, "batch_size": 32, **changes})
+
+
+SMALL_SIZES = NetworkSizes(actor_dim=6, full_state_dim=144, action_dim=2)
+"""The sizes of ``synthetic_data``'s data."""
 
 
 # --- the objective ------------------------------------------------------------------------------------------
@@ -75,7 +79,7 @@ def test_the_regularised_actor_loss_has_the_gradient_of_its_finite_differences()
     torch.manual_seed(0)
     config = small_config(imitation="les", imitation_weight=2.5, preactivation_weight=0.3,
                           preactivation_threshold=0.2)
-    actor, critic = Actor(config).double(), Critic(config).double()
+    actor, critic = Actor(config, SMALL_SIZES).double(), Critic(config, SMALL_SIZES).double()
     obs, state = torch.randn(7, 6, dtype=torch.float64), torch.randn(7, 144, dtype=torch.float64)
     target = torch.tanh(torch.randn(7, 2, dtype=torch.float64))
     weight = actor.net[-1].weight
@@ -122,8 +126,8 @@ def test_every_trained_policy_has_one_way_of_learning():
     assert parse_run_name("rl-bc-les_seed2_lambda0.1") == ("rl-bc-les", 2)
     assert Member.of(("les", 1)) == Member("rl-les", 1) and Member.of(("bc-es", 0)).reward == "sparse"
     assert Member("rl-bc-es", 0, 10.0).folder_name() == "rl-bc-es_seed0_lambda10"
-    assert Member("rl-bc-es", 0, 0.1).config(6, {"epochs": 2}).imitation_weight == 0.1
-    assert Member("rl", 0).config(6, {"imitation_weight": 3.0}).imitation_weight == 0.0
+    assert Member("rl-bc-es", 0, 0.1).config({"epochs": 2}).imitation_weight == 0.1
+    assert Member("rl", 0).config({"imitation_weight": 3.0}).imitation_weight == 0.0
     with pytest.raises(ValueError, match="neither a reward scheme"):
         Member.of(("ddpg", 0))
 
@@ -139,7 +143,7 @@ def test_behaviour_cloning_fits_the_heuristic_and_trains_no_critic():
     assert np.allclose(history["actor_loss"], np.add(history["imitation"], history["penalty"]), atol=1e-6)
     assert history["imitation"][-1] < 0.5 * history["imitation"][0], history["imitation"]
     # the critic and the targets are untouched: still the initial weights of a fresh agent of that seed
-    fresh = DDPGAgent(config)
+    fresh = DDPGAgent(config, SMALL_SIZES)
     for name in ("critic", "critic_target", "actor_target"):
         for a, b in zip(getattr(agent, name).parameters(), getattr(fresh, name).parameters(), strict=True):
             assert torch.equal(a.cpu(), b), name

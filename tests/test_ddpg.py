@@ -2,8 +2,10 @@
 
 import ast
 import csv
+import dataclasses
 import math
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,12 +17,16 @@ from singlib import ddpg, ddpg_training
 from singlib.figures import plot_learning_curves
 from singlib.files import write_digest
 from singlib.ddpg import DDPGAgent, DDPGConfig, critic_target, preactivation_penalty, soft_update
-from singlib.ddpg_training import load_actor, load_agent, save_actor, train_ddpg
+from singlib.config import DEFAULT_SIZES, NetworkSizes
+from singlib.ddpg_training import (check_data, data_sizes, load_actor, load_agent, read_saved_config, save_actor,
+                                  train_ddpg)
 
 torch.set_num_threads(1)
 
 ACTOR_DIM = 12
-TINY = DDPGConfig(actor_dim=ACTOR_DIM, hidden=(32, 32), epochs=2, batch_size=32, seed=5)
+TINY = DDPGConfig(hidden=(32, 32), epochs=2, batch_size=32, seed=5)
+TINY_SIZES = NetworkSizes(actor_dim=ACTOR_DIM, full_state_dim=144, action_dim=2)
+"""The sizes of ``random_transitions``' data."""
 
 
 def random_transitions(n: int = 200, seed: int = 0, actor_dim: int = ACTOR_DIM) -> dict:
@@ -78,6 +84,38 @@ def test_soft_update_gives_the_bits_of_the_private_foreach_call_it_replaced():
         assert torch.equal(t.detach(), e)
 
 
+def test_the_network_sizes_come_from_the_data_not_the_config():
+    """actor_dim, full_state_dim and action_dim are the data's widths: DDPGConfig has no such field, and the
+    default sizes are those of the default data (the paper's world through the default autoencoder)."""
+    from singlib.config import AutoencoderConfig, SingulationConfig
+    from singlib.env import SingulationEnv
+
+    assert not {"actor_dim", "full_state_dim", "action_dim"} & {f.name for f in dataclasses.fields(DDPGConfig)}
+    assert data_sizes(random_transitions(20, actor_dim=7)) == NetworkSizes(7, 144, 2)
+    env = SingulationEnv(SingulationConfig())
+    _, info = env.reset(seed=0)
+    assert (AutoencoderConfig().latent_dim + len(info["edge_distances"]), len(info["full_state"]),
+            env.action_space.shape[0]) == DEFAULT_SIZES
+    agent, _ = train_ddpg(random_transitions(64, actor_dim=7), replace(TINY, epochs=1), progress=False)
+    assert agent.sizes == (7, 144, 2) and agent.actor.net[0].in_features == 7
+    with pytest.raises(ValueError, match=r"next_actor_obs.*must have shape \(20, 12\)"):
+        check_data({**random_transitions(20), "next_actor_obs": np.zeros((20, 5), np.float32)}, TINY)
+
+
+def test_a_file_saved_with_the_sizes_in_its_config_loads_as_the_same_agent(tmp_path):
+    """Agent files, actors and checkpoints keep the sizes in their config, the keys and order DDPGConfig's fields
+    had: a file written before the sizes left DDPGConfig loads to the same agent, and a run resumes from it."""
+    data = random_transitions(64)
+    agent, _ = train_ddpg(data, replace(TINY, epochs=1), checkpoint_dir=tmp_path, progress=False)
+    saved = torch.load(tmp_path / "best.pt", weights_only=True)["config"]
+    assert list(saved)[:4] == ["actor_dim", "full_state_dim", "action_dim", "hidden"]
+    assert read_saved_config(saved) == (replace(TINY, epochs=1), TINY_SIZES)
+    assert same_agent(load_agent(tmp_path / "best.pt"), agent)
+    assert load_actor(tmp_path / "best.pt").actor.net[0].in_features == ACTOR_DIM
+    _, history = train_ddpg(data, replace(TINY, epochs=2), checkpoint_dir=tmp_path, progress=False)
+    assert history["epoch"] == [1, 2]
+
+
 def test_the_algorithm_module_is_torch_and_the_config_alone():
     """singlib.ddpg is what a learner reads beside notebook 06: no checkpoint, file or loop code, no private torch
     API, and short enough to read in one sitting."""
@@ -94,7 +132,7 @@ def test_the_algorithm_module_is_torch_and_the_config_alone():
 
 
 def test_done_transitions_are_not_bootstrapped_and_time_limits_are():
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     with torch.no_grad():                                   # make Q' = 5 everywhere
         last = agent.critic_target.net[-1]
         last.weight.zero_()
@@ -108,7 +146,7 @@ def test_done_transitions_are_not_bootstrapped_and_time_limits_are():
 
 
 def test_critic_target_uses_the_target_actor_in_the_full_state():
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     next_obs, next_full = torch.randn(4, ACTOR_DIM), torch.randn(4, 144)
     y = critic_target(torch.zeros(4), torch.zeros(4), next_obs, next_full, agent.actor_target,
                       agent.critic_target, gamma=0.5)
@@ -119,10 +157,10 @@ def test_critic_target_uses_the_target_actor_in_the_full_state():
 
 
 def test_targets_start_as_exact_copies():
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     assert same_weights(agent.actor, agent.actor_target) and same_weights(agent.critic, agent.critic_target)
     assert agent.actor_target.net[0].weight is not agent.actor.net[0].weight
-    assert same_agent(agent, DDPGAgent(TINY))              # seeded init
+    assert same_agent(agent, DDPGAgent(TINY, TINY_SIZES))              # seeded init
 
 
 def test_preactivation_penalty():
@@ -138,7 +176,7 @@ def test_preactivation_penalty():
 
 
 def test_agent_act_and_q_value_shapes():
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     obs = np.random.default_rng(0).normal(size=(7, ACTOR_DIM)).astype(np.float32)
     a = agent.act(obs)
     assert a.shape == (7, 2) and a.dtype == np.float32 and np.all(np.abs(a) < 1)
@@ -185,7 +223,7 @@ def test_tiny_run_writes_its_files(tmp_path):
     assert [int(r["epoch"]) for r in rows] == [1, 2]
     assert {"epoch", "critic_loss", "actor_loss", "mean_q", "validation", "seconds"} <= set(rows[0])
     saved = json.loads((tmp_path / "config.json").read_text(encoding="utf-8"))
-    assert saved["seed"] == TINY.seed and DDPGConfig.from_dict(saved["config"]) == TINY
+    assert saved["seed"] == TINY.seed and read_saved_config(saved["config"]) == (TINY, TINY_SIZES)
 
     best = load_agent(tmp_path / "best.pt")
     assert best.extra == {"epoch": 1, "validation": 0.5}
@@ -242,7 +280,7 @@ def test_resume_refuses_another_config_or_data(tmp_path):
 
 
 def test_actor_file_round_trip_and_errors(tmp_path, monkeypatch):
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     obs = np.random.default_rng(0).normal(size=(5, ACTOR_DIM)).astype(np.float32)
     path = save_actor(tmp_path / "actor.pt", agent, {"reward": "rl_les", "epoch": np.int64(3)})
     actor, config, extra = load_actor(path)
@@ -273,7 +311,7 @@ def test_actor_file_round_trip_and_errors(tmp_path, monkeypatch):
 
     monkeypatch.setattr(torch, "save", crash)
     with pytest.raises(KeyboardInterrupt):
-        save_actor(path, DDPGAgent(DDPGConfig(**{**TINY.to_dict(), "seed": 9})))
+        save_actor(path, DDPGAgent(DDPGConfig(**{**TINY.to_dict(), "seed": 9}), TINY_SIZES))
     monkeypatch.undo()
     assert path.read_bytes() == before
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
@@ -290,7 +328,7 @@ def test_actor_learns_the_better_action_on_a_bandit():
             "reward": -np.abs(action - a_star).sum(1).astype(np.float32), "done": np.ones(n, bool)}
     config = DDPGConfig(**{**TINY.to_dict(), "hidden": (64, 64), "epochs": 8})
     obs = data["actor_obs"][:200]
-    before = np.abs(DDPGAgent(config).act(obs) - a_star).sum(1).mean()
+    before = np.abs(DDPGAgent(config, TINY_SIZES).act(obs) - a_star).sum(1).mean()
     agent, history = train_ddpg(data, config, progress=False)
     after = np.abs(agent.act(obs) - a_star).sum(1).mean()
     assert before > 0.8 and after < 0.2, (before, after)
@@ -320,7 +358,7 @@ def test_unshuffled_training_differs_and_is_deterministic():
 def test_critic_on_the_actor_observation_never_looks_at_the_full_state():
     data = random_transitions()
     sees_actor = DDPGConfig(**{**TINY.to_dict(), "critic_input": "actor"})
-    assert DDPGAgent(sees_actor).critic.net[0].in_features == ACTOR_DIM + 2
+    assert DDPGAgent(sees_actor, TINY_SIZES).critic.net[0].in_features == ACTOR_DIM + 2
     agent, _ = train_ddpg(data, sees_actor, progress=False)
     scrambled = {**data, "full_state": -data["full_state"], "next_full_state": data["next_full_state"][::-1].copy()}
     again, _ = train_ddpg(scrambled, sees_actor, progress=False)

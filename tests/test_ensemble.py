@@ -13,7 +13,7 @@ from singlib.ddpg_training import epoch_order, load_agent, train_ddpg
 from singlib.ensemble import EnsembleNetworks, StackedData, train_ensemble
 from singlib.files import verify_digest
 
-from test_ddpg import TINY, random_transitions
+from test_ddpg import TINY, TINY_SIZES, random_transitions
 
 torch.set_num_threads(1)
 
@@ -39,11 +39,11 @@ def max_difference(a: DDPGAgent, b: DDPGAgent) -> float:
 def test_members_start_as_the_single_trainer_agents_and_step_like_them():
     data = random_transitions(N)
     rewards = member_rewards(data)
-    nets = EnsembleNetworks(CONFIGS)
+    nets = EnsembleNetworks(CONFIGS, TINY_SIZES)
     stacked = StackedData(data, rewards, CONFIGS[0], "cpu")
     singles = []
     for config, reward in zip(CONFIGS, rewards, strict=True):
-        agent = DDPGAgent(config)
+        agent = DDPGAgent(config, TINY_SIZES)
         singles.append((agent, *make_optimizers(agent), to_tensors({**data, "reward": reward})))
     for k, (agent, *_) in enumerate(singles):
         assert max_difference(nets.sync_member(k), agent) == 0.0     # the same initial weights, bit for bit
@@ -64,7 +64,7 @@ def test_members_start_as_the_single_trainer_agents_and_step_like_them():
 def test_fused_adam_equals_the_for_loop_adam_on_the_stacked_parameters():
     data = random_transitions(N)
     stacked = StackedData(data, member_rewards(data), CONFIGS[0], "cpu")
-    fused, loop = EnsembleNetworks(CONFIGS, fused=True), EnsembleNetworks(CONFIGS, fused=False)
+    fused, loop = EnsembleNetworks(CONFIGS, TINY_SIZES, fused=True), EnsembleNetworks(CONFIGS, TINY_SIZES, fused=False)
     assert loop.actor_opt.defaults["fused"] is False and fused.actor_opt.defaults["fused"] is True
     orders = torch.from_numpy(np.stack([epoch_order(c, N, 1) for c in CONFIGS]))
     for step in range(5):

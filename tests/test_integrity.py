@@ -20,7 +20,7 @@ from singlib.evaluation import load_results, save_results
 from singlib.files import digest_path, recorded_digest, sha256_file, trust, verify_digest
 
 REPOSITORY = Path(__file__).resolve().parents[1]
-TINY_DDPG = DDPGConfig(actor_dim=8, hidden=(16, 16), epochs=1, batch_size=16, seed=0)
+TINY_DDPG = DDPGConfig(hidden=(16, 16), epochs=1, batch_size=16, seed=0)
 
 posix_signals = pytest.mark.skipif(sys.platform == "win32", reason="os.kill(pid, SIGINT) ends the process on Windows")
 

@@ -390,7 +390,7 @@ def test_the_validation_cache_leaves_every_score_and_the_chosen_epochs_unchanged
     _, data, ae, _ = pipeline
     actor_input = ActorInput(ae)
     arrays = training_arrays(load_dataset(data), actor_input, "sparse", cache_dir=data)
-    configs = [DDPGConfig(actor_dim=arrays["actor_obs"].shape[1], epochs=3, batch_size=64, seed=s) for s in (0, 1)]
+    configs = [DDPGConfig(epochs=3, batch_size=64, seed=s) for s in (0, 1)]
     cached, uncached = Validator(actor_input, 6), Validator(actor_input, 6, cache=False)
     scores = {"cached": [], "uncached": []}
 
