@@ -395,7 +395,7 @@ def plot_learning_curves(source, title: str | None = None):
 
     source: a path to log.csv, or a history dict as returned by train_ddpg.
     """
-    from .ddpg import read_log                       # the learning layer (torch): only for a training log
+    from .ddpg_training import read_log                       # the learning layer (torch): only for a training log
 
     history = read_log(source) if isinstance(source, (str, Path)) else source
     epochs = history["epoch"]
@@ -429,7 +429,7 @@ def validation_curves_figure(logs: dict, validation_scenes: int | None = None):
     validation_scenes: when given, the binomial standard error of one validation score at 95 % success is
     drawn as a grey band, to show how much of the epoch-to-epoch movement is noise.
     """
-    from .ddpg import read_log                       # the learning layer (torch): only for training logs
+    from .ddpg_training import read_log                       # the learning layer (torch): only for training logs
 
     histories = {p: [read_log(s) if isinstance(s, (str, Path)) else s for s in sources]
                  for p, sources in logs.items() if sources}

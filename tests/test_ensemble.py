@@ -8,21 +8,12 @@ import numpy as np
 import pytest
 import torch
 
-from singlib.ddpg import (
-    STAT_NAMES,
-    Batch,
-    DDPGAgent,
-    epoch_order,
-    load_agent,
-    make_optimizers,
-    to_tensors,
-    train_ddpg,
-    update,
-)
+from singlib.ddpg import STAT_NAMES, Batch, DDPGAgent, make_optimizers, to_tensors, update
+from singlib.ddpg_training import epoch_order, load_agent, train_ddpg
 from singlib.ensemble import EnsembleNetworks, StackedData, train_ensemble
 from singlib.files import verify_digest
 
-from test_ddpg import TINY, random_transitions
+from test_ddpg import TINY, TINY_SIZES, random_transitions
 
 torch.set_num_threads(1)
 
@@ -48,11 +39,11 @@ def max_difference(a: DDPGAgent, b: DDPGAgent) -> float:
 def test_members_start_as_the_single_trainer_agents_and_step_like_them():
     data = random_transitions(N)
     rewards = member_rewards(data)
-    nets = EnsembleNetworks(CONFIGS)
+    nets = EnsembleNetworks(CONFIGS, TINY_SIZES)
     stacked = StackedData(data, rewards, CONFIGS[0], "cpu")
     singles = []
     for config, reward in zip(CONFIGS, rewards, strict=True):
-        agent = DDPGAgent(config)
+        agent = DDPGAgent(config, TINY_SIZES)
         singles.append((agent, *make_optimizers(agent), to_tensors({**data, "reward": reward})))
     for k, (agent, *_) in enumerate(singles):
         assert max_difference(nets.sync_member(k), agent) == 0.0     # the same initial weights, bit for bit
@@ -73,7 +64,7 @@ def test_members_start_as_the_single_trainer_agents_and_step_like_them():
 def test_fused_adam_equals_the_for_loop_adam_on_the_stacked_parameters():
     data = random_transitions(N)
     stacked = StackedData(data, member_rewards(data), CONFIGS[0], "cpu")
-    fused, loop = EnsembleNetworks(CONFIGS, fused=True), EnsembleNetworks(CONFIGS, fused=False)
+    fused, loop = EnsembleNetworks(CONFIGS, TINY_SIZES, fused=True), EnsembleNetworks(CONFIGS, TINY_SIZES, fused=False)
     assert loop.actor_opt.defaults["fused"] is False and fused.actor_opt.defaults["fused"] is True
     orders = torch.from_numpy(np.stack([epoch_order(c, N, 1) for c in CONFIGS]))
     for step in range(5):
@@ -187,10 +178,10 @@ class Stop(BaseException):
 
 
 def stop_at(monkeypatch, name: str, epoch: int, member: int, partial=None):
-    """Patch singlib.ddpg's ``name`` (write_epoch_checkpoint, commit_epoch or replace_pair) to stop the run at its
-    call for ``member`` in ``epoch``; ``partial(args)`` does part of that call first."""
-    import singlib.ddpg as ddpg
-    real, calls = getattr(ddpg, name), []
+    """Patch singlib.ddpg_training's ``name`` (write_epoch_checkpoint, commit_epoch or replace_pair) to stop the
+    run at its call for ``member`` in ``epoch``; ``partial(args)`` does part of that call first."""
+    import singlib.ddpg_training as ddpg_training
+    real, calls = getattr(ddpg_training, name), []
 
     def patched(*args, **kwargs):
         calls.append(args)
@@ -199,7 +190,7 @@ def stop_at(monkeypatch, name: str, epoch: int, member: int, partial=None):
                 partial(args)
             raise Stop
         return real(*args, **kwargs)
-    monkeypatch.setattr(ddpg, name, patched)
+    monkeypatch.setattr(ddpg_training, name, patched)
 
 
 def move_the_file_only(args):
@@ -241,18 +232,18 @@ def test_a_single_agent_stopped_before_its_commit_resumes_bit_for_bit(tmp_path, 
     data = random_transitions(N)
     config = replace(CONFIGS[0], epochs=2)
     whole, _ = train_ddpg(data, config, checkpoint_dir=tmp_path / "a", progress=False)
-    import singlib.ddpg as ddpg
-    real = ddpg.commit_epoch
+    import singlib.ddpg_training as ddpg_training
+    real = ddpg_training.commit_epoch
 
     def stop_at_the_last(folder, history):
         if len(history["epoch"]) == 2:
             raise Stop
         real(folder, history)
     with monkeypatch.context() as patch:
-        patch.setattr(ddpg, "commit_epoch", stop_at_the_last)
+        patch.setattr(ddpg_training, "commit_epoch", stop_at_the_last)
         with pytest.raises(Stop):
             train_ddpg(data, config, checkpoint_dir=tmp_path / "b", progress=False)
-    assert (tmp_path / "b" / ddpg.PENDING_CHECKPOINT).exists()
+    assert (tmp_path / "b" / ddpg_training.PENDING_CHECKPOINT).exists()
     resumed, history = train_ddpg(data, config, checkpoint_dir=tmp_path / "b", progress=False)
     assert max_difference(whole, resumed) == 0.0 and history["epoch"] == [1, 2]
-    assert not (tmp_path / "b" / ddpg.PENDING_CHECKPOINT).exists()
+    assert not (tmp_path / "b" / ddpg_training.PENDING_CHECKPOINT).exists()
