@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from dataclasses import replace
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -28,6 +29,7 @@ import torch
 from scipy.stats import ttest_ind
 
 from singlib.agents import POLICY_OF_SCHEME, run_name, shipped_model
+from singlib.config import DDPGConfig
 from singlib.dataset import collect
 from singlib.evaluation import evaluate, load_results, save_results
 from singlib.training import train_agent, train_slice
@@ -68,14 +70,14 @@ def main():
     dataset = args.dataset or args.out / "dataset"
     if args.dataset is None:
         collect(args.transitions, dataset, seed=0, workers=args.workers, progress=False)
-    overrides = {"epochs": args.epochs, "batch_size": args.batch_size}
+    schedule = DDPGConfig(epochs=args.epochs, batch_size=args.batch_size)
     policy = POLICY_OF_SCHEME[args.reward]
 
     train_slice(dataset, args.autoencoder, args.out / "ensemble", [(args.reward, s) for s in args.seeds],
-                ddpg_overrides=overrides, validation_scenes=args.validation_scenes, progress=False)
+                ddpg=schedule, validation_scenes=args.validation_scenes, progress=False)
     for seed in args.seeds:
-        train_agent(dataset, args.autoencoder, args.reward, args.out / "single" / run_name(policy, seed), seed=seed,
-                    ddpg_overrides=overrides, validation_scenes=args.validation_scenes, progress=False)
+        train_agent(dataset, args.autoencoder, args.reward, args.out / "single" / run_name(policy, seed),
+                    replace(schedule, seed=seed), validation_scenes=args.validation_scenes, progress=False)
 
     rows = []
     for seed in args.seeds:

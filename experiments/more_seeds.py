@@ -32,7 +32,7 @@ from pathlib import Path
 
 from singlib.actor_input import ActorInput, training_arrays
 from singlib.autoencoder import load_autoencoder
-from singlib.config import REPRODUCTION, AutoencoderConfig, DatasetConfig
+from singlib.config import REPRODUCTION, AutoencoderConfig, DatasetConfig, DDPGConfig
 from singlib.dataset import collect, load_dataset
 from singlib.ddpg_training import data_fingerprint
 from singlib.evaluation import evaluate, load_results, save_results
@@ -167,7 +167,7 @@ def main(argv=None) -> None:
         members = [Member.of((p, s, chosen_lambda(args.records, p))) for p in policies for s in args.seeds]
         print(f"[more_seeds] training {[m.folder_name() for m in members]} ...", flush=True)
         train_many(args.run / "dataset", args.run / "autoencoder.pt", base / "agents", members=members,
-                   workers=args.workers, ddpg_overrides=REPRODUCTION.ddpg_overrides(),
+                   workers=args.workers, ddpg=DDPGConfig(**REPRODUCTION.ddpg_overrides()),
                    validation_scenes=REPRODUCTION.validation_scenes)
         for m in members:
             evaluate_agent(base / "agents" / m.folder_name(), base / "evaluations", m.policy,

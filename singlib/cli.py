@@ -203,7 +203,7 @@ def _grade_policy(args):
 
 
 def _collect(args):
-    config = config_from_args(DatasetConfig, args)
+    config = args.configs["dataset"]
     m = collect(config.transitions, args.out, seed=config.seed, workers=cap_workers(config.workers),
                 episodes_per_chunk=config.episodes_per_chunk, progress=not args.quiet)
     counts = ", ".join(f"{k} {v}" for k, v in m["terminal_counts"].items())
@@ -215,7 +215,7 @@ def _collect(args):
 
 
 def _train_ae(args):
-    config = config_from_args(AutoencoderConfig, args)
+    config = args.configs["autoencoder"]
     report = train_autoencoder_on_dataset(args.dataset, args.out, ae_config=config, progress=not args.quiet,
                                           device=args.device, threads=args.ae_threads or "all")
     iou = ", ".join(f"{k} {v:.3f}" for k, v in report["iou_val"].items())
@@ -231,17 +231,16 @@ def _default_agent_folder(args) -> str:
 
 
 def _policy_of_args(args, reward: str) -> str:
-    """The trained policy a train / train-all command makes for ``reward`` with its --method and --imitation
-    (unset: DDPGConfig's defaults)."""
-    defaults = DDPGConfig()
-    return policy_of(reward, args.method or defaults.method, args.imitation or defaults.imitation)
+    """The trained policy a train / train-all command makes for ``reward`` with its DDPG config's method and
+    imitation (``build_configs``)."""
+    config = args.configs["ddpg"]
+    return policy_of(reward, config.method, config.imitation)
 
 
 def _train(args):
     out = args.out or _default_agent_folder(args)   # set by main (_output_of)
-    report = train_agent(args.dataset, args.autoencoder, args.reward, out, seed=args.seed,
-                         ddpg_overrides=config_changes(DDPGConfig, args), validation_scenes=args.validation_scenes,
-                         progress=not args.quiet, device=args.device)
+    report = train_agent(args.dataset, args.autoencoder, args.reward, out, args.configs["ddpg"],
+                         validation_scenes=args.validation_scenes, progress=not args.quiet, device=args.device)
     print(f"agent {out}/actor.pt ({report['policy']}, seed {args.seed}): best validation success "
           f"{report['best_validation']:.3f} at epoch {report['best_epoch']}, {report['seconds'] / 60:.1f} min")
     return 0
@@ -249,7 +248,7 @@ def _train(args):
 
 def _train_all(args):
     reports = train_many(args.dataset, args.autoencoder, args.out, rewards=tuple(args.rewards), seeds=tuple(args.seeds),
-                         workers=cap_workers(args.workers, "slices"), ddpg_overrides=config_changes(DDPGConfig, args),
+                         workers=cap_workers(args.workers, "slices"), ddpg=args.configs["ddpg"],
                          validation_scenes=args.validation_scenes, progress=not args.quiet, backend=args.backend,
                          address=args.address, device=args.device, threads=args.threads)
     for r in reports:
@@ -261,13 +260,11 @@ def _train_all(args):
 def _reproduce(args):
     if args.beyond and args.quick:
         raise ValueError("--beyond trains on the run's own dataset and autoencoder: it cannot go with --quick")
-    config = config_from_args(ReproductionConfig, args)
+    config = args.configs["reproduction"]
     run = ReproductionRun(out=Path(args.out).resolve(), quick=args.quick,   # the agents record absolute paths
                           config=dataclasses.replace(config, workers=cap_workers(config.workers)),
-                          dataset=config_from_args(DatasetConfig, args),
-                          autoencoder=config_from_args(AutoencoderConfig, args, prefix="ae-"),
-                          ddpg_overrides=config_changes(DDPGConfig, args), device=args.device,
-                          ae_threads=args.ae_threads or "all")
+                          dataset=args.configs["dataset"], autoencoder=args.configs["autoencoder"],
+                          ddpg=args.configs["ddpg"], device=args.device, ae_threads=args.ae_threads or "all")
     command = "singlib reproduce " + " ".join(sys.argv[2:])
     path = reproduce(run, command=command)
     print(path.read_text(encoding="utf-8"))
@@ -568,24 +565,30 @@ PATH_OPTIONS = ("dataset", "autoencoder", "model")
 record still finds them from another folder."""
 
 
-def check_configs(args) -> None:
-    """Build the configs a command will use, now: a field outside its range, an impossible combination, or agents
-    that together cannot fit in memory (``config.check_training_memory``, on the default data's sizes) is a
-    ValueError before anything is loaded or written."""
+def build_configs(args) -> dict:
+    """The configs a command uses, each built once, now, from its defaults and the options given: {'dataset',
+    'autoencoder', 'reproduction', 'ddpg'}, those the command has. A field outside its range, an impossible
+    combination, or agents that together cannot fit in memory (``config.check_training_memory``, on the default
+    data's sizes) is a ValueError before anything is loaded or written. train's DDPG config has its --seed;
+    train-all's and reproduce's is every agent's, each with its own seed (``singlib.training.Member.config``)."""
+    configs = {}
     if args.command in ("collect", "reproduce"):
-        config_from_args(DatasetConfig, args)
+        configs["dataset"] = config_from_args(DatasetConfig, args)
     if args.command == "train-ae":
-        config_from_args(AutoencoderConfig, args)
+        configs["autoencoder"] = config_from_args(AutoencoderConfig, args)
     if args.command == "reproduce":
-        reproduction = config_from_args(ReproductionConfig, args)
-        config_from_args(AutoencoderConfig, args, prefix="ae-")
+        configs["reproduction"] = config_from_args(ReproductionConfig, args)
+        configs["autoencoder"] = config_from_args(AutoencoderConfig, args, prefix="ae-")
     if args.command in ("train", "train-all", "reproduce"):
+        preset = configs["reproduction"].ddpg_overrides() if args.command == "reproduce" else {}
+        configs["ddpg"] = DDPGConfig(**{**preset, **config_changes(DDPGConfig, args)})   # train's has its --seed
         agents = 1                                           # train: one; the others: all of them, at worst at once
         if args.command == "train-all":
             agents = len(args.rewards) * len(args.seeds)
         elif args.command == "reproduce":
-            agents = len(LEARNED_POLICIES) * len(reproduction.seeds)
-        check_training_memory(DDPGConfig(**config_changes(DDPGConfig, args)), agents)
+            agents = len(LEARNED_POLICIES) * len(configs["reproduction"].seeds)
+        check_training_memory(configs["ddpg"], agents)
+    return configs
 
 
 def _output_of(args) -> tuple[Path, bool, str] | None:
@@ -648,7 +651,7 @@ def main(argv=None) -> int:
         previous_sigterm = None
     try:
         check_numbers(args)
-        check_configs(args)
+        args.configs = build_configs(args)
         for name in PATH_OPTIONS:
             if getattr(args, name, None):
                 setattr(args, name, str(Path(getattr(args, name)).resolve()))

@@ -56,9 +56,9 @@ PAPER = {"es": (97.9, None, None), "les": (98.8, None, None), "rl": (89.1, 2.67,
 class ReproductionRun:
     """One ``singlib reproduce`` run: its folder, the configs of its stages, and the time of every stage so far.
 
-    The sizes are the stages' own configs (``singlib.config``); the DDPG schedule is the reproduction config's
-    preset (the paper's by default) with ``ddpg_overrides`` on top. ``quick`` uses the shipped models on
-    ``config.quick_episodes`` scenes.
+    The sizes are the stages' own configs (``singlib.config``); ``ddpg`` is the DDPG config every agent shares
+    (default: the reproduction config's preset, the paper's schedule unless it names another; each agent's seed,
+    method and imitation are its own). ``quick`` uses the shipped models on ``config.quick_episodes`` scenes.
     """
 
     out: Path
@@ -66,7 +66,7 @@ class ReproductionRun:
     config: ReproductionConfig = field(default_factory=ReproductionConfig)
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
     autoencoder: AutoencoderConfig = field(default_factory=AutoencoderConfig)
-    ddpg_overrides: dict = field(default_factory=dict)
+    ddpg: DDPGConfig | None = None
     progress: bool = True
     device: str = "cpu"
     """Where the autoencoder and the agents train: 'cpu', 'cuda' or 'auto' (``singlib.device``)."""
@@ -97,14 +97,9 @@ class ReproductionRun:
     def workers(self) -> int:
         return self.config.workers
 
-    @property
-    def ddpg(self) -> DDPGConfig:
-        """The DDPG config every agent trains with (its seed and input size are set per agent)."""
-        return DDPGConfig(**self.ddpg_changes())
-
-    def ddpg_changes(self) -> dict:
-        """The changes to DDPGConfig's defaults: the preset's, then ``ddpg_overrides``."""
-        return {**self.config.ddpg_overrides(), **self.ddpg_overrides}
+    def __post_init__(self):
+        if self.ddpg is None:
+            self.ddpg = DDPGConfig(**self.config.ddpg_overrides())
 
 
 TIMING_INTERVAL = 30.0
@@ -428,7 +423,7 @@ def write_run_records(out: Path, command: str) -> Path:
                    if all({**defaults, **changes}[k] == v for k, v in schedule.items())), "paper")
     settings = ReproductionRun(out=out, progress=False, config=ReproductionConfig(
         seeds=tuple(seeds), preset=preset, validation_scenes=validation_scenes),
-                               ddpg_overrides=schedule)
+                               ddpg=DDPGConfig(**schedule))
     _load_timings(settings)
     similarity, _ = similarity_analysis(best)
     atomic_write_text(out / "similarity.json", json_text(similarity, indent=1), digest=True)
@@ -473,7 +468,7 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
             _save_timings(settings)
         _stage(settings, "agents", lambda: train_many(data, ae_path, agents, seeds=settings.seeds,
                                                       workers=settings.workers, progress=settings.progress,
-                                                      ddpg_overrides=settings.ddpg_changes(),
+                                                      ddpg=settings.ddpg,
                                                       validation_scenes=settings.config.validation_scenes,
                                                       device=settings.device),
                f"train {len(LEARNED_POLICIES) * len(settings.seeds)} agents ({settings.ddpg.epochs} epochs each)")

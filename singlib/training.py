@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib.util
 import math
 import os
@@ -223,20 +224,18 @@ def save_last_actor(out_dir, report: dict, regenerate: str | None = None) -> Pat
     return path
 
 
-def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int = 0, ddpg_overrides: dict | None = None,
+def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, config: DDPGConfig = DDPGConfig(),
                 validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True,
                 device="cpu") -> dict:
-    """Train one agent (reward ``scheme``) and write out_dir/{last,best}.pt, log.csv, config.json, actor.pt,
-    actor_last.pt, report.json.
+    """Train one agent (reward ``scheme``, seed ``config.seed``) and write out_dir/{last,best}.pt, log.csv,
+    config.json, actor.pt, actor_last.pt, report.json.
 
-    Resumes from out_dir/last.pt. Returns a report with the best epoch and its validation success.
-    ddpg_overrides with ``method`` / ``imitation`` / ``imitation_weight`` train the agents beyond the paper
-    (behaviour cloning, DDPG+BC; ``singlib.agents.AGENT_KINDS``).
+    Resumes from out_dir/last.pt. Returns a report with the best epoch and its validation success. A config with
+    ``method`` / ``imitation`` / ``imitation_weight`` trains an agent beyond the paper (behaviour cloning, DDPG+BC;
+    ``singlib.agents.AGENT_KINDS``). The networks' widths are the data's (``singlib.ddpg_training.data_sizes``).
     """
     _check_scheme(scheme)
     out_dir = check_writable(out_dir, "agent's checkpoints", folder=True)    # before the training, not after it
-    config = DDPGConfig(**{"seed": seed, **(ddpg_overrides or {})})            # a bad combination fails here, early;
-    # the networks' widths are the data's (singlib.ddpg_training.data_sizes)
     start = time.perf_counter()
     actor_input = ActorInput(autoencoder_path)
     dataset = load_dataset(dataset_dir)
@@ -245,14 +244,15 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, seed: int =
     validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
     _, history = train_ddpg(data, config, validate=validate, checkpoint_dir=Path(out_dir), progress=progress,
                             device=device)
-    return finish_agent(out_dir, scheme, seed, config, history, transitions=len(dataset), dataset_dir=dataset_dir,
+    return finish_agent(out_dir, scheme, config.seed, config, history, transitions=len(dataset),
+                        dataset_dir=dataset_dir,
                         autoencoder_path=autoencoder_path, validation_scenes=validation_scenes,
                         call_seconds=time.perf_counter() - start)
 
 
 class Member(NamedTuple):
     """One agent of ``train_slice`` / ``train_many``: a trained policy (``singlib.agents.AGENT_KINDS``), its seed and,
-    for DDPG+BC, lambda (None: ``ddpg_overrides``'s). Its folder is ``folder_name``."""
+    for DDPG+BC, lambda (None: the base config's). Its folder is ``folder_name``."""
 
     policy: str
     seed: int
@@ -272,14 +272,15 @@ class Member(NamedTuple):
     def reward(self) -> str:
         return AGENT_KINDS[self.policy].reward
 
-    def config(self, ddpg_overrides: dict | None = None) -> DDPGConfig:
-        """The member's DDPGConfig: the overrides, then its kind's method and imitation, then its lambda."""
-        changes = {"seed": self.seed, **(ddpg_overrides or {}), **kind_overrides(self.policy)}
+    def config(self, base: DDPGConfig = DDPGConfig()) -> DDPGConfig:
+        """The member's DDPGConfig: ``base`` (the schedule and networks every member shares) with the member's
+        seed, its kind's method and imitation, then its lambda."""
+        changes = {"seed": self.seed, **kind_overrides(self.policy)}
         if changes["imitation"] == "none":
             changes["imitation_weight"] = 0.0
         elif self.imitation_weight is not None:
             changes["imitation_weight"] = self.imitation_weight
-        return DDPGConfig(**changes)
+        return dataclasses.replace(base, **changes)
 
     def folder_name(self) -> str:
         """``run_name(policy, seed)``, with ``_lambda<weight>`` for a member whose lambda is its own."""
@@ -287,11 +288,12 @@ class Member(NamedTuple):
         return base if self.imitation_weight is None else f"{base}_lambda{self.imitation_weight:g}"
 
 
-def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg_overrides: dict | None = None,
+def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg: DDPGConfig = DDPGConfig(),
                 validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True, device="cpu",
                 threads: int | None = 1, until: int | None = None) -> list[dict]:
     """Train a slice of agents as one batched ensemble; members: [(reward scheme or trained policy, seed[, lambda])]
-    (``Member.of``), all of one method (DDPG or behaviour cloning).
+    (``Member.of``), all of one method (DDPG or behaviour cloning). ddpg: the config every member shares (its seed,
+    method and imitation are each member's: ``Member.config``).
 
     Each agent goes to out_dir/<policy>_seed<seed>/ (``Member.folder_name``) with the files of ``train_agent`` and
     resumes from them.
@@ -301,7 +303,7 @@ def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg_overrides:
     in member order.
     """
     members = [Member.of(m) for m in members]
-    configs = [m.config(ddpg_overrides) for m in members]          # a bad combination fails here, before the work
+    configs = [m.config(ddpg) for m in members]                    # a bad combination fails here, before the work
     start = time.perf_counter()
     with torch_threads(threads):
         actor_input = ActorInput(autoencoder_path)
@@ -496,7 +498,7 @@ PROGRESS_POLL_S = 2.0
 
 
 def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, seeds=REPRODUCTION.seeds,
-               workers: int = REPRODUCTION.workers, ddpg_overrides: dict | None = None,
+               workers: int = REPRODUCTION.workers, ddpg: DDPGConfig = DDPGConfig(),
                validation_scenes: int = REPRODUCTION.validation_scenes,
                progress: bool = True, backend: str = "local", address: str | None = None, device="cpu",
                threads: int = 1, members=None) -> list[dict]:
@@ -512,6 +514,7 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
     however the jobs' times fall.
     The encoded states are computed once here, before the slices start, so they all read the cache. Locally the
     bar counts the epochs finished by all agents (read from their logs every ``PROGRESS_POLL_S``).
+    ddpg: the config every agent shares (its seed, method and imitation are each agent's: ``Member.config``).
     members: instead of rewards x seeds, any list of agents, (policy or reward scheme, seed[, lambda]) each
     (``Member.of``), e.g. [('bc-es', 0), ('rl-bc-les', 0, 1.0)]: the agents beyond the paper. Members of different
     methods (DDPG, behaviour cloning) cannot stack: each method's members are planned and run in turn, in order of
@@ -524,7 +527,7 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
         raise ValueError("the ray backend needs Ray, which is not installed: pip install 'singlib[cluster]'")
     check_writable(out_dir, "agents", folder=True)
     members = [Member.of(m) for m in (members if members is not None else [(r, s) for r in rewards for s in seeds])]
-    configs = [m.config(ddpg_overrides) for m in members]           # a bad combination fails here, before the work
+    configs = [m.config(ddpg) for m in members]                     # a bad combination fails here, before the work
     if len(set(members)) != len(members):
         raise ValueError("an agent is listed twice (one folder would be trained twice at once)")
     dataset = load_dataset(dataset_dir)
@@ -533,7 +536,7 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
         heuristic_actions_per_state(dataset, cache_dir=dataset_dir, progress=progress)
     epochs = configs[0].epochs
     common = {"dataset_dir": str(dataset_dir), "autoencoder_path": str(autoencoder_path), "out_dir": str(out_dir),
-              "ddpg_overrides": ddpg_overrides, "validation_scenes": validation_scenes, "device": str(device),
+              "ddpg": ddpg, "validation_scenes": validation_scenes, "device": str(device),
               "threads": threads}
     done = []
     for method in dict.fromkeys(c.method for c in configs):

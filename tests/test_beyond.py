@@ -126,8 +126,10 @@ def test_every_trained_policy_has_one_way_of_learning():
     assert parse_run_name("rl-bc-les_seed2_lambda0.1") == ("rl-bc-les", 2)
     assert Member.of(("les", 1)) == Member("rl-les", 1) and Member.of(("bc-es", 0)).reward == "sparse"
     assert Member("rl-bc-es", 0, 10.0).folder_name() == "rl-bc-es_seed0_lambda10"
-    assert Member("rl-bc-es", 0, 0.1).config({"epochs": 2}).imitation_weight == 0.1
-    assert Member("rl", 0).config({"imitation_weight": 3.0}).imitation_weight == 0.0
+    assert Member("rl-bc-es", 0, 0.1).config(DDPGConfig(epochs=2)).imitation_weight == 0.1
+    assert Member("rl", 0).config(DDPGConfig(imitation="es", imitation_weight=3.0)).imitation_weight == 0.0
+    # the base config is every member's schedule; the seed, method and imitation are the member's own
+    assert Member("rl", 4).config(DDPGConfig(epochs=2, seed=9)) == DDPGConfig(epochs=2, seed=4)
     with pytest.raises(ValueError, match="neither a reward scheme"):
         Member.of(("ddpg", 0))
 
@@ -318,7 +320,7 @@ def tiny_reproduction(tmp_path_factory):
                                   imitation_weights=(0.5, 2.0)),
         dataset=DatasetConfig(transitions=120, episodes_per_chunk=10),
         autoencoder=AutoencoderConfig(epochs=1, images=150, latent_dim=16),
-        ddpg_overrides={"epochs": 2, "batch_size": 64, "hidden": (16, 16)})
+        ddpg=DDPGConfig(epochs=2, batch_size=64, hidden=(16, 16)))
     reproduce(run)
     return run, run_beyond(run)
 

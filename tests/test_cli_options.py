@@ -69,3 +69,33 @@ def test_config_prints_every_stage(capsys):
                  "ReproductionConfig", "PRESETS"):
         assert f"## {name}" in out
     assert "| `batch_size` | 32 | transitions | paper |" in out
+
+
+@pytest.mark.parametrize("command, options, called, agents_config", [
+    ("train", ["--reward", "es", "--seed", "3", "--out", "agent"], "train_agent", DDPGConfig(batch_size=64, seed=3)),
+    ("train-all", ["--seeds", "0", "1", "--out", "all"], "train_many", DDPGConfig(batch_size=64)),
+])
+def test_the_command_builds_each_config_once_and_passes_the_object_down(tmp_path, monkeypatch, command, options,
+                                                                        called, agents_config):
+    """--batch-size becomes one DDPGConfig, built before any work and handed to the trainer as that object."""
+    import functools
+
+    import singlib.cli as cli
+
+    built, received = [], []
+    real_post_init, trainer = DDPGConfig.__post_init__, getattr(cli, called)
+    monkeypatch.setattr(DDPGConfig, "__post_init__", lambda self: (built.append(self), real_post_init(self)))
+
+    @functools.wraps(trainer)
+    def record(*args, **kwargs):
+        received.append((*args, *kwargs.values()))
+        return {"policy": "rl-es", "best_validation": 0.0, "best_epoch": 1, "seconds": 0.0} if command == "train" \
+            else []
+
+    monkeypatch.setattr(cli, called, record)
+    monkeypatch.chdir(tmp_path)
+    assert cli.main([command, *options, "--dataset", "data", "--autoencoder", "ae.pt", "--batch-size", "64"]) == 0
+    [users] = [config for config in built if config.batch_size == 64]    # DDPGConfig() of the parser's defaults aside
+    assert users == agents_config
+    [passed] = received
+    assert any(value is users for value in passed)

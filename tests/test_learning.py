@@ -15,6 +15,7 @@ import torch
 from singlib.dataset import load_dataset
 from singlib.actor_input import ActorInput, training_arrays
 from singlib.agents import POLICY_OF_SCHEME, LearnedPolicy, run_name
+from singlib.config import DDPGConfig
 from singlib.training import Job, plan_slices, plan_work, train_many, train_slice
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -229,7 +230,7 @@ def test_train_many_shows_progress_by_epoch(pipeline, tmp_path, capsys):
 
     _, data, ae, _ = pipeline
     reports = train_many(data, ae, tmp_path / "agents", rewards=("sparse",), seeds=(0,), workers=1,
-                         ddpg_overrides={"epochs": 2, "batch_size": 64}, validation_scenes=1)
+                         ddpg=DDPGConfig(epochs=2, batch_size=64), validation_scenes=1)
     assert [r["policy"] for r in reports] == ["rl"]
     bar = capsys.readouterr().err
     assert "2/2" in bar and "epoch" in bar and "1/1 agents" in bar, bar[-500:]
@@ -244,7 +245,7 @@ def _max_difference(a: dict, b: dict) -> float:
                for name in a for x, y in zip(a[name].values(), b[name].values(), strict=True))
 
 
-TRAIN_ALL = {"rewards": ("sparse", "es"), "seeds": (0,), "ddpg_overrides": {"epochs": 2, "batch_size": 64},
+TRAIN_ALL = {"rewards": ("sparse", "es"), "seeds": (0,), "ddpg": DDPGConfig(epochs=2, batch_size=64),
              "validation_scenes": 2, "progress": False}
 """The agents of the pipeline fixture, as train-all trains them."""
 
@@ -362,7 +363,7 @@ def test_a_split_plan_gives_the_same_bits_however_its_jobs_are_timed(pipeline, t
     """3 agents on 2 cores: [sparse, les] to epoch 1, then [sparse] and, in the background, [les] to epoch 2,
     beside [es]; in worker processes, against the same plan's jobs one after the other in this process."""
     _, data, ae, _ = pipeline
-    options = {"rewards": ("sparse", "es", "les"), "seeds": (0,), "ddpg_overrides": {"epochs": 2, "batch_size": 64},
+    options = {"rewards": ("sparse", "es", "les"), "seeds": (0,), "ddpg": DDPGConfig(epochs=2, batch_size=64),
                "validation_scenes": 1, "progress": False}
     members = [(r, 0) for r in options["rewards"]]
     jobs = plan_work(members, 2, 2)
@@ -373,7 +374,7 @@ def test_a_split_plan_gives_the_same_bits_however_its_jobs_are_timed(pipeline, t
     reports = train_many(data, ae, tmp_path / "pool", workers=2, **options)
     assert [(r["reward"], r["seed"]) for r in reports] == members
     for job in jobs:
-        train_slice(data, ae, tmp_path / "serial", job.members, ddpg_overrides=options["ddpg_overrides"],
+        train_slice(data, ae, tmp_path / "serial", job.members, ddpg=options["ddpg"],
                     validation_scenes=1, progress=False, until=job.until)
     for reward, _ in members:
         name = run_name(POLICY_OF_SCHEME[reward], 0)
