@@ -132,7 +132,7 @@ def model_facts(spec: dict) -> dict:
     """The model a learned spec plays: its file (relative), digest, and the autoencoder digest it records."""
     if spec["model"] is None:
         return {}
-    from singlib.ddpg import load_actor                       # torch, only for a learned policy
+    from singlib.ddpg_training import load_actor              # torch, only for a learned policy
 
     path = ROOT / spec["model"]
     _, _, extra = load_actor(path)
