@@ -81,9 +81,10 @@ def test_the_command_builds_each_config_once_and_passes_the_object_down(tmp_path
     import functools
 
     import singlib.cli as cli
+    import singlib.training          # the command imports its trainer from there when it runs (torch-free start)
 
     built, received = [], []
-    real_post_init, trainer = DDPGConfig.__post_init__, getattr(cli, called)
+    real_post_init, trainer = DDPGConfig.__post_init__, getattr(singlib.training, called)
     monkeypatch.setattr(DDPGConfig, "__post_init__", lambda self: (built.append(self), real_post_init(self)))
 
     @functools.wraps(trainer)
@@ -92,7 +93,7 @@ def test_the_command_builds_each_config_once_and_passes_the_object_down(tmp_path
         return {"policy": "rl-es", "best_validation": 0.0, "best_epoch": 1, "seconds": 0.0} if command == "train" \
             else []
 
-    monkeypatch.setattr(cli, called, record)
+    monkeypatch.setattr(singlib.training, called, record)
     monkeypatch.chdir(tmp_path)
     assert cli.main([command, *options, "--dataset", "data", "--autoencoder", "ae.pt", "--batch-size", "64"]) == 0
     [users] = [config for config in built if config.batch_size == 64]    # DDPGConfig() of the parser's defaults aside
