@@ -124,7 +124,7 @@ class LearnedPolicy(Policy):
         ValueError (one line) if the autoencoder is not the one the actor was trained with (by digest)."""
         # the learning layer (torch), imported only where a model is loaded
         from .actor_input import ActorInput
-        from .ddpg import load_actor                  # torch
+        from .ddpg_training import load_actor                  # torch
         from .device import resolve_device            # torch
 
         actor, _, extra = load_actor(actor_path)
@@ -151,7 +151,7 @@ class LearnedPolicy(Policy):
 def recorded_policy(actor_path) -> str | None:
     """The trained policy an actor file was trained as ('rl', 'rl-es', 'bc-les', ...: from the reward its training
     report records and the method and imitation of its config), or None if it records no reward."""
-    from .ddpg import load_actor                      # the learning layer (torch): only where a model is loaded
+    from .ddpg_training import load_actor             # the learning layer (torch): only where a model is loaded
 
     _, config, extra = load_actor(actor_path)
     reward = extra.get("reward")
@@ -199,7 +199,7 @@ def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_
     """
     # the learning layer (torch), imported only where a model is loaded
     from .autoencoder import AUTOENCODER_FORMAT, REGENERATE_AUTOENCODER
-    from .ddpg import ACTOR_FORMAT, REGENERATE_ACTOR, load_actor      # torch
+    from .ddpg_training import ACTOR_FORMAT, REGENERATE_ACTOR, load_actor      # torch
 
     model_dir = Path(model_dir)
     for name, path in [("autoencoder", autoencoder_path), *((f"{p} actor", a) for p, a in actors.items()),

@@ -1,33 +1,32 @@
 """Offline asymmetric DDPG: target, penalty, polyak direction, training files, resume, a bandit."""
 
+import ast
 import csv
+import dataclasses
 import math
 import json
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from torch import nn
 
-from singlib import ddpg
+from singlib import ddpg, ddpg_training
 from singlib.figures import plot_learning_curves
 from singlib.files import write_digest
-from singlib.ddpg import (
-    DDPGAgent,
-    DDPGConfig,
-    critic_target,
-    load_actor,
-    load_agent,
-    preactivation_penalty,
-    save_actor,
-    soft_update,
-    train_ddpg,
-)
+from singlib.ddpg import DDPGAgent, DDPGConfig, critic_target, preactivation_penalty, soft_update
+from singlib.config import DEFAULT_SIZES, NetworkSizes
+from singlib.ddpg_training import (check_data, data_sizes, load_actor, load_agent, read_saved_config, save_actor,
+                                  train_ddpg)
 
 torch.set_num_threads(1)
 
 ACTOR_DIM = 12
-TINY = DDPGConfig(actor_dim=ACTOR_DIM, hidden=(32, 32), epochs=2, batch_size=32, seed=5)
+TINY = DDPGConfig(hidden=(32, 32), epochs=2, batch_size=32, seed=5)
+TINY_SIZES = NetworkSizes(actor_dim=ACTOR_DIM, full_state_dim=144, action_dim=2)
+"""The sizes of ``random_transitions``' data."""
 
 
 def random_transitions(n: int = 200, seed: int = 0, actor_dim: int = ACTOR_DIM) -> dict:
@@ -70,8 +69,70 @@ def test_soft_update_moves_by_exactly_the_fraction(convention, polyak, fraction)
         soft_update(target, online, polyak, "other")
 
 
+def test_soft_update_gives_the_bits_of_the_private_foreach_call_it_replaced():
+    """soft_update is a loop of the public ``Tensor.lerp_``; until this split it was one ``torch._foreach_lerp_``
+    call, and the checkpoints of before and after are the same bytes (benchmarks/same_checkpoint_bytes.py)."""
+    torch.manual_seed(0)
+    target, online = nn.Linear(7, 5), nn.Linear(7, 5)
+    expected = [t.detach().clone() for t in target.parameters()]
+    if hasattr(torch, "_foreach_lerp_"):                 # the private reference, where this torch still has it
+        torch._foreach_lerp_(expected, [o.detach() for o in online.parameters()], 0.001)
+    else:
+        expected = [torch.lerp(t, o.detach(), 0.001) for t, o in zip(expected, online.parameters(), strict=True)]
+    soft_update(target, online, 0.999)
+    for t, e in zip(target.parameters(), expected, strict=True):
+        assert torch.equal(t.detach(), e)
+
+
+def test_the_network_sizes_come_from_the_data_not_the_config():
+    """actor_dim, full_state_dim and action_dim are the data's widths: DDPGConfig has no such field, and the
+    default sizes are those of the default data (the paper's world through the default autoencoder)."""
+    from singlib.config import AutoencoderConfig, SingulationConfig
+    from singlib.env import SingulationEnv
+
+    assert not {"actor_dim", "full_state_dim", "action_dim"} & {f.name for f in dataclasses.fields(DDPGConfig)}
+    assert data_sizes(random_transitions(20, actor_dim=7)) == NetworkSizes(7, 144, 2)
+    env = SingulationEnv(SingulationConfig())
+    _, info = env.reset(seed=0)
+    assert (AutoencoderConfig().latent_dim + len(info["edge_distances"]), len(info["full_state"]),
+            env.action_space.shape[0]) == DEFAULT_SIZES
+    agent, _ = train_ddpg(random_transitions(64, actor_dim=7), replace(TINY, epochs=1), progress=False)
+    assert agent.sizes == (7, 144, 2) and agent.actor.net[0].in_features == 7
+    with pytest.raises(ValueError, match=r"next_actor_obs.*must have shape \(20, 12\)"):
+        check_data({**random_transitions(20), "next_actor_obs": np.zeros((20, 5), np.float32)}, TINY)
+
+
+def test_a_file_saved_with_the_sizes_in_its_config_loads_as_the_same_agent(tmp_path):
+    """Agent files, actors and checkpoints keep the sizes in their config, the keys and order DDPGConfig's fields
+    had: a file written before the sizes left DDPGConfig loads to the same agent, and a run resumes from it."""
+    data = random_transitions(64)
+    agent, _ = train_ddpg(data, replace(TINY, epochs=1), checkpoint_dir=tmp_path, progress=False)
+    saved = torch.load(tmp_path / "best.pt", weights_only=True)["config"]
+    assert list(saved)[:4] == ["actor_dim", "full_state_dim", "action_dim", "hidden"]
+    assert read_saved_config(saved) == (replace(TINY, epochs=1), TINY_SIZES)
+    assert same_agent(load_agent(tmp_path / "best.pt"), agent)
+    assert load_actor(tmp_path / "best.pt").actor.net[0].in_features == ACTOR_DIM
+    _, history = train_ddpg(data, replace(TINY, epochs=2), checkpoint_dir=tmp_path, progress=False)
+    assert history["epoch"] == [1, 2]
+
+
+def test_the_algorithm_module_is_torch_and_the_config_alone():
+    """singlib.ddpg is what a learner reads beside notebook 06: no checkpoint, file or loop code, no private torch
+    API, and short enough to read in one sitting."""
+    source = Path(ddpg.__file__).read_text(encoding="utf-8")
+    imported = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            imported |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add(("." if node.level else "") + node.module.split(".")[0])
+    assert imported <= {"__future__", "copy", "math", "typing", "numpy", "torch", ".config"}, imported
+    assert "torch._" not in source
+    assert len(source.splitlines()) < 450
+
+
 def test_done_transitions_are_not_bootstrapped_and_time_limits_are():
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     with torch.no_grad():                                   # make Q' = 5 everywhere
         last = agent.critic_target.net[-1]
         last.weight.zero_()
@@ -85,7 +146,7 @@ def test_done_transitions_are_not_bootstrapped_and_time_limits_are():
 
 
 def test_critic_target_uses_the_target_actor_in_the_full_state():
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     next_obs, next_full = torch.randn(4, ACTOR_DIM), torch.randn(4, 144)
     y = critic_target(torch.zeros(4), torch.zeros(4), next_obs, next_full, agent.actor_target,
                       agent.critic_target, gamma=0.5)
@@ -96,10 +157,10 @@ def test_critic_target_uses_the_target_actor_in_the_full_state():
 
 
 def test_targets_start_as_exact_copies():
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     assert same_weights(agent.actor, agent.actor_target) and same_weights(agent.critic, agent.critic_target)
     assert agent.actor_target.net[0].weight is not agent.actor.net[0].weight
-    assert same_agent(agent, DDPGAgent(TINY))              # seeded init
+    assert same_agent(agent, DDPGAgent(TINY, TINY_SIZES))              # seeded init
 
 
 def test_preactivation_penalty():
@@ -115,7 +176,7 @@ def test_preactivation_penalty():
 
 
 def test_agent_act_and_q_value_shapes():
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     obs = np.random.default_rng(0).normal(size=(7, ACTOR_DIM)).astype(np.float32)
     a = agent.act(obs)
     assert a.shape == (7, 2) and a.dtype == np.float32 and np.all(np.abs(a) < 1)
@@ -130,19 +191,19 @@ def test_agent_act_and_q_value_shapes():
 
 def test_check_data_rejects_bad_datasets():
     good = random_transitions(20)
-    assert ddpg.check_data(good, TINY) == 20
+    assert ddpg_training.check_data(good, TINY) == 20
     with pytest.raises(ValueError, match="missing"):
-        ddpg.check_data({k: v for k, v in good.items() if k != "done"}, TINY)
+        ddpg_training.check_data({k: v for k, v in good.items() if k != "done"}, TINY)
     with pytest.raises(ValueError, match="shape"):
-        ddpg.check_data({**good, "full_state": good["full_state"][:, :100]}, TINY)
+        ddpg_training.check_data({**good, "full_state": good["full_state"][:, :100]}, TINY)
     with pytest.raises(ValueError, match=r"\[-1, 1\]"):
-        ddpg.check_data({**good, "action": good["action"] * 3}, TINY)
+        ddpg_training.check_data({**good, "action": good["action"] * 3}, TINY)
     with pytest.raises(ValueError, match="done"):
-        ddpg.check_data({**good, "done": np.full(20, 0.5)}, TINY)
+        ddpg_training.check_data({**good, "done": np.full(20, 0.5)}, TINY)
     bad = good["reward"].copy()
     bad[3] = np.nan
     with pytest.raises(ValueError, match="NaN"):
-        ddpg.check_data({**good, "reward": bad}, TINY)
+        ddpg_training.check_data({**good, "reward": bad}, TINY)
 
 
 # --- training, files, resume ---------------------------------------------------------------------
@@ -162,7 +223,7 @@ def test_tiny_run_writes_its_files(tmp_path):
     assert [int(r["epoch"]) for r in rows] == [1, 2]
     assert {"epoch", "critic_loss", "actor_loss", "mean_q", "validation", "seconds"} <= set(rows[0])
     saved = json.loads((tmp_path / "config.json").read_text(encoding="utf-8"))
-    assert saved["seed"] == TINY.seed and DDPGConfig.from_dict(saved["config"]) == TINY
+    assert saved["seed"] == TINY.seed and read_saved_config(saved["config"]) == (TINY, TINY_SIZES)
 
     best = load_agent(tmp_path / "best.pt")
     assert best.extra == {"epoch": 1, "validation": 0.5}
@@ -219,7 +280,7 @@ def test_resume_refuses_another_config_or_data(tmp_path):
 
 
 def test_actor_file_round_trip_and_errors(tmp_path, monkeypatch):
-    agent = DDPGAgent(TINY)
+    agent = DDPGAgent(TINY, TINY_SIZES)
     obs = np.random.default_rng(0).normal(size=(5, ACTOR_DIM)).astype(np.float32)
     path = save_actor(tmp_path / "actor.pt", agent, {"reward": "rl_les", "epoch": np.int64(3)})
     actor, config, extra = load_actor(path)
@@ -250,7 +311,7 @@ def test_actor_file_round_trip_and_errors(tmp_path, monkeypatch):
 
     monkeypatch.setattr(torch, "save", crash)
     with pytest.raises(KeyboardInterrupt):
-        save_actor(path, DDPGAgent(DDPGConfig(**{**TINY.to_dict(), "seed": 9})))
+        save_actor(path, DDPGAgent(DDPGConfig(**{**TINY.to_dict(), "seed": 9}), TINY_SIZES))
     monkeypatch.undo()
     assert path.read_bytes() == before
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
@@ -267,7 +328,7 @@ def test_actor_learns_the_better_action_on_a_bandit():
             "reward": -np.abs(action - a_star).sum(1).astype(np.float32), "done": np.ones(n, bool)}
     config = DDPGConfig(**{**TINY.to_dict(), "hidden": (64, 64), "epochs": 8})
     obs = data["actor_obs"][:200]
-    before = np.abs(DDPGAgent(config).act(obs) - a_star).sum(1).mean()
+    before = np.abs(DDPGAgent(config, TINY_SIZES).act(obs) - a_star).sum(1).mean()
     agent, history = train_ddpg(data, config, progress=False)
     after = np.abs(agent.act(obs) - a_star).sum(1).mean()
     assert before > 0.8 and after < 0.2, (before, after)
@@ -275,7 +336,7 @@ def test_actor_learns_the_better_action_on_a_bandit():
 
 
 def test_epoch_order_shuffles_by_seed_and_epoch_or_keeps_the_stored_order():
-    from singlib.ddpg import epoch_order
+    from singlib.ddpg_training import epoch_order
 
     first, second = epoch_order(TINY, 50, 1), epoch_order(TINY, 50, 2)
     assert sorted(first) == list(range(50)) and not np.array_equal(first, second)
@@ -297,7 +358,7 @@ def test_unshuffled_training_differs_and_is_deterministic():
 def test_critic_on_the_actor_observation_never_looks_at_the_full_state():
     data = random_transitions()
     sees_actor = DDPGConfig(**{**TINY.to_dict(), "critic_input": "actor"})
-    assert DDPGAgent(sees_actor).critic.net[0].in_features == ACTOR_DIM + 2
+    assert DDPGAgent(sees_actor, TINY_SIZES).critic.net[0].in_features == ACTOR_DIM + 2
     agent, _ = train_ddpg(data, sees_actor, progress=False)
     scrambled = {**data, "full_state": -data["full_state"], "next_full_state": data["next_full_state"][::-1].copy()}
     again, _ = train_ddpg(scrambled, sees_actor, progress=False)
@@ -327,7 +388,8 @@ def test_a_non_finite_loss_stops_training_naming_the_epoch_and_keeps_the_files(t
     # A learning rate that blows up is refused when the config is made (DDPGConfig's ranges); a loss that turns
     # non-finite anyway (here patched from the first step) stops the run.
     monkeypatch.setattr(ddpg, "critic_loss", lambda q, y: healthy(q, y) * math.nan)
-    with pytest.raises(ddpg.DivergedError, match=r"diverged in epoch 1: .*critic_loss is nan.*no epoch") as error:
+    with pytest.raises(ddpg_training.DivergedError,
+                       match=r"diverged in epoch 1: .*critic_loss is nan.*no epoch") as error:
         train_ddpg(data, TINY, checkpoint_dir=tmp_path / "wild", progress=False)
     assert "\n" not in str(error.value) and str(tmp_path / "wild") in str(error.value)
     assert not (tmp_path / "wild" / "last.pt").exists()
