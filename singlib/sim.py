@@ -86,7 +86,36 @@ class Frame:
     finger: tuple[float, float, float] | None
 
 
-class Simulator:
+class FrameRecorder:
+    """Recording for a world with ``frame()``, ``steps`` (its physics step counter) and ``config.time_step``: the
+    2D ``Simulator`` and the 3D twin's ``World3D``. The world's ``step`` appends a frame on the interval."""
+
+    recording: list | None = None
+
+    def start_recording(self, frame_rate: float = FRAME_RATE):
+        """Record a Frame now and then one every 1 / frame_rate simulated seconds until ``stop_recording``.
+
+        The interval is a whole number of physics steps, round(1 / (frame_rate * time_step)), counted on the
+        world's step counter, so frames are evenly spaced in simulated time. Recording only reads
+        poses: the physics and its results are the same with it on or off.
+        """
+        if not frame_rate > 0:
+            raise ValueError(f"frame_rate must be positive (frames per simulated second), got {frame_rate!r}")
+        self._frame_every = max(1, round(1.0 / (frame_rate * self.config.time_step)))
+        self.recording = [self.frame()]
+        self._recorded_step = self.steps
+
+    def stop_recording(self) -> list[Frame]:
+        """End the recording and return its frames; the last one is the state now (even off the interval)."""
+        if self.recording is None:
+            raise RuntimeError("stop_recording() without start_recording()")
+        frames, self.recording = self.recording, None
+        if self._recorded_step != self.steps:
+            frames.append(self.frame())
+        return frames
+
+
+class Simulator(FrameRecorder):
     """A table with boxes; objects[0] is the target.
 
     All positions are metres in the world frame (origin at the table centre,
@@ -229,28 +258,6 @@ class Simulator:
         return Frame(self.time if time is None else time, tuple(self.boxes()), finger)
 
     # --- recording -------------------------------------------------------------------------
-    def start_recording(self, frame_rate: float = FRAME_RATE):
-        """Record a Frame now and then one every 1 / frame_rate simulated seconds until ``stop_recording``.
-
-        The interval is a whole number of physics steps, round(1 / (frame_rate * time_step)), counted on the
-        simulator's step counter, so frames are evenly spaced in simulated time. Recording only reads
-        poses: the physics and its results are the same with it on or off.
-        """
-        if not frame_rate > 0:
-            raise ValueError(f"frame_rate must be positive (frames per simulated second), got {frame_rate!r}")
-        self._frame_every = max(1, round(1.0 / (frame_rate * self.config.time_step)))
-        self.recording = [self.frame()]
-        self._recorded_step = self.steps
-
-    def stop_recording(self) -> list[Frame]:
-        """End the recording and return its frames; the last one is the state now (even off the interval)."""
-        if self.recording is None:
-            raise RuntimeError("stop_recording() without start_recording()")
-        frames, self.recording = self.recording, None
-        if self._recorded_step != self.steps:
-            frames.append(self.frame())
-        return frames
-
     # --- time ------------------------------------------------------------------------------
     def step(self, n: int = 1):
         """Advance the physics by n steps of time_step (recording a frame on the interval when recording)."""

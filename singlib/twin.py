@@ -43,7 +43,7 @@ from .config import DictConfig, SingulationConfig, _const
 from .env import SingulationEnv
 from .geometry import Box
 from .observation import edge_distances, full_state, visual_state
-from .sim import FRAME_RATE, Frame, quintic
+from .sim import Frame, FrameRecorder, quintic
 
 TWIN_ENV_ID = "singlib/Singulation3D-v0"
 """The Gymnasium id of ``Singulation3DEnv`` (registered by ``import singlib``)."""
@@ -164,7 +164,7 @@ def footprint_box(position, orientation, half_extents) -> Box:
                max(top, 1e-6) / 2)
 
 
-class World3D:
+class World3D(FrameRecorder):
     """The 2D world's table in PyBullet: boxes (objects[0] the target), a table, a finger, a depth camera.
 
     The same interface as ``singlib.sim.Simulator`` where the env uses it (``boxes``, ``obstacle_indices``,
@@ -322,24 +322,6 @@ class World3D:
     def frame(self, time: float | None = None) -> Frame:
         """The boxes' footprints and the finger's pose now, as a ``singlib.sim.Frame`` (for the 2D drawings)."""
         return Frame(self.time if time is None else time, tuple(self.boxes()), self.finger_pose)
-
-    # --- recording (as singlib.sim.Simulator) ------------------------------------------------------
-    def start_recording(self, frame_rate: float = FRAME_RATE):
-        """Record a Frame now and one every round(1 / (frame_rate * time_step)) physics steps."""
-        if not frame_rate > 0:
-            raise ValueError(f"frame_rate must be positive (frames per simulated second), got {frame_rate!r}")
-        self._frame_every = max(1, round(1.0 / (frame_rate * self.config.time_step)))
-        self.recording = [self.frame()]
-        self._recorded_step = self.steps
-
-    def stop_recording(self) -> list[Frame]:
-        """End the recording and return its frames, the last one the state now."""
-        if self.recording is None:
-            raise RuntimeError("stop_recording() without start_recording()")
-        frames, self.recording = self.recording, None
-        if self._recorded_step != self.steps:
-            frames.append(self.frame())
-        return frames
 
     # --- time ------------------------------------------------------------------------------------
     def step(self, n: int = 1):
