@@ -171,27 +171,13 @@ def compare_with(baseline: str, scenes: int, repeats: int, rounds: int) -> None:
 
 
 def anatomy(actor_input, actor, validator: Validator, copies: int):
+    episode = episode_anatomy(actor_input, actor, validator)
+    print(f"an episode: {episode['reset'] + episode['act'] + episode['step']:.1f} ms, of which reset "
+          f"{episode['reset']:.1f}, act {episode['act']:.1f}, step {episode['step']:.1f} "
+          f"({episode['pushes']:.2f} pushes an episode)")
     policy = LearnedPolicy(actor, actor_input)
     env = SingulationEnv()
     seeds = scene_seeds("validation", len(validator.seeds))
-    times, pushes = {"reset": 0.0, "act": 0.0, "step": 0.0}, 0
-    for scene_seed in seeds:
-        start = time.process_time()
-        _, info = env.reset(seed=scene_seed)
-        times["reset"] += time.process_time() - start
-        done = False
-        while not done:
-            start = time.process_time()
-            action = np.asarray(policy.act(info["visual_state"], info), np.float32)
-            times["act"] += time.process_time() - start
-            start = time.process_time()
-            _, _, terminated, truncated, info = env.step(action)
-            times["step"] += time.process_time() - start
-            pushes += 1
-            done = terminated or truncated
-    print(f"an episode: {sum(times.values()) / len(seeds) * 1000:.1f} ms, of which reset "
-          f"{times['reset'] / len(seeds) * 1000:.1f}, act {times['act'] / len(seeds) * 1000:.1f}, step "
-          f"{times['step'] / len(seeds) * 1000:.1f} ({pushes / len(seeds):.2f} pushes an episode)")
     same = 0
     for scene_seed in seeds[:copies]:
         reference = run_episode(env, policy, scene_seed, record_heuristics=False)
