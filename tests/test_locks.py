@@ -164,7 +164,7 @@ HOLD_LOCK = textwrap.dedent("""
 
 def hold_lock(folder: Path, method: str, tmp_path: Path) -> subprocess.Popen:
     """A process that holds ``folder``'s lock (with ``method``) until killed."""
-    ready = tmp_path / f"ready_{method}"
+    ready = tmp_path / f"ready_{method}_{time.monotonic_ns()}"        # one a holder: never an earlier one's
     process = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(folder), str(ready), method])
     deadline = time.monotonic() + START_TIMEOUT_S
     while not ready.exists():
@@ -325,7 +325,6 @@ def test_folders_around_and_inside_a_held_one_are_refused(tmp_path, monkeypatch,
         holder.kill()
         holder.wait()
     inner = run / "dataset"
-    (tmp_path / f"ready_{method}").unlink()
     holder = hold_lock(inner, method, tmp_path)
     try:
         with pytest.raises(OutputLockedError, match=rf"pid {holder.pid}.*inside this folder"), \
