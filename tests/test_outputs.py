@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from singlib import cli
+from singlib import cli, reproduce, training
 from singlib.files import OutputLocationError, check_writable, describe_os_error
 from singlib.training import train_agent, train_autoencoder_on_dataset
 
@@ -44,10 +44,15 @@ def one_clear_line(run: subprocess.CompletedProcess, *names):
 def no_work(monkeypatch):
     """Replace every command's work by a recorder: a refused output location must stop before it."""
     calls = []
-    for name in ("evaluate", "collect", "train_autoencoder_on_dataset", "train_agent", "train_many", "reproduce",
-                 "run_demo"):
-        recorder = functools.wraps(getattr(cli, name))(lambda *a, _name=name, **k: calls.append(_name))
-        monkeypatch.setattr(cli, name, recorder)         # wraps: the parser reads the library's defaults
+    # The world's commands are imported into cli; the learning commands import theirs when they run (torch-free
+    # start), so they are replaced where they are looked up then.
+    work = {cli: ("evaluate", "collect", "run_demo"),
+            training: ("train_autoencoder_on_dataset", "train_agent", "train_many"),
+            reproduce: ("reproduce",)}
+    for module, names in work.items():
+        for name in names:
+            recorder = functools.wraps(getattr(module, name))(lambda *a, _name=name, **k: calls.append(_name))
+            monkeypatch.setattr(module, name, recorder)  # wraps: the parser reads the library's defaults
     return calls
 
 
