@@ -19,6 +19,13 @@ except ImportError:  # torch is only needed by the learning tests
     pass
 
 
+@pytest.fixture(scope="session", autouse=True)
+def sb3_logs_under_pytest(tmp_path_factory):
+    """Stable-Baselines3 makes a log folder ``SB3-<date>`` in the system's temp folder for every model that learns
+    (nothing reads them): under pytest's own temporary folder instead, in this process and its children."""
+    os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3_logs"))
+
+
 def singlib_cli(*args, cwd=None, timeout: float = 600) -> subprocess.CompletedProcess:
     """``singlib ARGS`` in a fresh process: its exit status, stdout and stderr (text)."""
     return subprocess.run([sys.executable, "-m", "singlib.cli", *map(str, args)], capture_output=True, text=True,
