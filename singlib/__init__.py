@@ -15,16 +15,18 @@ below it, never from above, so each layer can be read, tested and reused without
 2. **world** -- the simulated table: ``geometry``, ``sim``, ``scene``, ``observation``, ``actions``, ``push``,
    ``terminal``, and the pictures of it, ``render`` and ``plotting``; ``shifts`` (shifted worlds: other scene
    distributions and sensing errors);
-3. **heuristics** -- the empty space map, ES and LES;
+3. **heuristics** -- ``heuristics``: the empty space map, ES and LES;
 4. **task** -- what the paper defines on top of the world and the heuristics: ``rewards`` (the shaped ones need
    the heuristics' direction), ``env`` (the Gymnasium environment), ``policies`` (the interface, random, ES/LES)
-   and ``rollout`` (the scene sets and one recorded episode);
+   and ``rollout`` (the scene sets and one recorded episode); ``twin`` (the same world in 3D PyBullet, the optional
+   extra ``twin``);
 5. **learning** -- ``device`` (CPU or GPU), ``dataset``, ``autoencoder``, ``ddpg`` (the algorithm: networks,
    losses, one step), ``ddpg_training`` (its epoch loop, checkpoints, resume, agent files, log), ``ensemble`` (K
    agents as one batched model), ``actor_input``, ``agents`` (learned policies, ``make_policy``, the shipped models),
    ``training``, ``wrappers`` (the actor's input as a Gymnasium observation);
 6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``, ``beyond`` (the agents beyond the
-   paper: behaviour cloning and DDPG+BC on the run's data);
+   paper: behaviour cloning and DDPG+BC on the run's data), ``minari_export`` (the offline dataset as a Minari
+   dataset);
 7. **front** -- ``cli``, ``course`` (the notebooks copied into a folder of yours), ``demo``, ``widgets``,
    ``bench``, ``exercises`` (the graders of the course), ``grading`` (the instructor's grade of a learner's policy,
    which runs in its own process, ``grading_child``).
