@@ -7,6 +7,7 @@ record, or an edit that changes a number, then fails here until the prose says w
 table has its own, row-by-row test (tests/test_shifts.py).
 """
 
+import json
 import math
 import re
 from pathlib import Path
@@ -327,3 +328,30 @@ def test_the_readme_states_the_twin_answer_from_its_record():
     rl = [rows[n] for n in ("rl_shipped", "rl_3", "rl_4")]
     assert ", ".join(f"{100 * r['paired']['difference']:+.1f}" for r in rl) in beyond
     assert ", ".join(f"{r['paired']['p']:.3f}" for r in rl) in beyond
+
+
+def largest_gap(pairs) -> float:
+    """The largest best-minus-last difference of one agent's success, in points, by size (its sign kept)."""
+    return max((100 * (best - last) for best, last in pairs), key=abs)
+
+
+def test_the_checkpoint_gaps_notebook_10_and_results_md_quote_are_the_records():
+    """Notebook 10's "Reading it" quotes the largest gap between one agent's best and last checkpoints in the
+    ablations (results/ablations) and in the reported run (results/paper), which its section 2 computes and prints
+    from the same records; docs/results.md quotes the reported run's."""
+    groups = read_json(RESULTS / "ablations" / "ablations.json", "ablations record")["groups"]
+    ablations = largest_gap(pair for group in groups.values() for entry in group.values()
+                            for pair in zip(entry["best"]["success_per_seed"], entry["last"]["success_per_seed"],
+                                            strict=True))
+    best, last = (read_json(RESULTS / "paper" / name, "aggregates")
+                  for name in ("aggregates.json", "aggregates_last.json"))
+    paper = largest_gap(pair for policy in ("rl", "rl-es", "rl-les")
+                        for pair in zip(best[policy]["success_per_seed"], last[policy]["success_per_seed"],
+                                        strict=True))
+    notebook = json.loads((ROOT / "notebooks" / "10_why_shaping_did_not_help.ipynb").read_text(encoding="utf-8"))
+    reading = next(" ".join("".join(cell["source"]).split()) for cell in notebook["cells"]
+                   if cell["cell_type"] == "markdown" and "".join(cell["source"]).startswith("## Reading it"))
+    assert f"up to {abs(ablations):.1f} points in the ablations" in reading
+    assert f"up to {abs(paper):.1f} points in the run the README reports" in reading
+    results = " ".join((ROOT / "docs" / "results.md").read_text(encoding="utf-8").split())
+    assert f"epochs differ by up to {abs(paper):.1f} points" in results
