@@ -50,9 +50,13 @@ except ImportError:
     sync_playwright = None
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))       # the server and browser helpers it shares with tests/test_browser.py
-from lab_harness import (CHROMIUM_ARGS, CHROMIUM_HINT, find_chromium, free_port, lab_command,  # noqa: E402
-                         private_folders, start_server, stop_server, tail, wait_until_up)
+# This script runs from the checkout (python .ci/wheel_lab.py), not from the tests folder, and the venv it makes
+# holds only the wheel: put the checkout's tests/ on the path by hand for the server, browser and page helpers it
+# shares with tests/test_browser.py (lab_harness needs only the standard library).
+sys.path.insert(0, str(ROOT / "tests"))
+from lab_harness import (CHROMIUM_ARGS, CHROMIUM_HINT, CLEARED_JS, NOTEBOOK_READY_JS, find_chromium,  # noqa: E402
+                         free_port, kernel_print, lab_command, private_folders, start_server, stop_server, tail,
+                         wait_until_up)
 
 DEFAULT_NOTEBOOKS = ("01_the_world", "03_map_explorer")      # the fast ones (their header tables: 15 s and 5 s)
 WIDGET_NOTEBOOKS = {"03_map_explorer"}                      # these must draw ipywidgets sliders
@@ -149,14 +153,6 @@ def start_lab(work: Path, venv: Path, course: Path, token: str) -> tuple[subproc
 
 # --- 4. the notebooks in the browser -----------------------------------------------------------------------------
 
-CURRENT_IS_JS = """(name) => {  // the notebook `name` is the current tab, its kernel idle
-  const panel = window.jupyterapp && window.jupyterapp.shell.currentWidget;
-  if (!panel || !panel.context || panel.context.path !== name) return false;
-  const session = panel.sessionContext && panel.sessionContext.session;
-  return !!(session && session.kernel && session.kernel.status === 'idle' && panel.content.widgets.length);
-}"""
-CLEARED_JS = """() => window.jupyterapp.shell.currentWidget.content.widgets
-  .every(c => c.model.type !== 'code' || (c.model.executionCount === null && c.model.outputs.length === 0))"""
 FINISHED_JS = """() => {  // the kernel is idle and every code cell has run, or one stopped the run with an error
   const panel = window.jupyterapp.shell.currentWidget;
   const session = panel.sessionContext.session;
@@ -207,17 +203,6 @@ WIDGETS_JS = """() => {  // visible sliders of ipywidgets in the outputs
     .querySelectorAll('.jp-OutputArea-output .jupyter-widgets.widget-slider')];
   return sliders.filter(s => s.getBoundingClientRect().width > 0).length;
 }"""
-KERNEL_PRINT_JS = """async ([code, timeoutMs]) => {  // run code in the notebook's kernel, return what it printed
-  const kernel = window.jupyterapp.shell.currentWidget.sessionContext.session.kernel;
-  const future = kernel.requestExecute({code, store_history: false});
-  let text = '';
-  future.onIOPub = msg => {
-    if (msg.header.msg_type === 'stream') text += msg.content.text;
-    if (msg.header.msg_type === 'error') text += 'ERROR ' + msg.content.ename + ': ' + msg.content.evalue;
-  };
-  const late = new Promise(resolve => setTimeout(() => resolve('ERROR the kernel did not answer'), timeoutMs));
-  return await Promise.race([future.done.then(() => text), late]);
-}"""
 WHERE_CODE = """import json, os, sys, singlib, singlib.files as f
 print(json.dumps({"singlib": singlib.__file__, "results": str(f.results_root()), "course": str(f.course_root()),
                   "prefix": sys.prefix, "cwd": os.getcwd(), "fast": os.environ.get("SINGLIB_FAST")}))"""
@@ -233,7 +218,7 @@ def menu(page, top: str, item: str):
 
 def where_singlib_came_from(page, venv: Path, course: Path) -> list[str]:
     """Ask the notebook's kernel where singlib, its results and its course are; the problems found."""
-    printed = page.evaluate(KERNEL_PRINT_JS, [WHERE_CODE, STEP_S * 1000])
+    printed = kernel_print(page, WHERE_CODE, STEP_S)
     if printed.startswith("ERROR"):
         return [f"kernel: {printed}"]
     try:
@@ -297,7 +282,7 @@ def run_notebook(page, name: str, venv: Path, course: Path) -> tuple[str, bool]:
     """Open, clear and run one notebook through the UI; its summary line and whether it passed."""
     path = f"{name}.ipynb"
     page.locator(".jp-DirListing-item", has_text=path).first.dblclick()
-    page.wait_for_function(CURRENT_IS_JS, arg=path, timeout=OPEN_S * 1000)
+    page.wait_for_function(NOTEBOOK_READY_JS, arg=path, timeout=OPEN_S * 1000)
     menu(page, "Edit", "Clear Outputs of All Cells")
     page.wait_for_function(CLEARED_JS, timeout=STEP_S * 1000)
     started = time.monotonic()

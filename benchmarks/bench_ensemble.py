@@ -87,10 +87,10 @@ def update_before(nets: EnsembleNetworks, batch) -> torch.Tensor:
     nets.actor_opt.zero_grad(set_to_none=True)
     actor_losses.sum().backward(inputs=list(nets.actor.parameters()))
     nets.actor_opt.step()
-    fraction = 1.0 - c.polyak if c.polyak_convention == "conventional" else c.polyak
-    with torch.no_grad():
-        torch._foreach_lerp_([*nets.actor_target.parameters(), *nets.critic_target.parameters()],
-                             [*nets.actor.parameters(), *nets.critic.parameters()], fraction)
+    # Its target update was one call of torch's private _foreach_lerp_; singlib's soft_update gives the same bits
+    # (tests/test_ddpg.py) through the public Tensor.lerp_.
+    soft_update([*nets.actor_target.parameters(), *nets.critic_target.parameters()],
+                [*nets.actor.parameters(), *nets.critic.parameters()], c.polyak, c.polyak_convention)
     return torch.stack([critic_losses, actor_losses, q.mean(1), penalty, magnitude], 1).detach()
 
 

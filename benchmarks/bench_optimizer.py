@@ -3,8 +3,8 @@
     OMP_NUM_THREADS=1 python benchmarks/bench_optimizer.py [--ks 1 5 9] [--repeats 5]
 
 One Adam step (torch's fused CPU kernel, ``torch._fused_adam_``, as ``torch.optim.Adam(fused=True)`` runs it)
-and one soft update (``torch._foreach_lerp_``) of the critic and the actor of K stacked agents at the paper's
-sizes, on random gradients, with flushed denormals, in three orders:
+and one soft update (``singlib.ddpg.soft_update``, the trainer's) of the critic and the actor of K stacked agents
+at the paper's sizes, on random gradients, with flushed denormals, in three orders:
 
 * ``stacked``: one fused Adam call over the stacked (K, in, out) tensors, then one soft update over them (what the
   trainer runs);
@@ -29,12 +29,14 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import torch
 
 from singlib.config import DEFAULT_SIZES
-from singlib.ddpg import DDPGConfig
+from singlib.ddpg import DDPGConfig, soft_update
 from singlib.device import flushed_denormals
 
 ADAM = {"lr": 1e-3, "beta1": 0.9, "beta2": 0.999, "weight_decay": 0.0, "eps": 1e-8, "amsgrad": False,
         "maximize": False}
 """torch.optim.Adam's defaults with the trainer's learning rate."""
+POLYAK = DDPGConfig().polyak
+"""The paper's 0.999: each soft update moves a target 0.001 of the way."""
 
 
 def stacked_parameters(members: int) -> list[torch.Tensor]:
@@ -62,7 +64,7 @@ class Variants:
     def stacked(self):
         torch._foreach_add_(self.steps, 1)
         torch._fused_adam_(self.p, self.g, self.m, self.v, [], self.steps, **ADAM)
-        torch._foreach_lerp_(self.t, self.p, 0.001)
+        soft_update(self.t, self.p, POLYAK)
 
     def member_chunked(self):
         for k in range(self.k):
@@ -71,13 +73,13 @@ class Variants:
             views = [p[k] for p in self.p]
             torch._fused_adam_(views, [g[k] for g in self.g], [m[k] for m in self.m], [v[k] for v in self.v], [],
                                steps, **ADAM)
-            torch._foreach_lerp_([t[k] for t in self.t], views, 0.001)
+            soft_update([t[k] for t in self.t], views, POLYAK)
 
     def tensor_interleaved(self):
         torch._foreach_add_(self.steps, 1)
         for i in range(len(self.p)):
             torch._fused_adam_([self.p[i]], [self.g[i]], [self.m[i]], [self.v[i]], [], [self.steps[i]], **ADAM)
-            torch._foreach_lerp_([self.t[i]], [self.p[i]], 0.001)
+            soft_update([self.t[i]], [self.p[i]], POLYAK)
 
 
 def main():

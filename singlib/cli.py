@@ -146,9 +146,9 @@ def config_changes(config_class, args, prefix: str = "") -> dict:
     return changes
 
 
-def config_from_args(config_class, args, prefix: str = "", base=None):
-    """A config from its defaults (or ``base``) and the options given."""
-    return dataclasses.replace(base or config_class(), **config_changes(config_class, args, prefix))
+def config_from_args(config_class, args, prefix: str = ""):
+    """A config from its defaults and the options given."""
+    return dataclasses.replace(config_class(), **config_changes(config_class, args, prefix))
 
 
 def _default(function, name: str):

@@ -1,7 +1,13 @@
-"""A JupyterLab server and a Chromium for the browser checks: tests/test_browser.py and .ci/wheel_lab.py.
+"""A JupyterLab server, a Chromium and the page's JavaScript for the browser checks: tests/test_browser.py and
+.ci/wheel_lab.py.
 
 The server listens on 127.0.0.1 on a free port, runs in its own process group (its kernels are its children, so
-they go with it) with its own Jupyter, IPython and matplotlib folders, and is stopped by that group.
+they go with it) with its own Jupyter, IPython and matplotlib folders, and is stopped by that group. The page is
+driven by Playwright; the JavaScript below reads JupyterLab's app, which the server puts on ``window.jupyterapp``
+(``lab_command``'s ``expose_app_in_browser``).
+
+Only the standard library: .ci/wheel_lab.py imports this file (with the tests folder on ``sys.path``) from a Python
+that has Playwright but need not have singlib or pytest.
 """
 
 from __future__ import annotations
@@ -98,3 +104,33 @@ def stop_server(process: subprocess.Popen, timeout_s: float = 30):
             process.wait(timeout=10)
     with contextlib.suppress(ProcessLookupError):
         os.killpg(process.pid, signal.SIGKILL)
+
+
+# --- JavaScript run in the page (page.evaluate, page.wait_for_function) ------------------------------------------
+
+NOTEBOOK_READY_JS = """(name) => {  // the current tab is a notebook (the one named `name`, if given), its kernel idle
+  const panel = window.jupyterapp && window.jupyterapp.shell.currentWidget;
+  if (!panel || !panel.context || (name && panel.context.path !== name)) return false;
+  const session = panel.sessionContext && panel.sessionContext.session;
+  return !!(session && session.kernel && session.kernel.status === 'idle' && panel.content.widgets.length);
+}"""
+CLEARED_JS = """() => window.jupyterapp.shell.currentWidget.content.widgets
+  .every(c => c.model.type !== 'code' || (c.model.executionCount === null && c.model.outputs.length === 0))"""
+"""True once every code cell of the current notebook has no outputs and no execution count."""
+KERNEL_PRINT_JS = """async ([code, timeoutMs]) => {  // run code in the notebook's kernel, return what it printed
+  const kernel = window.jupyterapp.shell.currentWidget.sessionContext.session.kernel;
+  const future = kernel.requestExecute({code, store_history: false});
+  let text = '';
+  future.onIOPub = msg => {
+    if (msg.header.msg_type === 'stream') text += msg.content.text;
+    if (msg.header.msg_type === 'error') text += 'ERROR ' + msg.content.ename + ': ' + msg.content.evalue;
+  };
+  const late = new Promise(resolve => setTimeout(() => resolve('ERROR the kernel did not answer'), timeoutMs));
+  return await Promise.race([future.done.then(() => text), late]);
+}"""
+
+
+def kernel_print(page, code: str, timeout_s: float) -> str:
+    """Run ``code`` in the current notebook's kernel (not in a cell) and return what it printed; an error, or no
+    answer within ``timeout_s``, comes back as text that starts with "ERROR"."""
+    return page.evaluate(KERNEL_PRINT_JS, [code, timeout_s * 1000])

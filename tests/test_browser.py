@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lab_harness import (CHROMIUM_ARGS, CHROMIUM_HINT, find_chromium, free_port, lab_command, private_folders,
-                         start_server, stop_server, wait_until_up)
+from lab_harness import (CHROMIUM_ARGS, CHROMIUM_HINT, CLEARED_JS, NOTEBOOK_READY_JS, find_chromium, free_port,
+                         kernel_print, lab_command, private_folders, start_server, stop_server, wait_until_up)
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = "03_map_explorer.ipynb"
@@ -82,20 +82,12 @@ def jupyterlab(tmp_path):
 
 
 # JavaScript run in the page (JupyterLab's app is on window.jupyterapp with expose_app_in_browser).
-NOTEBOOK_JS = "() => window.jupyterapp.shell.currentWidget"
-KERNEL_READY_JS = """() => {
-  const panel = window.jupyterapp && window.jupyterapp.shell.currentWidget;
-  const session = panel && panel.sessionContext && panel.sessionContext.session;
-  return !!(session && session.kernel && session.kernel.status === 'idle' && panel.content.widgets.length);
-}"""
 ALL_RUN_JS = """() => {  // after a restart: every code cell ran, in order, in the new kernel
   const panel = window.jupyterapp.shell.currentWidget;
   if (panel.sessionContext.session.kernel.status !== 'idle') return false;
   const counts = panel.content.widgets.filter(c => c.model.type === 'code').map(c => c.model.executionCount);
   return counts.every((count, i) => count === i + 1);
 }"""
-CLEARED_JS = """() => window.jupyterapp.shell.currentWidget.content.widgets
-  .every(c => c.model.type !== 'code' || (c.model.executionCount === null && c.model.outputs.length === 0))"""
 ERRORS_JS = """() => {
   const panel = window.jupyterapp.shell.currentWidget;
   const errors = [];
@@ -111,17 +103,6 @@ ERRORS_JS = """() => {
   });
   return errors;
 }"""
-KERNEL_PRINT_JS = """async (code) => {  // run code in the notebook's kernel, return what it printed
-  const kernel = window.jupyterapp.shell.currentWidget.sessionContext.session.kernel;
-  const future = kernel.requestExecute({code, store_history: false});
-  let text = '';
-  future.onIOPub = msg => {
-    if (msg.header.msg_type === 'stream') text += msg.content.text;
-    if (msg.header.msg_type === 'error') text += 'ERROR ' + msg.content.ename + ': ' + msg.content.evalue;
-  };
-  const late = new Promise(resolve => setTimeout(() => resolve('ERROR the kernel did not answer'), {ACTION_MS}));
-  return await Promise.race([future.done.then(() => text), late]);
-}""".replace("{ACTION_MS}", str(ACTION_S * 1000))
 RUN_LAST_CODE_CELL_JS = """async () => {
   const panel = window.jupyterapp.shell.currentWidget;
   const cells = panel.content.widgets;
@@ -146,7 +127,7 @@ def _readout(page, label: str) -> str:
 
 
 def _kernel(page, code: str) -> str:
-    text = page.evaluate(KERNEL_PRINT_JS, code)
+    text = kernel_print(page, code, ACTION_S)
     assert not text.startswith("ERROR"), text
     return text.strip()
 
@@ -160,7 +141,7 @@ def _after(page, action, picture_src: str):
     action()
     page.wait_for_function("(src) => { const img = document.querySelector('.jp-OutputArea-output img');"
                            " return img && img.src !== src; }", arg=picture_src, timeout=ACTION_S * 1000)
-    page.wait_for_function(KERNEL_READY_JS, timeout=ACTION_S * 1000)
+    page.wait_for_function(NOTEBOOK_READY_JS, timeout=ACTION_S * 1000)
     return _picture(page).get_attribute("src")
 
 
@@ -190,7 +171,7 @@ def _timed(page, action) -> float:
     page.evaluate(RESET_LATENCY_JS)
     action()
     page.wait_for_function(LOADED_JS, timeout=ACTION_S * 1000)
-    page.wait_for_function(KERNEL_READY_JS, timeout=ACTION_S * 1000)
+    page.wait_for_function(NOTEBOOK_READY_JS, timeout=ACTION_S * 1000)
     return page.evaluate("() => window.__latency.loaded - window.__latency.input")
 
 
@@ -235,7 +216,7 @@ def test_the_explorer_in_a_real_browser(jupyterlab):
         try:
             page = browser.new_page(viewport={"width": 1500, "height": 1100})
             page.goto(f"{url}lab/tree/{NOTEBOOK}")
-            page.wait_for_function(KERNEL_READY_JS, timeout=SERVER_START_S * 1000)
+            page.wait_for_function(NOTEBOOK_READY_JS, timeout=SERVER_START_S * 1000)
             # Clear the saved outputs and counts (so that the wait below sees this run), then restart the kernel
             # and run every cell, as a user does with "Restart Kernel and Run All Cells".
             page.evaluate("() => window.jupyterapp.commands.execute('notebook:clear-all-cell-outputs')")
@@ -289,7 +270,7 @@ def test_the_explorer_in_a_real_browser(jupyterlab):
 
             # The notebook's own numbers cell, run again, prints what the sliders show.
             index = page.evaluate(RUN_LAST_CODE_CELL_JS)
-            page.wait_for_function(KERNEL_READY_JS, timeout=ACTION_S * 1000)
+            page.wait_for_function(NOTEBOOK_READY_JS, timeout=ACTION_S * 1000)
             page.wait_for_function(f"() => ({CELL_TEXT_JS})({index}).includes('redraws so far')",
                                    timeout=ACTION_S * 1000)
             printed = page.evaluate(CELL_TEXT_JS, index)
@@ -301,7 +282,7 @@ def test_the_explorer_in_a_real_browser(jupyterlab):
 
             # "remove object" with the target selected says why nothing happened, in the widget itself.
             page.locator(".widget-dropdown select").select_option(label="target")
-            page.wait_for_function(KERNEL_READY_JS, timeout=ACTION_S * 1000)
+            page.wait_for_function(NOTEBOOK_READY_JS, timeout=ACTION_S * 1000)
             page.locator(".widget-button", has_text="remove object").click()
             message = page.locator(".widget-label", has_text="cannot be removed")
             message.wait_for(state="visible", timeout=ACTION_S * 1000)
