@@ -92,7 +92,8 @@ def heuristic_actions_per_state(dataset, cache_dir=None, progress: bool = False)
     ``HEURISTIC_INDEX`` order, NaN on states without a visible target (the ends of episodes where it fell).
 
     The dataset keeps only the two angles (``es_theta``, ``les_theta``); the push distance needs the decision
-    again, ``heuristics.decide_both`` on the stored V (~1 ms a state). Cached in ``cache_dir`` as
+    again, ``heuristics.decide_both`` on the stored V (its cost: docs/performance.md, "ES and LES"). Cached in
+    ``cache_dir`` as
     ``heuristic_actions_<dataset digest>.npy`` with its digest, like ``actor_inputs_per_state``. The angles
     recomputed must equal the stored ones (ValueError otherwise: the dataset was made with another heuristic).
     """

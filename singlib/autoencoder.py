@@ -19,8 +19,8 @@ Deviations from the authors' autoencoder (summarised in environment.md,
   model's 512 ReLU units are dead; see ``AutoencoderConfig.latent_dim``);
 * a 3-class decoder head (table / target / obstacle) instead of their 5-channel
   head, whose classes are not documented;
-* the cross-entropy is class-weighted by default (the target covers ~0.5 % of
-  the pixels; see ``AutoencoderConfig.class_weighting``).
+* the cross-entropy is class-weighted by default (the target covers a small
+  fraction of the pixels; see ``AutoencoderConfig.class_weighting``).
 
 Files are written and read through ``singlib.files`` (atomic writes, one-line errors).
 """
@@ -248,10 +248,11 @@ def train_autoencoder(codes_train: np.ndarray, codes_val: np.ndarray,
     same numbers (on the same machine and torch thread count; float reductions depend on both).
 
     threads: torch threads for this call, restored after: None leaves the count as it is, 'all' takes every
-    core (``os.cpu_count()``; the stage trains alone, and 2 threads on 2 cores are ~1.7x faster than one). The
-    thread count changes the float results slightly (a convolution sums in another order), never their
-    determinism for a given count. fused: the fused Adam kernel (~1.1x faster, the same update to float
-    rounding; autograd makes the gradients with the parameters' strides, which the fused CPU kernel needs).
+    core (``os.cpu_count()``; the stage trains alone, so a second thread helps unless other jobs hold the cores:
+    docs/performance-history.md, "The autoencoder"). The thread count changes the float results slightly (a
+    convolution sums in another order), never their determinism for a given count. fused: the fused Adam kernel
+    (faster, the same update to float rounding; autograd makes the gradients with the parameters' strides, which
+    the fused CPU kernel needs).
     device: 'cpu' (default), 'cuda' or 'auto'; the initial weights are drawn on the CPU and the returned
     model is on the CPU whatever the device.
     """

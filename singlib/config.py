@@ -426,36 +426,34 @@ class AutoencoderConfig(DictConfig):
     latent_activation: str = _const("none", "-", "ours",
         ("'none' | 'relu' | 'tanh' | 'layernorm', applied after the encoder's last Linear. code: 'relu'. ours: "
         "'none' -- a linear unit cannot die (ReLU units whose input is negative for every image get no gradient "
-        "and stay at 0 for good: 358 of 512 in the released model, 288 of 512 after 4 epochs on our scenes, "
-        "against 0 of 256 linear ones), and non-negativity buys nothing because the latent is standardised by "
+        "and stay at 0 for good: 358 of 512 in the released model; on our scenes: docs/performance-history.md, "
+        "\"The autoencoder\"), and non-negativity buys nothing because the latent is standardised by "
         "``LatentScaler`` before the actor sees it."), choices=("none", "relu", "tanh", "layernorm"))
     lr: float = _const(1e-3, "1", "code",
         "Adam learning rate. code (predecessor regression AE): 1e-3.", valid=LEARNING_RATE_RANGE)
     batch_size: int = _const(32, "images", "code",
-        ("Images per gradient step. code (predecessor): 32. Throughput on one CPU thread is the same from 32 to "
-        "128 (~180 images/s, benchmarks/bench_learning.py), so the authors' value is kept."),
+        ("Images per gradient step. code (predecessor): 32. A larger batch trains no more images a second on one "
+        "CPU thread (measured in docs/performance-history.md, \"The autoencoder\"), so the authors' value is kept."),
         valid=Range(1, 4096, integer=True,
                     why="activations and their gradients, estimated from the layer shapes: 1-2 MB an image at "
                         "128 px, 4096 images 4-8 GB"))
     epochs: int = _const(6, "passes", "ours",
-        ("Passes over the training images. code: >= 91 run, epoch 35 kept. ours: 6, a CPU budget (the shipped "
-        "model: 21 535 images, 16.5 min on one thread); the best-validation epoch is kept, so look at "
+        ("Passes over the training images. code: >= 91 run, epoch 35 kept. ours: 6, a CPU budget (what the "
+        "shipped model's 6 epochs took: docs/models.md); the best-validation epoch is kept, so look at "
         "history['val_loss'] to see whether more would help."), valid=EPOCHS_RANGE)
     images: int = _const(24_000, "images", "ours",
         ("At most this many dataset states train (and validate) the autoencoder, drawn by whole episodes; the "
-        "shipped model used 24 000 (21 535 for training, the rest held out)."),
+        "shipped model used 24 000 (its training and held-out counts: docs/models.md)."),
         valid=Range(32, 10_000_000, integer=True,
                     why="low: two whole episodes (at most 16 states each), one to train on and one held out; "
                         "high: at most the dataset's states are used, so memory is the dataset's"))
     class_weighting: str = _const("inverse_sqrt_frequency", "-", "ours",
         ("'inverse_sqrt_frequency' | 'none' | 'w_table,w_target,w_obstacle' (e.g. '1,5,2'). Weights of the per-"
         "pixel cross-entropy. ours: inverse square root of each class's pixel frequency in the training set, "
-        "normalised so the average pixel weight is 1. In our scenes the target is ~0.5 % of the pixels and "
-        "obstacles ~5 % (weights ~0.8 / 11 / 3.7). Unweighted, predicting \"no target anywhere\" costs almost "
-        "nothing: on 3 000 scenes from singlib.scene.draw_scene (300 more held out), after 4 epochs, the target "
-        "IoU was 0.00 unweighted (either latent choice) and 0.19 weighted (0.44 after 12 epochs). Full inverse "
-        "frequency (weights 0.35 / 66 / 7) reached the same target IoU after 12 epochs but lower obstacle (0.36 "
-        "vs 0.46) and table (0.91 vs 0.94) IoU, so the square root is the default."),
+        "normalised so the average pixel weight is 1. The target covers a small fraction of the pixels, so "
+        "unweighted, predicting \"no target anywhere\" costs almost nothing; the square root reconstructs the "
+        "target where no weighting does not, and the obstacles and the table better than full inverse frequency "
+        "does (the held-out IoU measured: docs/performance-history.md, \"The autoencoder\")."),
         problem=class_weighting_problem)
     val_fraction: float = _const(0.1, "fraction", "ours",
         ("Fraction of the images held out for validation by ``split_train_val``. code (predecessor): 0.2 ordered "
@@ -483,9 +481,9 @@ class DDPGConfig(DictConfig):
     critic_lr: float = _const(1e-3, "1", "paper",
         "Adam learning rate of the critic. paper / code.", valid=LEARNING_RATE_RANGE)
     batch_size: int = _const(32, "transitions", "paper",
-        ("Transitions per gradient step. paper: 32 (code ran 8). On one CPU thread a batch-32 step takes 8-11 ms "
-        "(measured on different days), 20-29 min for 50 epochs of 100 000 transitions; its matrix multiplies "
-        "alone take 5-6 ms. Batch 128 does the same epochs in 12.5-16.6 min (benchmarks/bench_learning.py)."),
+        ("Transitions per gradient step. paper: 32 (code ran 8). What a step and 50 epochs of 100 000 "
+        "transitions cost on one CPU thread at batch 32 to 256 is measured in docs/performance-history.md, "
+        "\"The batch-128 run\" (benchmarks/bench_learning.py)."),
         valid=Range(1, 65_536, integer=True,
                     why="estimated from the shapes: 65 536 x 512 floats are 134 MB a layer, ~3 GB over the "
                         "actor's and critic's layers, their gradients and the target networks"))
@@ -620,8 +618,8 @@ class ReproductionConfig(DictConfig):
                                   valid=SEED_RANGE)
     validation_scenes: int = _const(200, "scenes", "ours",
                                     "validation scenes (disjoint from the evaluation ones) that pick each agent's "
-                                    "best epoch; 50 saturated (8 of 9 agents hit 50/50 at some epoch), and 200 "
-                                    "took 8 s an agent-epoch on one busy core",
+                                    "best epoch; 50 saturated (8 of 9 agents hit 50/50 at some epoch); what 200 "
+                                    "cost an agent-epoch is measured in docs/performance.md, \"Validation\"",
                                     valid=Range(0, 1_000_000, integer=True, bytes_each=8,
                                                 why="scenes are played every epoch: 1 000 000 is days an epoch"))
     workers: int = _const(2, "processes", "ours", "processes for collection, training and evaluation",

@@ -299,7 +299,8 @@ class Batch(NamedTuple):
 
 
 def make_optimizers(agent: DDPGAgent):
-    """(actor_optimizer, critic_optimizer): Adam. The fused CPU kernel is ~1.5x faster per step here.
+    """(actor_optimizer, critic_optimizer): Adam, with torch's fused CPU kernel (faster per step than its for-loop
+    one: docs/performance-history.md, "The batched trainer").
 
     Fused Adam is right only because autograd creates the gradients (with the parameters' strides): torch 2.13's
     CPU fused kernel gives wrong updates for a gradient whose strides differ from its parameter's.

@@ -53,8 +53,9 @@ def flushed_denormals():
 
     After an epoch of real data, Adam's second moments hold hundreds of thousands of denormal floats (below
     1.2e-38, e.g. the squares of tiny gradients), and the CPU takes a slow path for every operation on one: a
-    batch-32 step of the paper's networks then costs 17.4 ms of CPU instead of 6.7 (measured on an epoch-1
-    checkpoint of the paper run). Flushing them to zero changes updates of size ~1e-30 and nothing else.
+    batch-32 step of the paper's networks then costs several times the CPU time (measured on an epoch-1 checkpoint
+    of the paper run with ``benchmarks/bench_denormals.py``: docs/performance-history.md, "Denormal floats").
+    Flushing them to zero changes updates of size ~1e-30 and nothing else.
     """
     torch.set_flush_denormal(True)
     try:

@@ -21,10 +21,10 @@ For member k with config k:
 
 The weights agree with K separate ``train_ddpg`` runs to float rounding, not bit for bit: a batched matrix
 multiply adds its products in another order than ``addmm`` (tests/test_ensemble.py measures the difference), and
-both trainers flush denormal floats to zero (``singlib.device.flushed_denormals``: 2.6x faster steps once Adam's
-moments hold them). A member's bits also depend on the group it trains in (the batched multiply's blocking
-depends on K): the same members in the same groups, on the same device, torch and thread count, give the same
-bits every time (``singlib.training.plan_work`` fixes the groups of a run).
+both trainers flush denormal floats to zero (``singlib.device.flushed_denormals``: much faster steps once Adam's
+moments hold them, measured in docs/performance-history.md). A member's bits also depend on the group it trains
+in (the batched multiply's blocking depends on K): the same members in the same groups, on the same device, torch
+and thread count, give the same bits every time (``singlib.training.plan_work`` fixes the groups of a run).
 
 All members must share one config except ``seed``, the heuristic they imitate (``imitation``, 'es' or 'les', if
 any member imitates one, all must) and its weight ``imitation_weight`` (one learning rate, one batch size, one

@@ -38,7 +38,8 @@ STILLS_PER_SECOND = 2
 """``metadata["render_fps"]`` in ``"rgb_array"`` mode: one still a push, shown half a second each."""
 
 MAP_KEYS = ("visual_state", "heightmap", "target_mask")
-"""The 128 x 128 maps in ``info``, left out with ``info_maps=False`` (144 of the 146 KiB a step's info pickles to)."""
+"""The 128 x 128 maps in ``info``, left out with ``info_maps=False`` (most of a step's pickled info, measured in
+docs/gymnasium.md)."""
 
 RESET_OPTIONS = ("objects",)
 """The keys ``reset(options=...)`` takes."""
@@ -129,9 +130,9 @@ class SingulationEnv(gym.Env):
     * ``observation``: ``"image"``, ``"pixels"``, ``"float"`` or ``"privileged"`` (Observation Space);
     * ``record_frames``: True puts the motion in ``info["frames"]`` (Info); the physics is the same either way;
     * ``info_maps``: False leaves the three 128 x 128 maps (``visual_state``, ``heightmap``, ``target_mask``)
-      out of ``info``: a step's info pickles to 1.6 KiB instead of 146 KiB (``benchmarks/bench_info.py``),
-      which a vector env's workers send through their pipes every step. The library's own code reads them:
-      keep the default there.
+      out of ``info``, which a vector env's workers send through their pipes every step: the maps are most of
+      its pickled size (measured in docs/gymnasium.md, "Lighter info", by ``benchmarks/bench_info.py``). The
+      library's own code reads them: keep the default there.
 
     ``reset(seed=None, options=None)``: ``seed`` a non-negative int (a NumPy integer too) or None (continue the
     stream); ``options`` None or a dict whose only key is ``"objects"``: a list of dicts ``{"x", "y", "yaw",

@@ -55,9 +55,11 @@ GRADING_SCENE_BASE = 2 ** 32
 CHILD_SCRIPT = Path(__file__).with_name("grading_child.py")
 """The policy's process runs this file as a script (so that it imports nothing of singlib)."""
 ACTION_TIME_LIMIT_S = 10.0
-"""The default limit of one ``reset`` or ``act`` call, s (the heuristics take ~10 ms a push, an actor ~5 ms)."""
+"""The default limit of one ``reset`` or ``act`` call, s: far above what the heuristics and the shipped actors take
+a push (docs/performance.md, "Validation" and "ES and LES")."""
 LOAD_TIME_LIMIT_S = 120.0
-"""The default limit of importing the file and making the policy, s (importing torch and a model takes ~10 s)."""
+"""The default limit of importing the file and making the policy, s: generous, since importing torch and loading a
+model can take seconds on a busy machine."""
 MAX_REPLY_BYTES = 65536
 """The longest reply the policy's process may send (an action is ~40 bytes; an error line ~500)."""
 

@@ -301,8 +301,8 @@ def _target_centroid(v: np.ndarray) -> tuple[float, float]:
 def pixels_where(mask: np.ndarray) -> np.ndarray:
     """The True pixels of a 2-D bool mask as int (k, 2) rows of (row, col), row-major: ``np.argwhere(mask)``.
 
-    The same array (values, dtype, order) by way of the flat indices, several times faster than ``np.argwhere``
-    on a 128 x 128 mask (NumPy's 2-D ``nonzero`` is slow).
+    The same array (values, dtype, order) by way of the flat indices, faster than ``np.argwhere`` on a 128 x 128
+    mask (NumPy's 2-D ``nonzero`` is slow; docs/performance.md, "ES and LES").
     """
     flat = np.flatnonzero(mask)
     pixels = np.empty((flat.size, 2), np.intp)

@@ -227,8 +227,8 @@ class ExplorerFigure:
         return _encode(self.render(), ".png", [cv2.IMWRITE_PNG_COMPRESSION, 1])
 
     def jpeg(self) -> bytes:
-        """The figure as JPEG bytes, quality 95 without chroma subsampling (what the widget shows: about 1 ms to
-        encode where PNG takes 7 or more)."""
+        """The figure as JPEG bytes, quality 95 without chroma subsampling (what the widget shows: several times
+        faster to encode than PNG, docs/performance-history.md, "The map explorer")."""
         return _encode(self.render(), ".jpg", [cv2.IMWRITE_JPEG_QUALITY, 95,
                                                cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444])
 
@@ -506,7 +506,8 @@ class MapExplorer:
         """The current picture as PNG bytes (``IPython.display.Image`` shows it still).
 
         summary: draw the two lines of numbers above the panels. The widget shows them as text beside the
-        picture instead (the browser draws text faster than Agg renders its glyphs: about 15 ms an action).
+        picture instead (the browser draws text faster than Agg renders its glyphs: docs/performance-history.md,
+        "The map explorer").
         """
         self.figure()
         self._view.summary.set_visible(summary)
