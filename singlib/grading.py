@@ -30,6 +30,7 @@ import os
 import pickle
 import queue
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -45,7 +46,7 @@ from .config import SingulationConfig, __version__
 from .env import SingulationEnv
 from .evaluation import OBSERVED_INFO_KEYS, summarize
 from .files import atomic_write_text, json_text, plain, sha256_file
-from .grading_child import HEADER
+from .grading_child import HEADER_FORMAT, HEADER_SIZE
 from .rollout import run_episode
 from .terminal import Ending
 
@@ -166,7 +167,7 @@ class PolicyProcess:
 
     def _send(self, message: dict) -> None:
         payload = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
-        self.process.stdin.write(HEADER.pack(len(payload)) + payload)
+        self.process.stdin.write(struct.pack(HEADER_FORMAT, len(payload)) + payload)
         self.process.stdin.flush()
 
     def _call(self, message: dict, limit: float, what: str) -> dict:
@@ -187,10 +188,10 @@ class PolicyProcess:
         stream = self.process.stdout
         while True:
             try:
-                header = stream.read(HEADER.size)
-                if len(header) < HEADER.size:
+                header = stream.read(HEADER_SIZE)
+                if len(header) < HEADER_SIZE:
                     break
-                size = HEADER.unpack(header)[0]
+                size = struct.unpack(HEADER_FORMAT, header)[0]
                 if size > MAX_REPLY_BYTES:
                     self._replies.put(b"\0too long")
                     break

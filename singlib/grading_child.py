@@ -30,18 +30,19 @@ from pathlib import Path
 
 import numpy as np
 
-HEADER = struct.Struct(">I")
-"""A frame's header: the payload's length in bytes."""
+HEADER_FORMAT = ">I"
+"""A frame's header (``struct`` format): the payload's length in bytes, big-endian, 4 bytes."""
+HEADER_SIZE = struct.calcsize(HEADER_FORMAT)
 MODULE_NAME = "graded_policy"
 """The name the learner's file is imported under."""
 
 
 def read_frame(stream) -> bytes | None:
     """One frame's payload from a binary stream; None at the end of the stream."""
-    header = _read_exactly(stream, HEADER.size)
+    header = _read_exactly(stream, HEADER_SIZE)
     if header is None:
         return None
-    payload = _read_exactly(stream, HEADER.unpack(header)[0])
+    payload = _read_exactly(stream, struct.unpack(HEADER_FORMAT, header)[0])
     if payload is None:
         return None
     return payload
@@ -60,7 +61,7 @@ def _read_exactly(stream, n: int) -> bytes | None:
 
 def write_frame(stream, payload: bytes) -> None:
     """Write one frame (header and payload) and flush."""
-    stream.write(HEADER.pack(len(payload)) + payload)
+    stream.write(struct.pack(HEADER_FORMAT, len(payload)) + payload)
     stream.flush()
 
 
