@@ -1,9 +1,12 @@
 """singlib: singulating a target box from clutter by pushing, after Kiatos et al.
 
-Importing singlib registers two Gymnasium environments (``help(singlib.SingulationEnv)`` is the card):
-``singlib/Singulation-v0`` (image observations) and ``singlib/SingulationLatent-v0`` (the paper's actor input, a
-flat ``Box((260,), float32)``). Command-line tools that take an id alone can name ``singlib:singlib/...``: Gymnasium
-imports the module before the part after the colon.
+Importing singlib registers three Gymnasium environments (``help(singlib.SingulationEnv)`` is the card):
+``singlib/Singulation-v0`` (image observations), ``singlib/SingulationLatent-v0`` (the paper's actor input, a
+flat ``Box((260,), float32)``) and ``singlib/Singulation3D-v0`` (the 3D twin, extra "twin"). Command-line tools that
+take an id alone can name ``singlib:singlib/...``: Gymnasium imports the module before the part after the colon. On
+Gymnasium 0.29 the ``gymnasium.envs`` entry point (``pyproject.toml``) registers them on ``import gymnasium`` too;
+Gymnasium 1.x dropped plugins. Importing singlib is light: the registration names its classes by strings, and the
+names below (``singlib.SingulationEnv``, ``singlib.heuristics``, ...) load their modules when first used.
 
 The package is flat, in layers (``LAYERS``, bottom first). A module imports only from its own layer or the ones
 below it, never from above, so each layer can be read, tested and reused without the ones on top of it
@@ -30,11 +33,14 @@ below it, never from above, so each layer can be read, tested and reused without
    which runs in its own process, ``grading_child``).
 """
 
-import gymnasium as _gym
+import importlib as _importlib
+
+# The registry from its own module: on Gymnasium 0.29 this file runs inside `import gymnasium` (the plugin entry
+# point), when the gymnasium package has not yet bound `gymnasium.register`.
+from gymnasium.envs.registration import register as _register
+from gymnasium.envs.registration import registry as _registry
 
 from .config import FAST, SingulationConfig, __version__
-from .env import SingulationEnv
-from .geometry import Box
 
 ENV_ID = "singlib/Singulation-v0"
 LATENT_ENV_ID = "singlib/SingulationLatent-v0"
@@ -52,13 +58,44 @@ LAYERS = (
 )
 """The package's layers, bottom first: a module imports only from its own layer or those below."""
 
-# gym.make wraps the env in a TimeLimit of max_episode_steps; the env truncates at the same push itself.
-# The latent env's module (torch, the autoencoder) is imported only when that id is made.
-# The 3D twin's module (PyBullet, the optional extra "twin") likewise.
-for _id, _entry_point in ((ENV_ID, "singlib.env:SingulationEnv"),
-                          (LATENT_ENV_ID, "singlib.wrappers:SingulationLatentEnv"),
-                          ("singlib/Singulation3D-v0", "singlib.twin:Singulation3DEnv")):
-    if _id not in _gym.registry:
-        _gym.register(id=_id, entry_point=_entry_point, max_episode_steps=SingulationConfig().max_steps)
+ENVIRONMENTS = {ENV_ID: "singlib.env:SingulationEnv",
+                LATENT_ENV_ID: "singlib.wrappers:SingulationLatentEnv",
+                "singlib/Singulation3D-v0": "singlib.twin:Singulation3DEnv"}
+"""Every environment singlib registers: its id and its class (``module:name``, imported when the id is made)."""
 
-__all__ = ["ENV_ID", "FAST", "LATENT_ENV_ID", "LAYERS", "Box", "SingulationConfig", "SingulationEnv", "__version__"]
+
+def register_envs() -> None:
+    """Register ``ENVIRONMENTS`` with Gymnasium (ids already registered are left as they are).
+
+    ``gym.make`` wraps each env in a TimeLimit of ``max_episode_steps``; the env truncates at the same push itself.
+    The image env's module (the world, SciPy), the latent env's (torch) and the twin's (PyBullet) are imported only
+    when their id is made. Runs on ``import singlib``, and on Gymnasium 0.29 from its ``gymnasium.envs`` entry point.
+    """
+    for env_id, entry_point in ENVIRONMENTS.items():
+        if env_id not in _registry:
+            _register(id=env_id, entry_point=entry_point, max_episode_steps=SingulationConfig().max_steps)
+
+
+register_envs()
+
+_LAZY_NAMES = {"SingulationEnv": "env", "Box": "geometry"}
+"""Names of the package loaded from their module when first used, so that ``import singlib`` stays light."""
+
+_SUBMODULES = frozenset(name for _, modules in LAYERS for name in modules)
+
+
+def __getattr__(name: str):
+    """``singlib.SingulationEnv``, ``singlib.Box`` and every module of ``LAYERS`` (``singlib.heuristics``, ...)."""
+    if name in _LAZY_NAMES:
+        return getattr(_importlib.import_module(f".{_LAZY_NAMES[name]}", __name__), name)
+    if name in _SUBMODULES:
+        return _importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'singlib' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY_NAMES) | _SUBMODULES)
+
+
+__all__ = ["ENVIRONMENTS", "ENV_ID", "FAST", "LATENT_ENV_ID", "LAYERS", "Box", "SingulationConfig", "SingulationEnv",
+           "__version__", "register_envs"]

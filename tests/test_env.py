@@ -467,3 +467,43 @@ def test_a_spawn_pool_takes_the_env():
     with multiprocessing.get_context("spawn").Pool(1) as pool:
         there = pool.apply(_push_in_a_worker, (env, [0.2, 0.2]))
     assert there == _push_in_a_worker(env, [0.2, 0.2])
+
+
+GYMNASIUM_HAS_PLUGINS = int(gym.__version__.split(".")[0]) < 1
+"""Gymnasium 0.29 imports every "gymnasium.envs" entry point on `import gymnasium`; 1.x has no plugins."""
+
+
+def test_import_singlib_is_light_so_the_plugin_costs_import_gymnasium_little():
+    code = ("import sys, singlib; heavy = [m for m in ('singlib.env', 'scipy', 'pymunk', 'torch') if m in sys.modules];"
+            " print(heavy, len(singlib.ENVIRONMENTS))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.split() == ["[]", "3"]
+
+
+def test_the_lazy_names_of_the_package_are_its_modules_and_classes():
+    assert singlib.SingulationEnv is SingulationEnv
+    assert singlib.heuristics.__name__ == "singlib.heuristics"
+    assert {"SingulationEnv", "Box", "heuristics", "env"} <= set(dir(singlib))
+    with pytest.raises(AttributeError, match="no attribute 'not_a_module'"):
+        singlib.not_a_module
+
+
+def test_every_id_is_registered_with_the_time_limit_of_the_config():
+    for env_id in singlib.ENVIRONMENTS:
+        assert gym.spec(env_id).max_episode_steps == SingulationConfig().max_steps
+
+
+def test_a_bare_id_needs_no_import_singlib_on_gymnasium_0_29_and_the_prefix_on_1_x():
+    code = "import gymnasium as gym; env = gym.make('singlib/Singulation-v0'); print(env.spec.max_episode_steps)"
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    if GYMNASIUM_HAS_PLUGINS:
+        from importlib import metadata
+        plugins = [p.value for p in metadata.entry_points(group="gymnasium.envs") if p.name == "singlib"]
+        if not plugins:
+            pytest.skip("singlib runs from a checkout without its install metadata (pip install -e . declares it)")
+        assert plugins == ["singlib:register_envs"]
+        assert run.returncode == 0, run.stderr[-2000:]
+        assert run.stdout.strip() == str(SingulationConfig().max_steps)
+    else:
+        assert run.returncode != 0 and "NamespaceNotFound" in run.stderr, run.stderr[-2000:]

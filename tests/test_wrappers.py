@@ -119,7 +119,9 @@ def test_the_flat_id_pickles_and_continues_identically():
 
 
 def test_the_module_colon_id_form_makes_the_flat_env_without_importing_singlib_first():
-    code = ("import sys, gymnasium as gym; assert 'singlib' not in sys.modules; "
+    # Gymnasium 0.29 imports singlib itself, from its plugin entry point (tests/test_env.py).
+    first = "" if int(gym.__version__.split(".")[0]) < 1 else "assert 'singlib' not in sys.modules; "
+    code = ("import sys, gymnasium as gym; " + first +
             "env = gym.make('singlib:singlib/SingulationLatent-v0'); obs, info = env.reset(seed=0); "
             "print(type(env.unwrapped).__name__, obs.shape)")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
