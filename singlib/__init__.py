@@ -12,7 +12,8 @@ The package is flat, in layers (``LAYERS``, bottom first). A module imports only
 below it, never from above, so each layer can be read, tested and reused without the ones on top of it
 (``tests/test_architecture.py`` checks every import, including those inside functions):
 
-1. **core** -- ``config`` (every stage's constants and defaults, the fast-mode flag), ``files`` (atomic writes,
+1. **core** -- ``config`` (every stage's constants and defaults, the fast-mode flag), ``registration`` (the
+   Gymnasium ids), ``files`` (atomic writes,
    JSON, digests, loading with one-line errors), ``processes`` (worker pools whose workers die with their parent),
    ``stats`` (the intervals and tests of the evaluation: Wilson, two-proportion, Welch, power, bootstrap);
 2. **world** -- the simulated table: ``geometry``, ``sim``, ``scene``, ``observation``, ``actions``, ``push``,
@@ -34,19 +35,13 @@ below it, never from above, so each layer can be read, tested and reused without
 """
 
 import importlib as _importlib
-
-# The registry from its own module: on Gymnasium 0.29 this file runs inside `import gymnasium` (the plugin entry
-# point), when the gymnasium package has not yet bound `gymnasium.register`.
-from gymnasium.envs.registration import register as _register
-from gymnasium.envs.registration import registry as _registry
+from typing import TYPE_CHECKING
 
 from .config import FAST, SingulationConfig, __version__
-
-ENV_ID = "singlib/Singulation-v0"
-LATENT_ENV_ID = "singlib/SingulationLatent-v0"
+from .registration import ENV_ID, ENVIRONMENTS, LATENT_ENV_ID, register_envs
 
 LAYERS = (
-    ("core", ("config", "files", "processes", "stats")),
+    ("core", ("config", "registration", "files", "processes", "stats")),
     ("world", ("geometry", "sim", "scene", "observation", "actions", "push", "terminal", "render", "plotting",
                "shifts")),
     ("heuristics", ("heuristics",)),
@@ -58,25 +53,11 @@ LAYERS = (
 )
 """The package's layers, bottom first: a module imports only from its own layer or those below."""
 
-ENVIRONMENTS = {ENV_ID: "singlib.env:SingulationEnv",
-                LATENT_ENV_ID: "singlib.wrappers:SingulationLatentEnv",
-                "singlib/Singulation3D-v0": "singlib.twin:Singulation3DEnv"}
-"""Every environment singlib registers: its id and its class (``module:name``, imported when the id is made)."""
-
-
-def register_envs() -> None:
-    """Register ``ENVIRONMENTS`` with Gymnasium (ids already registered are left as they are).
-
-    ``gym.make`` wraps each env in a TimeLimit of ``max_episode_steps``; the env truncates at the same push itself.
-    The image env's module (the world, SciPy), the latent env's (torch) and the twin's (PyBullet) are imported only
-    when their id is made. Runs on ``import singlib``, and on Gymnasium 0.29 from its ``gymnasium.envs`` entry point.
-    """
-    for env_id, entry_point in ENVIRONMENTS.items():
-        if env_id not in _registry:
-            _register(id=env_id, entry_point=entry_point, max_episode_steps=SingulationConfig().max_steps)
-
-
 register_envs()
+
+if TYPE_CHECKING:                       # for readers and type checkers; at run time they load when first used
+    from .env import SingulationEnv
+    from .geometry import Box
 
 _LAZY_NAMES = {"SingulationEnv": "env", "Box": "geometry"}
 """Names of the package loaded from their module when first used, so that ``import singlib`` stays light."""

@@ -43,10 +43,8 @@ from .config import DictConfig, SingulationConfig, _const
 from .env import SingulationEnv
 from .geometry import Box
 from .observation import edge_distances, full_state, visual_state
+from .registration import TWIN_ENV_ID  # noqa: F401  (the id of Singulation3DEnv, here for its users)
 from .sim import Frame, FrameRecorder, quintic
-
-TWIN_ENV_ID = "singlib/Singulation3D-v0"
-"""The Gymnasium id of ``Singulation3DEnv`` (registered by ``import singlib``)."""
 
 
 @dataclass(frozen=True)

@@ -486,7 +486,7 @@ def test_the_lazy_names_of_the_package_are_its_modules_and_classes():
     assert singlib.heuristics.__name__ == "singlib.heuristics"
     assert {"SingulationEnv", "Box", "heuristics", "env"} <= set(dir(singlib))
     with pytest.raises(AttributeError, match="no attribute 'not_a_module'"):
-        singlib.not_a_module
+        _ = singlib.not_a_module
 
 
 def test_every_id_is_registered_with_the_time_limit_of_the_config():
@@ -502,7 +502,7 @@ def test_a_bare_id_needs_no_import_singlib_on_gymnasium_0_29_and_the_prefix_on_1
         plugins = [p.value for p in metadata.entry_points(group="gymnasium.envs") if p.name == "singlib"]
         if not plugins:
             pytest.skip("singlib runs from a checkout without its install metadata (pip install -e . declares it)")
-        assert plugins == ["singlib:register_envs"]
+        assert plugins == ["singlib.registration:register_envs"]
         assert run.returncode == 0, run.stderr[-2000:]
         assert run.stdout.strip() == str(SingulationConfig().max_steps)
     else:
