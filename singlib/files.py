@@ -4,17 +4,29 @@
   ``atomic_write_csv`` / ``atomic_save_npz`` / ``atomic_save_npy`` / ``atomic_torch_save``: write to a temp
   file beside the target, fsync, then ``os.replace`` -- a crash (or Ctrl-C) mid-write never leaves a truncated
   file where a good one was.
-* **Digests** (``write_digest`` / ``verify_digest`` / ``trust``): an *artefact* -- a file a later step loads:
-  dataset chunks and manifest, caches, the autoencoder, actors, checkpoints, evaluation records, logs, the
-  shipped models -- gets a SHA-256 *sidecar* ``<file>.sha256`` beside it, one line in ``sha256sum`` format
-  (``<64 hex>  <file name>``, so ``sha256sum -c chunk_00000.npz.sha256`` checks it by hand too). The writer
-  computes the digest of the finished temp file and writes the sidecar (atomically) right after renaming the
-  file into place; the loader hashes the file and compares before it parses a byte, so one flipped bit
-  anywhere is caught and named, instead of loading as a different network or failing deep inside zlib.
-  Torch, ``.npz`` and ``.npy`` files always get a sidecar; text, JSON and CSV writers take ``digest=True``
-  for the ones a later step reads (figures and ``results.md`` are for people and get none). A missing sidecar
-  is an error too (otherwise deleting it would switch the check off): a file you trust that has none (written
-  by an older singlib, or copied without it) gets one with ``python -m singlib.files trust FILE...``.
+* **Digests** (``write_digest`` / ``verify_digest`` / ``trust`` / ``seal``): an *artefact* -- a file a later step
+  loads: dataset chunks and manifest, caches, the autoencoder, actors, checkpoints, evaluation records, logs, the
+  shipped models -- has its SHA-256 recorded in one of two places, both in ``sha256sum`` format
+  (``<64 hex>  <file name>``, so ``sha256sum -c`` checks them by hand too):
+
+  - a *sidecar* ``<file>.sha256`` beside it, what every writer makes: the folders a run writes file by file and
+    may be killed in (datasets, agents, checkpoints, evaluations), where the file-and-sidecar pair is renamed into
+    place as one step;
+  - the *manifest* ``SHA256SUMS`` of a *sealed* folder: one line for each digested file of that folder, for the
+    finished folders that are committed or shipped (``results/``, ``singlib/models/``). ``seal`` checks every
+    sidecar of a folder and of the folders below it against its file, writes each folder's manifest and deletes
+    the sidecars; ``python -m singlib.files seal FOLDER...`` does it by hand, and the experiments that publish
+    into ``results/`` do it when they end.
+
+  A sidecar is the newer record (a file written into a sealed folder since it was sealed): it takes precedence
+  over the manifest's line, and the next ``seal`` folds it in. The writer computes the digest of the finished temp
+  file and writes the sidecar (atomically) right after renaming the file into place; the loader hashes the file
+  and compares before it parses a byte, so one flipped bit anywhere is caught and named, instead of loading as a
+  different network or failing deep inside zlib. Torch, ``.npz`` and ``.npy`` files always get a sidecar; text,
+  JSON and CSV writers take ``digest=True`` for the ones a later step reads (figures and ``results.md`` of a run
+  are for people and get none). No digest is an error too (otherwise deleting it would switch the check off): a
+  file you trust that has none (written by an older singlib, or copied without it) gets one with
+  ``python -m singlib.files trust FILE...`` (in a sealed folder: its line in the manifest).
   The sidecar is prepared before the file is renamed into place, and the two renames happen with Ctrl-C and
   SIGTERM held back (``deferred_signals``), so an interrupted run never leaves a file beside a stale
   sidecar; only a SIGKILL or a power cut in the microseconds between the two renames can, and the file is
@@ -208,20 +220,38 @@ def json_text(value, indent: int | None = 2, sort_keys: bool = False) -> str:
 
 
 # ------------------------------------------------------------------------------------------------
-# Digests: a SHA-256 sidecar beside every artefact
+# Digests: a SHA-256 sidecar beside each artefact, or one manifest for a sealed folder
 # ------------------------------------------------------------------------------------------------
 
 DIGEST_SUFFIX = ".sha256"
 """The sidecar of ``name`` is ``name + DIGEST_SUFFIX``, in the same folder."""
+MANIFEST_NAME = "SHA256SUMS"
+"""A sealed folder's manifest: one ``<64 hex>  <name>`` line for each digested file of that folder (``seal``)."""
 DEFAULT_REGENERATE = "regenerate it with the singlib command that wrote it"
+_DIGEST_LINE = re.compile(r"(?P<digest>[0-9a-fA-F]{64}) [ *](?P<name>[^/\\]+)")
+"""A line of ``sha256sum``'s output: the digest, two spaces (or `` *``, its binary mode) and a file name."""
+
+
+def _target(path) -> Path:
+    """``path``, or the file it links to: a link's digest lives beside its target."""
+    path = Path(path)
+    return path.resolve() if path.is_symlink() else path
 
 
 def digest_path(path) -> Path:
-    """Where the digest of ``path`` lives: ``<path>.sha256`` beside it (beside the target, for a symbolic link)."""
-    path = Path(path)
-    if path.is_symlink():
-        path = path.resolve()
+    """Where the sidecar of ``path`` lives: ``<path>.sha256`` beside it (beside the target, for a symbolic link)."""
+    path = _target(path)
     return path.with_name(path.name + DIGEST_SUFFIX)
+
+
+def manifest_path(path) -> Path:
+    """The manifest that may hold the digest of ``path``: ``SHA256SUMS`` in its folder (its target's, for a link)."""
+    return _target(path).with_name(MANIFEST_NAME)
+
+
+def is_sealed(folder) -> bool:
+    """Whether ``folder`` has a manifest (``seal``)."""
+    return (Path(folder) / MANIFEST_NAME).is_file()
 
 
 def write_digest(path, digest: str | None = None) -> Path:
@@ -233,48 +263,216 @@ def write_digest(path, digest: str | None = None) -> Path:
     return digest_path(path)
 
 
-def recorded_digest(path) -> str | None:
-    """The SHA-256 recorded in ``<path>.sha256`` (64 hex digits), or None without a readable sidecar."""
+def _sidecar_digest(sidecar: Path) -> str | None:
+    """The digest a sidecar holds; None if it is unreadable or not ``<64 hex>  <name>``; FileNotFoundError if absent."""
     try:
-        text = digest_path(path).read_text(encoding="utf-8")
+        text = sidecar.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise
     except (OSError, UnicodeDecodeError):
         return None
     digest = text.split(" ", 1)[0].strip().lower()
     return digest if len(digest) == 64 and all(c in "0123456789abcdef" for c in digest) else None
 
 
+def parse_manifest(text: str, where, strict: bool = True) -> dict[str, str]:
+    """{file name: SHA-256} of a manifest's text (``sha256sum`` lines; a trailing CR is tolerated).
+
+    strict: a line that is not ``<64 hex>  <name>`` (or names a file of another folder), or a name listed twice, is
+    a ValueError naming ``where`` and the line; otherwise such lines are passed over (a reader then finds no digest
+    for that file, and refuses it)."""
+    entries: dict[str, str] = {}
+    for number, line in enumerate(text.split("\n"), 1):
+        line = line.rstrip("\r")
+        if not line:
+            continue
+        match = _DIGEST_LINE.fullmatch(line)
+        problem = ("is not `<64 hex digits>  <file name>`" if match is None
+                   else f"lists {match['name']} a second time" if match["name"] in entries else None)
+        if problem is None:
+            entries[match["name"]] = match["digest"].lower()
+        elif strict:
+            raise ValueError(f"{where}: line {number} {problem}; restore the file (`git checkout {where}`) or fix it "
+                             "by hand")
+    return entries
+
+
+def read_manifest(folder, strict: bool = True) -> dict[str, str]:
+    """The entries of ``folder``'s SHA256SUMS ({} if it has none); see ``parse_manifest``."""
+    manifest = Path(folder) / MANIFEST_NAME
+    try:
+        text = manifest.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return {}
+    except (OSError, UnicodeDecodeError) as error:
+        if strict:
+            raise ValueError(f"{manifest}: not a readable manifest ({short_error(error)})") from None
+        return {}
+    return parse_manifest(text, manifest, strict)
+
+
+def manifest_text(entries: dict[str, str]) -> str:
+    """A manifest's text: ``<64 hex>  <name>`` lines sorted by name, LF line ends: what ``sha256sum -c`` reads."""
+    for name in entries:
+        if _DIGEST_LINE.fullmatch(f"{'0' * 64}  {name}") is None or "\n" in name or "\r" in name:
+            raise ValueError(f"{name!r}: not a name a manifest can list (a path, or a newline or a backslash, which "
+                             "sha256sum would have to escape): rename it")
+    return "".join(f"{entries[name]}  {name}\n" for name in sorted(entries))
+
+
+def recorded_digest(path) -> str | None:
+    """The SHA-256 recorded for ``path`` (64 hex digits), or None if none can be read.
+
+    Its sidecar's if it has one (a file written since its folder was sealed: the newer record), else its line in
+    the folder's SHA256SUMS. A sidecar that exists but cannot be read counts as no digest."""
+    try:
+        return _sidecar_digest(digest_path(path))
+    except FileNotFoundError:      # no sidecar (or ``seal`` has just folded it into the manifest, written before)
+        return read_manifest(manifest_path(path).parent, strict=False).get(_target(path).name)
+
+
+def digest_source(path) -> str:
+    """Where the digest of ``path`` is read from, for messages: its sidecar's name, or the manifest's."""
+    return digest_path(path).name if digest_path(path).exists() else MANIFEST_NAME
+
+
 def verify_digest(path, kind: str, regenerate: str = DEFAULT_REGENERATE) -> str:
-    """Check ``path`` against its sidecar before anything reads it; returns its SHA-256 (64 hex digits).
+    """Check ``path`` against its recorded digest (``recorded_digest``) before anything reads it; returns its SHA-256.
 
     kind: what the file is, for the message ("dataset chunk", "actor", ...); regenerate: how to make it again.
-    Raises FileNotFoundError (no file) or ValueError, one line naming the file: no (readable) sidecar, or
-    the bytes do not match it (corrupt, truncated, edited, or replaced without its digest).
+    Raises FileNotFoundError (no file) or ValueError, one line naming the file: no (readable) digest, or the bytes
+    do not match it (corrupt, truncated, edited, or replaced without its digest).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{kind} not found: {path}")
     expected = recorded_digest(path)
     if expected is None:
-        raise ValueError(f"{path}: {kind} has no readable digest file {digest_path(path).name} (written by an "
-                         f"older singlib, or copied without it); {regenerate}, or, if you trust this file, "
-                         f"`python -m singlib.files trust {path}`")
+        sidecar = digest_path(path).name
+        where = (f"{sidecar} cannot be read" if digest_path(path).exists()
+                 else f"no {sidecar} beside it, no line for it in {MANIFEST_NAME}")
+        raise ValueError(f"{path}: {kind} has no readable digest ({where}: written by an older singlib, or copied "
+                         f"without it); {regenerate}, or, if you trust this file, `python -m singlib.files trust "
+                         f"{path}`")
     actual = sha256_file(path)
     if actual != expected:
         # Another process may be between the two renames of a new pair: look again once it is done.
-        with contextlib.suppress(OSError), _pair_lock(path):
+        with contextlib.suppress(OSError), _pair_lock(_target(path)):
             expected, actual = recorded_digest(path), sha256_file(path)
     if actual != expected:
-        raise ValueError(f"{path}: {kind} is corrupt (its SHA-256 does not match {digest_path(path).name}); "
+        raise ValueError(f"{path}: {kind} is corrupt (its SHA-256 does not match {digest_source(path)}); "
                          f"{regenerate}")
     return actual
 
 
+def _remove_sidecar(path: Path, digest: str | None = None) -> None:
+    """Delete the sidecar of ``path`` (only if it still records ``digest``, when given: a newer one stays, and takes
+    precedence over the manifest), under the pair's lock."""
+    sidecar = digest_path(path)
+    with deferred_signals(), _pair_lock(_target(path)), contextlib.suppress(FileNotFoundError):
+        if digest is None or _sidecar_digest(sidecar) == digest:
+            sidecar.unlink()
+
+
 def trust(path) -> Path:
-    """Record the current bytes of ``path`` as good: (re)write its sidecar. For files you know are intact."""
-    path = Path(path)
+    """Record the current bytes of ``path`` as good, for a file you know is intact; returns the file written.
+
+    In a sealed folder (one with a SHA256SUMS) its line there is set and a sidecar it had is removed, so the folder
+    stays sealed; elsewhere its sidecar is (re)written."""
+    path = _target(path)
     if not path.is_file():
         raise FileNotFoundError(f"no file at {path}")
-    return write_digest(path)
+    if not is_sealed(path.parent):
+        return write_digest(path)
+    manifest = path.with_name(MANIFEST_NAME)
+    with _pair_lock(manifest):                     # one rewrite of the manifest at a time (seal takes it too)
+        entries = read_manifest(path.parent)
+        entries[path.name] = sha256_file(path)
+        atomic_write_bytes(manifest, manifest_text(entries).encode("utf-8"))
+    _remove_sidecar(path)
+    return manifest
+
+
+SEAL_ADVICE = ("not sealed: regenerate it, or, if you changed it on purpose, `python -m singlib.files trust {path}`, "
+               "then seal again")
+"""How to go on when ``seal`` finds a file that does not match its digest."""
+
+
+def _seal_plan(folder: Path) -> tuple[dict[str, str], dict[str, str]]:
+    """What sealing ``folder`` writes: ({name: digest} of every digested file of the folder, {name: digest} of the
+    sidecars folded in), each file checked against its digest first (ValueError naming the first that fails)."""
+    entries = read_manifest(folder)
+    sidecars = {}
+    for sidecar in sorted(folder.glob("*" + DIGEST_SUFFIX)):
+        if sidecar.name.startswith(".") or not sidecar.is_file() or sidecar.is_symlink():
+            continue                                  # our temp and lock files are hidden
+        name = sidecar.name[:-len(DIGEST_SUFFIX)]
+        if not (folder / name).is_file():
+            raise ValueError(f"{folder / name}: missing, but {sidecar.name} records a digest for it: restore it, or "
+                             f"delete {sidecar} if the file was removed on purpose")
+        sidecars[name] = None
+    for name in sorted(set(entries) | set(sidecars)):
+        path = folder / name
+        if name not in sidecars and not path.is_file():
+            raise ValueError(f"{path}: missing, but {folder / MANIFEST_NAME} lists it: restore it, or delete its line "
+                             "there if the file was removed on purpose")
+        entries[name] = verify_digest(path, "file to seal", SEAL_ADVICE.format(path=path))   # the sidecar's, if any
+        if name in sidecars:
+            sidecars[name] = entries[name]
+    return entries, sidecars
+
+
+def _folders_below(folder: Path) -> list[Path]:
+    """``folder`` and every folder inside it, sorted (hidden ones and ``__pycache__`` left out)."""
+    found = []
+    for root, names, _ in os.walk(folder):
+        names[:] = sorted(n for n in names if not n.startswith(".") and n != "__pycache__")
+        found.append(Path(root))
+    return found
+
+
+def seal(folder, recursive: bool = True) -> list[Path]:
+    """Seal a finished folder of committed results or models: one SHA256SUMS in place of its sidecars.
+
+    In ``folder`` (and, recursive, in every folder below it that has digested files: each its own manifest, listing
+    the files of that folder only) every sidecar and every line of an existing SHA256SUMS is checked against its
+    file, then the manifest is written (atomically; ``sha256sum -c SHA256SUMS`` checks it by hand) and the
+    sidecars folded into it are deleted. A sidecar records the newer digest (a file written since the folder was
+    sealed): it replaces the file's old line. Every folder is checked before anything is written: a file that does
+    not match its digest, or a missing file that has one, is a ValueError naming it, and nothing is sealed.
+    Returns the manifests written or completed (a folder sealed already, with no sidecar, is left as it is)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"no folder at {folder}: seal names a folder of results or models")
+    folders = _folders_below(folder) if recursive else [folder]
+    for here in folders:                              # every check first: a refusal leaves every folder as it was
+        _seal_plan(here)
+    sealed = []
+    for here in folders:
+        manifest = here / MANIFEST_NAME
+        with _pair_lock(manifest):                    # one rewrite of the manifest at a time (trust takes it too)
+            entries, sidecars = _seal_plan(here)      # again: what another process wrote meanwhile counts
+            if not entries:
+                continue                              # nothing digested here
+            text = manifest_text(entries).encode("utf-8")
+            unchanged = manifest.is_file() and manifest.read_bytes() == text
+            if not unchanged:
+                atomic_write_bytes(manifest, text)
+            for name, digest in sidecars.items():    # after the manifest: a reader always finds one or the other
+                _remove_sidecar(here / name, digest)
+            if sidecars or not unchanged:
+                sealed.append(manifest)
+    return sealed
+
+
+def digested_files(folder) -> list[Path]:
+    """The files of ``folder`` and every folder below it that have a sidecar or a manifest line (sorted)."""
+    found = set()
+    for here in _folders_below(Path(folder)):
+        found |= {here / name for name in read_manifest(here, strict=False)}
+        found |= {here / s.name[:-len(DIGEST_SUFFIX)] for s in here.glob("*" + DIGEST_SUFFIX)
+                  if not s.name.startswith(".")}
+    return sorted(found)
 
 
 def digest_of_json(value) -> str:
@@ -460,7 +658,7 @@ def atomic_write_json(path, obj, indent: int = 2, sort_keys: bool = True, digest
 
 
 def atomic_copy(source, target) -> Path:
-    """Copy a file atomically, with a sidecar for the copy (the source's own sidecar is checked when it has one)."""
+    """Copy a file atomically, with a sidecar for the copy (the source's own digest is checked when it has one)."""
     source = Path(source)
     if recorded_digest(source) is not None:
         verify_digest(source, "file to copy")
@@ -482,7 +680,7 @@ def atomic_save_npy(path, array: np.ndarray) -> Path:
 
 
 def read_json(path, kind: str, regenerate: str = DEFAULT_REGENERATE, digest: bool = True) -> dict:
-    """A JSON file singlib wrote, checked against its sidecar (``digest``); one-line FileNotFoundError or
+    """A JSON file singlib wrote, checked against its digest (``digest``); one-line FileNotFoundError or
     ValueError naming the file and what it is."""
     path = Path(path)
     if not path.is_file():
@@ -963,19 +1161,40 @@ def load_torch_file(path, expected_format: str, kind: str, regenerate: str = DEF
     return payload
 
 
+USAGE = """usage: python -m singlib.files trust FILE... | check FILE_OR_FOLDER... | seal FOLDER...
+  trust  record the current bytes of each FILE as good (its line in a sealed folder's SHA256SUMS, else its sidecar)
+  check  verify each FILE, or every digested file in each FOLDER and below it, against its digest
+  seal   check every file of each FOLDER and below it, then write one SHA256SUMS a folder in place of the sidecars"""
+
+
+def _run_command(command: str, name: str) -> None:
+    """One argument of ``python -m singlib.files``: prints what it did; raises OSError or ValueError on a refusal."""
+    if command == "trust":
+        print(f"recorded the digest of {name} in {trust(name)}")
+    elif command == "seal":
+        sealed = seal(name)
+        for manifest in sealed:
+            print(f"sealed {manifest.parent}: {len(read_manifest(manifest.parent))} files in {manifest.name}")
+        print(f"{name}: {len(sealed)} folders sealed, the others were sealed already")
+    elif Path(name).is_dir():
+        files = digested_files(name)
+        for path in files:
+            verify_digest(path, "file")
+        print(f"{name}: {len(files)} files OK")
+    else:
+        verify_digest(name, "file")
+        print(f"{name}: OK")
+
+
 def _main(argv: list[str]) -> int:
-    """``python -m singlib.files trust FILE...`` / ``check FILE...``: write or check digests by hand."""
-    if len(argv) < 2 or argv[0] not in ("trust", "check"):
-        print("usage: python -m singlib.files trust|check FILE...", file=sys.stderr)
+    """``python -m singlib.files trust|check|seal ...``: write or check digests by hand (``USAGE``)."""
+    if len(argv) < 2 or argv[0] not in ("trust", "check", "seal"):
+        print(USAGE, file=sys.stderr)
         return 2
     status = 0
     for name in argv[1:]:
         try:
-            if argv[0] == "trust":
-                print(f"wrote {trust(name)}")
-            else:
-                verify_digest(name, "file")
-                print(f"{name}: OK")
+            _run_command(argv[0], name)
         except (OSError, ValueError) as error:
             print(describe_os_error(error) if isinstance(error, OSError) and error.errno else error,
                   file=sys.stderr)
