@@ -22,7 +22,10 @@ to resume (the course reads the study's results.json), and the twin's 2D side of
 experiments/twin_evaluation.py reads (notebook 12 reads results.json and the 3D records)."""
 RESULT_FILES_NOT_BUNDLED = shutil.ignore_patterns("*.pt", "*.pt.sha256")
 """The reported agents' actors (float32, a few MB each, kept beside their records in results/): the checkout's, for
-later studies; the wheel ships its own float16 actors in singlib/models."""
+later studies; the wheel ships its own float16 actors in singlib/models. Their lines leave the folders' SHA256SUMS
+too (``trim_manifests``)."""
+MANIFEST_NAME = "SHA256SUMS"
+"""A sealed folder's digests (``singlib.files.seal``), one ``<sha256>  <name>`` line a file."""
 
 
 def skipped(folder, names):
@@ -32,6 +35,18 @@ def skipped(folder, names):
     if relative.startswith("results"):
         left_out |= set(RESULT_FILES_NOT_BUNDLED(folder, names))
     return left_out
+
+
+def trim_manifests(folder: Path) -> None:
+    """Drop the lines of the files left out of the copy from every SHA256SUMS in ``folder``: the bundled manifests
+    list exactly the bundled files, so that ``sha256sum -c SHA256SUMS`` passes in an installed wheel too."""
+    for manifest in folder.rglob(MANIFEST_NAME):
+        lines = manifest.read_bytes().decode("utf-8").splitlines(keepends=True)
+        kept = [line for line in lines if (manifest.parent / line.rstrip("\r\n").split("  ", 1)[-1]).is_file()]
+        if not kept:
+            manifest.unlink()                       # a folder of left-out files only: nothing to list
+        elif kept != lines:
+            manifest.write_bytes("".join(kept).encode("utf-8"))
 
 
 class BuildWithCourse(build_py):
@@ -47,6 +62,7 @@ class BuildWithCourse(build_py):
             destination = Path(self.build_lib) / "singlib" / target
             shutil.rmtree(destination, ignore_errors=True)
             shutil.copytree(HERE / source, destination, ignore=skipped)
+            trim_manifests(destination)
 
 
 setup(cmdclass={"build_py": BuildWithCourse})
