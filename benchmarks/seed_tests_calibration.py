@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from singlib.files import atomic_write_json, read_json
+from singlib.files import atomic_write_json, read_json, reseal
 from singlib.stats import seed_level_comparison, two_proportion_test
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,6 +93,7 @@ def main(argv=None) -> None:
     if args.out:
         atomic_write_json(args.out, {"mean": args.mean, "scenes": args.scenes, "rows": rows,
                                      "command": "python benchmarks/seed_tests_calibration.py"}, digest=True)
+        reseal(Path(args.out).parent)           # a sealed folder (results/evidence) stays sealed
 
 
 if __name__ == "__main__":

@@ -14,8 +14,8 @@ finished). For every run, two checkpoints are evaluated on the evaluation scenes
 Evaluations are cached beside the run (evaluation_best.json, evaluation_last.json) and reused.
 The out folder gets ablations.json (every number), ablations.md (the tables), ablations.png (the success
 of every agent, notebook 10's first figure) and a copy of each
-run's log.csv (the validation curves, for notebook 10). The commands that trained the ablation
-runs are in experiments/README.md.
+run's log.csv (the validation curves, for notebook 10); it is then sealed (``singlib.files.seal``: one SHA256SUMS a
+folder). The commands that trained the ablation runs are in experiments/README.md.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from singlib.dataset import load_dataset, outcomes_by_agreement
 from singlib.ddpg_training import REGENERATE_CHECKPOINT, read_log
 from singlib.evaluation import aggregate, compare_success, evaluate, load_results, save_results
 from singlib.figures import ablation_figure, save_figure
-from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, read_json, write_digest
+from singlib.files import atomic_copy, atomic_write_json, atomic_write_text, read_json, seal, write_digest
 from singlib.reproduce import CHECKPOINTS, PAPER
 from singlib.stats import p_value_text, two_level_bootstrap
 from singlib.training import save_last_actor
@@ -227,6 +227,7 @@ def main(argv=None):
         atomic_write_json(out / "ablations.json", record, indent=1, sort_keys=False, digest=True)
         atomic_write_text(out / "ablations.md", markdown(record["groups"], DESCRIPTIONS)
                           + agreement_markdown(record["agreement"]), digest=True)
+        seal(out)
         print(f"rewrote {out / 'ablations.json'} and ablations.md from their counts")
         return
     if not args.group:
@@ -249,6 +250,7 @@ def main(argv=None):
     atomic_write_text(out / "ablations.md", text, digest=True)
     for figure in save_figure(ablation_figure(groups, paper=PAPER), "ablations", out, formats=("png",)):
         write_digest(figure)
+    seal(out)                  # the finished folder: one SHA256SUMS a folder in place of the sidecars
     print(text)
 
 

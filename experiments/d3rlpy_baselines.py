@@ -26,8 +26,9 @@ Resumable: each run (algorithm, target, seed) is a folder; after every epoch it 
 (TorchScript, ``policy_epoch<k>.pt``), the networks and optimiser states to go on (``model_last.d3``) and
 ``progress.json``; a second call goes on after the last finished epoch (d3rlpy's sampler is reseeded per epoch and
 its step counter set to the steps done, so a resumed run makes the same updates as an uninterrupted one). Results:
-``<run>/result.json``, ``summary.json`` and ``summary.md`` (mean and spread over seeds), ``bench.json``, all with
-their SHA-256 sidecars.
+``<run>/result.json``, ``summary.json`` and ``summary.md`` (mean and spread over seeds), ``bench.json``, each
+with its SHA-256 sidecar while the runs are written; at the end the folder is sealed (``singlib.files.seal``: one
+``SHA256SUMS`` a folder in place of the sidecars).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from singlib.dataset import load_dataset
 from singlib.ddpg import Batch, DDPGAgent, make_optimizers, update
 from singlib.env import SingulationEnv
 from singlib.evaluation import aggregate, compare_methods, paired_runs, summarize
-from singlib.files import (atomic_write_json, atomic_write_text, file_digest, read_json,
+from singlib.files import (atomic_write_json, atomic_write_text, file_digest, read_json, seal,
                            verify_digest, write_digest)
 from singlib.observation import codes_from_visual_state
 from singlib.policies import Policy
@@ -491,6 +492,7 @@ def rederive(out: Path, paper: Path, beyond: Path) -> int:
     summary["beside_singlib"] = beside_singlib(results, singlib_agents(paper, beyond))
     atomic_write_json(out / "summary.json", summary, digest=True)
     atomic_write_text(out / "summary.md", summary_text(summary), digest=True)
+    seal(out)
     print(f"rewrote {out / 'summary.json'} and summary.md")
     return 0
 
@@ -576,6 +578,7 @@ def main(argv=None) -> int:
             print(f"[d3rlpy] {name:28s} {1e3 * seconds:7.2f} ms/step  "
                   f"x{figures['ratio_to_singlib_ddpg'][name]:.2f} singlib's DDPG", flush=True)
     if args.bench_only:
+        seal(out)
         return 0
     results = []
     try:
@@ -601,6 +604,7 @@ def main(argv=None) -> int:
     text = summary_text(summary)
     atomic_write_json(out / "summary.json", summary, digest=True)
     atomic_write_text(out / "summary.md", text, digest=True)
+    seal(out)                  # the finished runs: one SHA256SUMS a folder in place of the sidecars
     print(text)
     if trouble:
         print(trouble, file=sys.stderr)

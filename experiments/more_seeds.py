@@ -15,8 +15,8 @@ One long, resumable job (run it again after a stop: every step keeps what it fin
    0, 1, 2, 3, 4 (``singlib.reproduce.evaluation_file``): the committed seeds 0-2 keep their files;
 4. after each step, its agents published into the records (``publish``: config, log, report, both float32 actors
    and the evaluations, with their digests) and every aggregate and test of results/paper and results/beyond
-   written again from the evaluations there (``write_records``). ``--publish-only`` does this alone for the steps
-   whose agents are trained and evaluated.
+   written again from the evaluations there, and both folders sealed (``write_records``). ``--publish-only`` does
+   this alone for the steps whose agents are trained and evaluated.
 
 The seeds' place in a batched ensemble changes their bits (``singlib.training.plan_work``), so the plan is fixed
 here: each step's agents train as ``train_many`` plans them on ``--workers`` cores. See docs/evidence.md.
@@ -37,7 +37,7 @@ from singlib.dataset import collect, load_dataset
 from singlib.ddpg_training import data_fingerprint
 from singlib.evaluation import evaluate, load_results, save_results
 from singlib.beyond import write_beyond_records
-from singlib.files import atomic_copy, atomic_write_text, json_text, read_json
+from singlib.files import atomic_copy, atomic_write_text, json_text, read_json, seal
 from singlib.reproduce import evaluation_file, write_run_records
 from singlib.training import Member, train_autoencoder_on_dataset, train_many
 
@@ -128,11 +128,15 @@ def publish(base: Path, records: Path, members: list, seed_list: list[int]) -> N
 
 
 def write_records(records: Path) -> None:
-    """results/paper's and results/beyond's aggregates, tests and results.md, from their evaluations."""
+    """results/paper's and results/beyond's aggregates, tests and results.md, from their evaluations; then both
+    folders sealed again (``singlib.files.seal``: the sidecars of what was just written folded into each folder's
+    SHA256SUMS)."""
     write_run_records(records / "paper", "singlib reproduce --out runs/paper; python experiments/more_seeds.py "
                                          "--run runs/paper")
     write_beyond_records(records / "beyond", records / "paper", "singlib reproduce --out runs/paper --beyond; "
                          "python experiments/more_seeds.py --run runs/paper")
+    seal(records / "paper")
+    seal(records / "beyond")
     print(f"[more_seeds] rewrote the records of {records / 'paper'} and {records / 'beyond'}", flush=True)
 
 

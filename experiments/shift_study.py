@@ -11,7 +11,8 @@ skipped, so an interrupted study resumes with the same command. Once every cell 
 ``--report``), the tables ``results.md`` and ``results.json`` (success with intervals, the heuristics' paired
 leads, each learned policy's drop seed by seed) and the figures ``shift.png`` (success against each
 shift's level) and ``shift-grid.png`` (every policy in every world), each with its PDF, are written from all the
-cells in the folder.
+cells in the folder, and the folder is sealed (``singlib.files.seal``: one ``SHA256SUMS`` a folder in place of the
+cells' sidecars; a resumed study reads the sealed cells and writes its new ones with sidecars until it seals again).
 
 Learned agents: ``--agents DIR [DIR ...]`` takes the folders ``<policy>_seed<k>/actor.pt`` that ``singlib
 reproduce`` writes (``<run>/agents``, and ``<run>/beyond/agents`` for the agents beyond the paper, where a DDPG+BC
@@ -39,7 +40,7 @@ from singlib.config import REPRODUCTION
 from singlib.evaluation import evaluate, evaluation_pool
 from singlib.stats import mcnemar_test, p_value_text, paired_success_test, scene_test, wilson_interval
 from singlib.figures import save_figure, shift_figure, shift_grid_figure
-from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, write_digest
+from singlib.files import atomic_write_json, atomic_write_text, file_digest, read_json, seal, write_digest
 from singlib.shifts import PAPER_WORLD, SHIFTS, shift_label, shifted_config, study_worlds
 
 RECORD_KEYS = ("scene_seed", "pushes", "terminal")
@@ -367,6 +368,7 @@ def main(argv=None) -> int:
                       f"{100 * cell['success_rate']:5.1f} % ({now - start:.0f} s; about {left:.0f} min to go)",
                       flush=True)
     print(f"wrote {write_report(out, command)}")
+    seal(out)              # the finished study: one SHA256SUMS a folder in place of the cells' sidecars
     return 0
 
 

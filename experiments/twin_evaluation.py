@@ -24,7 +24,8 @@ seconds. The 3D file's ``against_2d`` is the paired comparison with the 2D side 
 success 3D - 2D and the exact McNemar test over scenes); the 2D file's ``committed_2d`` says whether the committed
 2D evaluation of the same name (--against) gives the same episodes (the same file: it must; another file, such as
 the float32 actor the shipped one was made from: how many scenes differ). Then ``results/twin/results.json`` and
-``results/twin/results.md`` (the 2D-vs-3D table and its answers, from the records alone; ``write_report``).
+``results/twin/results.md`` (the 2D-vs-3D table and its answers, from the records alone; ``write_report``), and
+both folders are sealed (``singlib.files.seal``: one ``SHA256SUMS`` a folder in place of the sidecars).
 
 A policy whose file is there for the same arguments is not played again (one policy is a few minutes on one core);
 a kept 3D file without push_stats (written before they were measured) gets them by replaying its recorded actions
@@ -51,7 +52,8 @@ from singlib.agents import POLICY_LABELS, TRAINED_POLICIES, make_policy, shipped
 from singlib.config import REPRODUCTION, SingulationConfig
 from singlib.env import SingulationEnv
 from singlib.evaluation import load_results, paired_runs, save_results, summarize
-from singlib.files import atomic_save_npz, atomic_write_text, check_writable, file_digest, json_text, plain
+from singlib.files import (atomic_save_npz, atomic_write_text, check_writable, file_digest, json_text, plain,
+                           recorded_digest, seal)
 from singlib.policies import HEURISTIC_POLICIES, HeuristicPolicy, RandomPolicy
 from singlib.rollout import scene_seeds
 from singlib.stats import mcnemar_test, seed_level_comparison, wilson_interval
@@ -93,7 +95,7 @@ def relative(path: Path) -> str:
 def learned_actors() -> dict[str, dict]:
     """The learned actors there are: {name: spec}, spec = policy (a TRAINED_POLICIES name), seed (the training
     seed), model (a path relative to the repository), note. The shipped ones first, then the committed run actors
-    (an ``actor.pt`` with its ``actor.pt.sha256`` beside it), by policy and seed."""
+    (an ``actor.pt`` with a recorded digest: a sidecar, or a line in its folder's SHA256SUMS), by policy and seed."""
     actors = {}
     for policy in SHIPPED:
         actors[f"{policy}_shipped"] = {"policy": policy, "seed": 0, "model": relative(shipped_model(policy)),
@@ -104,7 +106,7 @@ def learned_actors() -> dict[str, dict]:
             match = AGENT_DIR.match(folder.name)
             actor = folder / "actor.pt"
             if not (match and match["policy"] in TRAINED_POLICIES and actor.exists()
-                    and (folder / "actor.pt.sha256").exists()):
+                    and recorded_digest(actor) is not None):
                 continue
             found.append((match["policy"], int(match["seed"]), match["weight"], actor))
     for policy, seed, weight, actor in sorted(found, key=lambda f: (TRAINED_POLICIES.index(f[0]), f[1], f[2] or "")):
@@ -807,7 +809,10 @@ def main(argv=None) -> int:
     if not args.report_only:
         for name in args.policies:
             run_policy(name, specs[name], args, config, twin)
-    print(f"report: {relative(write_report(args.out, specs, args.against, args.report))}")
+    report = write_report(args.out, specs, args.against, args.report)
+    seal(args.out)                             # the finished folders: one SHA256SUMS a folder, not the sidecars
+    seal(args.report, recursive=False)
+    print(f"report: {relative(report)}")
     return 0
 
 

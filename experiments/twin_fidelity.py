@@ -19,9 +19,10 @@ Measured:
 * **the cost**: each push's (and reset's) wall and CPU time in both worlds, side by side in this one process, one
   core: pushes per second and the ratio of the twin's time to the 2D world's.
 
-Writes strict JSON with its SHA-256 sidecar (--out; the summary, the cost and every push's record) and the figure of
-the distributions (--figure). The measures are deterministic for a seed (the timings are not). Takes about
-3 minutes for 500 pushes on one busy core: run it again rather than resume it.
+Writes strict JSON with its SHA-256 (--out; the summary, the cost and every push's record; its digest goes into the
+folder's SHA256SUMS where the folder is sealed, else into a sidecar) and the figure of the distributions (--figure).
+The measures are deterministic for a seed (the timings are not). Takes about 3 minutes for 500 pushes on one busy
+core: run it again rather than resume it.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ import numpy as np
 
 from singlib.config import REPRODUCTION, SingulationConfig
 from singlib.env import SingulationEnv
-from singlib.files import atomic_write_json, check_writable
+from singlib.files import atomic_write_json, check_writable, reseal
 from singlib.observation import OBSTACLE, heightmap_and_mask
 from singlib.policies import RandomPolicy
 from singlib.rollout import scene_seeds
@@ -418,6 +419,7 @@ def main(argv=None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     env3.close()
     atomic_write_json(args.out, record, digest=True)
+    reseal(args.out.parent)                     # into results/twin's SHA256SUMS (a folder never sealed: a sidecar)
     draw(record, args.figure)
     s = record["summary"]
     camera, exact, pushes = s["initial_views"]["camera"], s["initial_views"]["exact"], s["pushes"]

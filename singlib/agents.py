@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from .config import SingulationConfig
-from .files import atomic_copy, atomic_torch_save, file_digest, load_torch_file
+from .files import atomic_copy, atomic_torch_save, file_digest, load_torch_file, seal
 from .observation import codes_from_visual_state
 from .policies import HEURISTIC_POLICIES, HeuristicPolicy, Policy, RandomPolicy
 
@@ -195,7 +195,8 @@ def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_
     actors: {policy name ('rl', 'rl-es', 'rl-les'): actor file}; logs: {policy: log.csv}.
     Half precision halves the files (the autoencoder's two 8192 x 256 layers
     dominate) and loads back into float32 networks; the shipped actors are
-    re-tied to the shipped autoencoder's digest. Returns {name: bytes}.
+    re-tied to the shipped autoencoder's digest. The folder is then sealed (``singlib.files.seal``: one SHA256SUMS
+    in place of the sidecars, as it is committed and shipped in the wheel). Returns {name: bytes}.
     """
     # the learning layer (torch), imported only where a model is loaded
     from .autoencoder import AUTOENCODER_FORMAT, REGENERATE_AUTOENCODER
@@ -236,4 +237,5 @@ def ship_models(autoencoder_path, actors: dict, logs: dict | None = None, model_
         sizes[target.name] = target.stat().st_size
     for policy, log in (logs or {}).items():
         atomic_copy(log, model_dir / f"log_{policy}.csv")
+    seal(model_dir, recursive=False)
     return sizes

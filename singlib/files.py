@@ -465,6 +465,13 @@ def seal(folder, recursive: bool = True) -> list[Path]:
     return sealed
 
 
+def reseal(folder) -> list[Path]:
+    """``seal(folder, recursive=False)`` if ``folder`` is sealed, else nothing: for a command that writes one file into
+    a folder it does not own (a record into ``results/twin``): a sealed folder stays sealed, any other keeps the
+    file's sidecar."""
+    return seal(folder, recursive=False) if is_sealed(folder) else []
+
+
 def digested_files(folder) -> list[Path]:
     """The files of ``folder`` and every folder below it that have a sidecar or a manifest line (sorted)."""
     found = set()

@@ -172,6 +172,7 @@ def test_ship_models_and_reproduce_quick(pipeline, tmp_path, monkeypatch, capsys
     sizes = ship_models(ae, actors, logs={p: agents["es"] / "log.csv" for p in actors}, model_dir=model_dir)
     assert set(sizes) == {"autoencoder.pt", "actor_rl.pt", "actor_rl-es.pt", "actor_rl-les.pt"}
     assert sizes["autoencoder.pt"] < ae.stat().st_size * 0.75, "float16 weights"
+    assert (model_dir / "SHA256SUMS").is_file() and not list(model_dir.glob("*.sha256")), "shipped sealed"
     monkeypatch.setattr(agents_module, "MODEL_DIR", model_dir)
     shipped = LearnedPolicy.load(model_dir / "actor_rl-es.pt")         # tied to the shipped autoencoder
     original = LearnedPolicy.load(agents["es"] / "actor.pt", ae)
