@@ -400,26 +400,20 @@ SEAL_ADVICE = ("not sealed: regenerate it, or, if you changed it on purpose, `py
 
 def _seal_plan(folder: Path) -> tuple[dict[str, str], dict[str, str]]:
     """What sealing ``folder`` writes: ({name: digest} of every digested file of the folder, {name: digest} of the
-    sidecars folded in), each file checked against its digest first (ValueError naming the first that fails)."""
-    entries = read_manifest(folder)
+    sidecars folded in), each file checked against its digest first (ValueError naming the first that fails).
+    The line of a file that is gone is dropped; a sidecar whose file is gone is left alone (not listed)."""
+    listed = read_manifest(folder)
     sidecars = {}
-    for sidecar in sorted(folder.glob("*" + DIGEST_SUFFIX)):
-        if sidecar.name.startswith(".") or not sidecar.is_file() or sidecar.is_symlink():
-            continue                                  # our temp and lock files are hidden
+    for sidecar in folder.glob("*" + DIGEST_SUFFIX):
         name = sidecar.name[:-len(DIGEST_SUFFIX)]
-        if not (folder / name).is_file():
-            raise ValueError(f"{folder / name}: missing, but {sidecar.name} records a digest for it: restore it, or "
-                             f"delete {sidecar} if the file was removed on purpose")
-        sidecars[name] = None
-    for name in sorted(set(entries) | set(sidecars)):
+        if not name.startswith(".") and sidecar.is_file() and not sidecar.is_symlink() and (folder / name).is_file():
+            sidecars[name] = ""                       # (hidden names: our temp and lock files)
+    entries = {}
+    for name in sorted(set(listed) | set(sidecars)):
         path = folder / name
-        if name not in sidecars and not path.is_file():
-            raise ValueError(f"{path}: missing, but {folder / MANIFEST_NAME} lists it: restore it, or delete its line "
-                             "there if the file was removed on purpose")
-        entries[name] = verify_digest(path, "file to seal", SEAL_ADVICE.format(path=path))   # the sidecar's, if any
-        if name in sidecars:
-            sidecars[name] = entries[name]
-    return entries, sidecars
+        if path.is_file():        # its sidecar's digest where it has one, else its line; checked against its bytes
+            entries[name] = verify_digest(path, "file to seal", SEAL_ADVICE.format(path=path))
+    return entries, {name: entries[name] for name in sidecars}
 
 
 def _folders_below(folder: Path) -> list[Path]:
@@ -438,9 +432,10 @@ def seal(folder, recursive: bool = True) -> list[Path]:
     the files of that folder only) every sidecar and every line of an existing SHA256SUMS is checked against its
     file, then the manifest is written (atomically; ``sha256sum -c SHA256SUMS`` checks it by hand) and the
     sidecars folded into it are deleted. A sidecar records the newer digest (a file written since the folder was
-    sealed): it replaces the file's old line. Every folder is checked before anything is written: a file that does
-    not match its digest, or a missing file that has one, is a ValueError naming it, and nothing is sealed.
-    Returns the manifests written or completed (a folder sealed already, with no sidecar, is left as it is)."""
+    sealed): it replaces the file's old line; the line of a file deleted since is dropped. Every folder is checked
+    before anything is written: a file that does not match its digest (or whose digest cannot be read) is a
+    ValueError naming it, and nothing is sealed. Returns the manifests written or completed (a folder sealed
+    already, with no sidecar, is left as it is)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"no folder at {folder}: seal names a folder of results or models")
@@ -452,8 +447,10 @@ def seal(folder, recursive: bool = True) -> list[Path]:
         manifest = here / MANIFEST_NAME
         with _pair_lock(manifest):                    # one rewrite of the manifest at a time (trust takes it too)
             entries, sidecars = _seal_plan(here)      # again: what another process wrote meanwhile counts
-            if not entries:
-                continue                              # nothing digested here
+            if not entries:                           # nothing digested here (any more)
+                with contextlib.suppress(FileNotFoundError):
+                    manifest.unlink()
+                continue
             text = manifest_text(entries).encode("utf-8")
             unchanged = manifest.is_file() and manifest.read_bytes() == text
             if not unchanged:
@@ -1185,8 +1182,15 @@ def _run_command(command: str, name: str) -> None:
         print(f"{name}: {len(sealed)} folders sealed, the others were sealed already")
     elif Path(name).is_dir():
         files = digested_files(name)
-        for path in files:
-            verify_digest(path, "file")
+        failed = 0
+        for path in files:                            # every file named that fails, one line each
+            try:
+                verify_digest(path, "file")
+            except (OSError, ValueError) as error:
+                print(error, file=sys.stderr)
+                failed += 1
+        if failed:
+            raise ValueError(f"{name}: {failed} of {len(files)} digested files failed the check")
         print(f"{name}: {len(files)} files OK")
     else:
         verify_digest(name, "file")

@@ -17,7 +17,8 @@ from singlib.dataset import collect, load_dataset
 from singlib.ddpg import DDPGAgent, DDPGConfig
 from singlib.ddpg_training import load_actor, save_actor, train_ddpg
 from singlib.evaluation import load_results, save_results
-from singlib.files import digest_path, recorded_digest, sha256_file, trust, verify_digest
+from singlib.files import (MANIFEST_NAME, digest_path, digested_files, read_manifest, recorded_digest, sha256_file,
+                           trust, verify_digest)
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 TINY_DDPG = DDPGConfig(hidden=(16, 16), epochs=1, batch_size=16, seed=0)
@@ -93,16 +94,17 @@ def test_an_autoencoder_without_or_with_a_wrong_digest_is_refused(tiny_autoencod
 
 
 def test_the_shipped_models_match_their_digests_and_a_damaged_copy_is_refused(tmp_path):
-    shipped = sorted(p for p in MODEL_DIR.iterdir() if not p.name.endswith(".sha256"))
+    shipped = sorted(p for p in MODEL_DIR.iterdir() if p.name != MANIFEST_NAME and not p.name.startswith("."))
     assert {p.name for p in shipped} >= {"autoencoder.pt", "actor_rl.pt", "actor_rl-es.pt", "actor_rl-les.pt"}
+    assert set(read_manifest(MODEL_DIR)) == {p.name for p in shipped}     # one sealed folder: every file listed
     for path in shipped:
         assert verify_digest(path, "shipped model") == sha256_file(path), path.name
     damaged = tmp_path / "actor_rl.pt"
     shutil.copyfile(MODEL_DIR / "actor_rl.pt", damaged)
-    shutil.copyfile(digest_path(MODEL_DIR / "actor_rl.pt"), digest_path(damaged))
+    shutil.copyfile(MODEL_DIR / MANIFEST_NAME, tmp_path / MANIFEST_NAME)
     LearnedPolicy.load(damaged)
     flip_bits(damaged, 1, seed=7)
-    with pytest.raises(ValueError, match=r"actor_rl\.pt: actor file is corrupt"):
+    with pytest.raises(ValueError, match=r"actor_rl\.pt: actor file is corrupt \(its SHA-256 does not match SHA256SUM"):
         LearnedPolicy.load(damaged)
 
 
@@ -227,9 +229,7 @@ def test_an_edited_evaluation_record_is_refused(tmp_path):
 
 def test_the_committed_results_match_their_digests():
     checked = 0
-    for path in sorted(REPOSITORY.glob("results/**/*")):       # every committed result file has a sidecar
-        if not path.is_file() or path.name.endswith(".sha256"):
-            continue
+    for path in digested_files(REPOSITORY / "results"):       # every committed result file is in its SHA256SUMS
         verify_digest(path, "committed result")
         checked += 1
     assert checked >= 80

@@ -20,7 +20,8 @@ import pytest
 import singlib.course
 from singlib.course import (PACKAGE_FOLDER, RECORD_NAME, CourseRecordError, EditedNotebookError, install_course,
                             shipped_files)
-from singlib.files import atomic_write_json, course_root, results_root, verify_digest
+from singlib.files import (MANIFEST_NAME, atomic_write_json, course_root, digested_files, read_manifest, results_root,
+                           verify_digest)
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 IN_A_GIT_CHECKOUT = (REPOSITORY / ".git").exists() and shutil.which("git") is not None
@@ -34,14 +35,17 @@ def git_tracked(*folders: str) -> list[str]:
 
 @pytest.mark.skipif(not IN_A_GIT_CHECKOUT, reason="needs a git checkout and git (an sdist has no history)")
 def test_a_clone_with_windows_line_endings_keeps_every_digest(tmp_path):
-    """Git for Windows converts LF to CRLF on checkout by default; .gitattributes keeps artefacts byte-exact."""
+    """Git for Windows converts LF to CRLF on checkout by default; .gitattributes keeps artefacts byte-exact and
+    the sealed folders' SHA256SUMS in LF."""
     clone = tmp_path / "clone"
     subprocess.run(["git", "-c", "core.autocrlf=true", "clone", "-q", "--no-hardlinks", str(REPOSITORY),
                     str(clone)], check=True)
-    sidecars = sorted(clone.rglob("*.sha256"))
-    assert len(sidecars) >= 140
-    for sidecar in sidecars:                          # raises ValueError naming the file on the first mismatch
-        verify_digest(sidecar.with_name(sidecar.name.removesuffix(".sha256")), "committed artefact")
+    manifests = sorted(clone.rglob(MANIFEST_NAME))
+    assert len(manifests) >= 100 and all(b"\r" not in m.read_bytes() for m in manifests)
+    committed = digested_files(clone / "results") + digested_files(clone / "singlib" / "models")
+    assert len(committed) >= 700
+    for path in committed:                            # raises ValueError naming the file on the first mismatch
+        verify_digest(path, "committed artefact")
     # ... and the text files really were subject to conversion (this is not a vacuous pass):
     converted = subprocess.run(["git", "-c", "core.autocrlf=true", "ls-files", "--eol", "README.md"], cwd=clone,
                                capture_output=True, text=True, check=True).stdout
@@ -166,6 +170,11 @@ def test_the_wheel_carries_the_course_the_results_and_the_licence(installed_whee
     assert (bundled / "results" / "twin" / "evaluations" / "es.json").exists()             # notebook 12 reads it
     assert not (bundled / "results" / "twin" / "evaluations" / "2d").exists()             # the script's alone
     assert not list((bundled / "results").rglob("*.pt")), "the reported actors stay in the checkout"
+    for manifest in [*(bundled / "results").rglob(MANIFEST_NAME), site / "singlib" / "models" / MANIFEST_NAME]:
+        listed = {p.name for p in manifest.parent.iterdir() if p.is_file() and p.name != MANIFEST_NAME}
+        assert set(read_manifest(manifest.parent)) == listed, manifest     # the bundled files, no left-out actor
+    assert not list(site.rglob("*.sha256")), "sealed folders: one SHA256SUMS each, no sidecars"
+    verify_digest(bundled / "results" / "paper" / "agents" / "rl_seed3" / "report.json", "bundled record")
     assert list(site.glob("singlib-*.dist-info/licenses/LICENSE"))
     megabytes = wheel.stat().st_size / 1e6
     print(f"wheel: {megabytes:.1f} MB")

@@ -15,7 +15,7 @@ from singlib.agents import POLICY_LABELS, TRAINED_POLICIES
 from singlib.cli import main as cli_main
 from singlib.config import ReproductionConfig, SingulationConfig
 from singlib.env import SingulationEnv
-from singlib.files import atomic_write_json, read_json, verify_digest
+from singlib.files import atomic_write_json, read_json, read_manifest, verify_digest
 from singlib.reproduce import evaluation_file
 from singlib.scene import draw_scene, draw_target
 from singlib.shifts import SHIFTS, Sensor, parse_shift, shift_image, shifted_config, study_worlds
@@ -273,7 +273,8 @@ def test_the_study_resumes_and_skips_what_is_done(tmp_path, capsys):
     assert study.main(args) == 0
     assert "6 cells to run" in capsys.readouterr().out                     # 3 worlds x 2 policies
     cells = sorted((tmp_path / "evaluations").glob("*/*.json"))
-    assert len(cells) == 6 and all(Path(f"{c}.sha256").exists() for c in cells)
+    assert len(cells) == 6 and all(c.name in read_manifest(c.parent) for c in cells)    # the finished study is sealed
+    assert not list(tmp_path.rglob("*.sha256"))
     stamps = {c: c.stat().st_mtime_ns for c in cells}
     assert study.main(args) == 0
     assert "0 cells to run" in capsys.readouterr().out
@@ -286,7 +287,7 @@ def test_the_study_resumes_and_skips_what_is_done(tmp_path, capsys):
     assert cell["shifts"] == ["camera-offset=4"] and cell["config"]["sensing"] == "camera-offset=4"
     assert cell["model"] == {"source": "none"} and len(cell["records"]) == 2
     for name in ("results.md", "results.json", "shift.png", "shift.pdf", "shift-grid.png", "shift-grid.pdf"):
-        verify_digest(tmp_path / name, "shift study output")                # each with a sidecar that verifies
+        verify_digest(tmp_path / name, "shift study output")                # each with a digest that verifies
     table = (tmp_path / "results.md").read_text(encoding="utf-8")
     assert "| camera-offset=2 |" in table and "| paper |" in table
     # a cell changed after it was written is refused, by name
