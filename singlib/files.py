@@ -1179,7 +1179,8 @@ def _run_command(command: str, name: str) -> None:
         sealed = seal(name)
         for manifest in sealed:
             print(f"sealed {manifest.parent}: {len(read_manifest(manifest.parent))} files in {manifest.name}")
-        print(f"{name}: {len(sealed)} folders sealed, the others were sealed already")
+        manifests = len(list(Path(name).rglob(MANIFEST_NAME)))
+        print(f"{name}: {len(sealed)} folders sealed now, {manifests - len(sealed)} were sealed already")
     elif Path(name).is_dir():
         files = digested_files(name)
         failed = 0

@@ -202,7 +202,7 @@ def test_resealing_after_an_older_singlib_published_into_a_sealed_tree(tmp_path)
         path.with_name(path.name + DIGEST_SUFFIX).write_text(f"{sha256_file(path)}  {path.name}\n", encoding="utf-8")
     run = files_module("seal", results)
     assert run.returncode == 0, run.stderr
-    assert "3 folders sealed" in run.stdout
+    assert "results: 3 folders sealed now, 0 were sealed already" in run.stdout
     assert not list(results.rglob("*" + DIGEST_SUFFIX))
     for folder in ("paper", "paper/agents/rl_seed3", "paper/agents/rl_seed5"):
         assert all(verify_digest(results / folder / name, "record") for name in read_manifest(results / folder))
