@@ -1171,6 +1171,11 @@ USAGE = """usage: python -m singlib.files trust FILE... | check FILE_OR_FOLDER..
   seal   check every file of each FOLDER and below it, then write one SHA256SUMS a folder in place of the sidecars"""
 
 
+def _one_line(error: OSError | ValueError) -> str:
+    """A refusal of ``python -m singlib.files`` as the line it prints."""
+    return describe_os_error(error) if isinstance(error, OSError) and error.errno else str(error)
+
+
 def _run_command(command: str, name: str) -> None:
     """One argument of ``python -m singlib.files``: prints what it did; raises OSError or ValueError on a refusal."""
     if command == "trust":
@@ -1188,7 +1193,7 @@ def _run_command(command: str, name: str) -> None:
             try:
                 verify_digest(path, "file")
             except (OSError, ValueError) as error:
-                print(error, file=sys.stderr)
+                print(_one_line(error), file=sys.stderr)
                 failed += 1
         if failed:
             raise ValueError(f"{name}: {failed} of {len(files)} digested files failed the check")
@@ -1208,8 +1213,7 @@ def _main(argv: list[str]) -> int:
         try:
             _run_command(argv[0], name)
         except (OSError, ValueError) as error:
-            print(describe_os_error(error) if isinstance(error, OSError) and error.errno else error,
-                  file=sys.stderr)
+            print(_one_line(error), file=sys.stderr)
             status = 1
     return status
 
