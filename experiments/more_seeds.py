@@ -116,6 +116,14 @@ def publish(base: Path, records: Path, members: list, seed_list: list[int]) -> N
         source, target = base / "agents" / m.folder_name(), records / "agents" / m.folder_name()
         report = read_json(source / "report.json", "agent report")
         report.update({k: relative_to_here(report[k]) for k in ("dataset", "autoencoder_path")})
+        published = target / "report.json"
+        if published.is_file():
+            # Finishing a resumed call again rewrites the run's report with that call's own (short) time: a
+            # published report that differs only there keeps the time of the call that trained the agent.
+            before = read_json(published, "published agent report")
+            if {k: v for k, v in before.items() if k != "call_seconds"} == \
+                    {k: v for k, v in report.items() if k != "call_seconds"}:
+                report["call_seconds"] = before.get("call_seconds", report["call_seconds"])
         target.mkdir(parents=True, exist_ok=True)
         for name in AGENT_RECORDS:
             atomic_copy(source / name, target / name)

@@ -54,6 +54,31 @@ def test_a_finished_agent_is_published_beside_the_committed_seeds(more_seeds, tm
     assert (records / "evaluations" / "rl_0.json").read_bytes() == before, "seed 0's record is untouched"
 
 
+def test_publishing_a_resumed_agent_again_keeps_the_training_calls_time(more_seeds, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    run, records = tmp_path / "runs" / "paper", tmp_path / "results" / "paper"
+    agent = run / "agents" / "rl_seed3"
+    agent.mkdir(parents=True)
+    atomic_write_json(agent / "config.json", {"config": {"epochs": 50}}, digest=True)
+    atomic_write_text(agent / "log.csv", "epoch,validation\n1,0.9\n", digest=True)
+    for name in ("actor.pt", "actor_last.pt"):
+        atomic_write_bytes(agent / name, name.encode(), digest=True)
+    for suffix in ("", "_last"):
+        save_results({"policy": "rl", "episodes": 2, "success_rate": 0.5, "records": []},
+                     run / "evaluations" / f"rl_3{suffix}.json")
+
+    def publish_with(report: dict) -> dict:
+        atomic_write_text(agent / "report.json", json.dumps({"policy": "rl", "seed": 3, "dataset": "d",
+                                                             "autoencoder_path": "a", **report}), digest=True)
+        more_seeds.publish(run, records, [Member("rl", 3)], [0, 1, 2, 3, 4])
+        return read_json(records / "agents" / "rl_seed3" / "report.json", "report")
+
+    assert publish_with({"best_epoch": 7, "call_seconds": 4000.0})["call_seconds"] == 4000.0
+    assert publish_with({"best_epoch": 7, "call_seconds": 3.0})["call_seconds"] == 4000.0, "a re-finish keeps it"
+    changed = publish_with({"best_epoch": 9, "call_seconds": 5.0})
+    assert (changed["best_epoch"], changed["call_seconds"]) == (9, 5.0), "a report that changed is the new one"
+
+
 def test_a_path_outside_the_working_folder_is_kept_as_it_is(more_seeds, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert more_seeds.relative_to_here(str(tmp_path / "runs" / "x")) == "runs/x"
