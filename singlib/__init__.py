@@ -20,8 +20,9 @@ below it, never from above, so each layer can be read, tested and reused without
    the heuristics' direction), ``env`` (the Gymnasium environment), ``policies`` (the interface, random, ES/LES)
    and ``rollout`` (the scene sets and one recorded episode);
 5. **learning** -- ``device`` (CPU or GPU), ``dataset``, ``autoencoder``, ``ddpg`` (the algorithm: networks,
-   losses, one step), ``ddpg_training`` (its epoch loop, checkpoints, resume, agent files, log), ``ensemble`` (K
-   agents as one batched model), ``actor_input``, ``agents`` (learned policies, ``make_policy``, the shipped models),
+   losses, one step), ``compiled_step`` (that step written out by hand and compiled, opt-in), ``ddpg_training``
+   (its epoch loop, checkpoints, resume, agent files, log), ``ensemble`` (K agents as one batched model),
+   ``actor_input``, ``agents`` (learned policies, ``make_policy``, the shipped models),
    ``training``, ``wrappers`` (the actor's input as a Gymnasium observation);
 6. **paper** -- ``evaluation``, ``similarity``, ``figures``, ``reproduce``, ``beyond`` (the agents beyond the
    paper: behaviour cloning and DDPG+BC on the run's data);
@@ -45,8 +46,8 @@ LAYERS = (
                "shifts")),
     ("heuristics", ("heuristics",)),
     ("task", ("rewards", "env", "policies", "rollout", "twin")),
-    ("learning", ("device", "dataset", "autoencoder", "ddpg", "ddpg_training", "ensemble", "actor_input", "agents",
-                  "training", "wrappers")),
+    ("learning", ("device", "dataset", "autoencoder", "ddpg", "compiled_step", "ddpg_training", "ensemble",
+                  "actor_input", "agents", "training", "wrappers")),
     ("paper", ("evaluation", "similarity", "figures", "reproduce", "beyond", "minari_export")),
     ("front", ("cli", "course", "demo", "widgets", "bench", "exercises", "grading", "grading_child")),
 )

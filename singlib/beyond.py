@@ -99,7 +99,7 @@ def run_beyond(run: ReproductionRun, command: str = "singlib reproduce --beyond"
     timings_path = folder / "timings.json"
     timings = read_json(timings_path, "beyond timings") if timings_path.exists() else {}
     seeds, weights = list(run.seeds), list(run.config.imitation_weights)
-    common = {"workers": run.workers, "ddpg": run.ddpg, "device": run.device,
+    common = {"workers": run.workers, "ddpg": run.ddpg, "device": run.device, "compile_step": run.compile_step,
               "validation_scenes": run.config.validation_scenes, "progress": run.progress}
 
     cloned = _timed(timings, "behaviour cloning", timings_path, lambda: train_many(

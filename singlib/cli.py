@@ -245,7 +245,8 @@ def _train(args):
 
     out = args.out or _default_agent_folder(args)   # set by main (_output_of)
     report = train_agent(args.dataset, args.autoencoder, args.reward, out, args.configs["ddpg"],
-                         validation_scenes=args.validation_scenes, progress=not args.quiet, device=args.device)
+                         validation_scenes=args.validation_scenes, progress=not args.quiet, device=args.device,
+                         compile_step=args.compile_step)
     print(f"agent {out}/actor.pt ({report['policy']}, seed {args.seed}): best validation success "
           f"{report['best_validation']:.3f} at epoch {report['best_epoch']}, {report['seconds'] / 60:.1f} min")
     return 0
@@ -257,7 +258,8 @@ def _train_all(args):
     reports = train_many(args.dataset, args.autoencoder, args.out, rewards=tuple(args.rewards), seeds=tuple(args.seeds),
                          workers=cap_workers(args.workers, "slices"), ddpg=args.configs["ddpg"],
                          validation_scenes=args.validation_scenes, progress=not args.quiet, backend=args.backend,
-                         address=args.address, device=args.device, threads=args.threads)
+                         address=args.address, device=args.device, threads=args.threads,
+                         compile_step=args.compile_step)
     for r in reports:
         print(f"{r['policy']:7s} seed {r['seed']}: best validation {r['best_validation']:.3f} at epoch "
               f"{r['best_epoch']}, {r['seconds'] / 60:.1f} min")
@@ -275,7 +277,8 @@ def _reproduce(args):
     run = ReproductionRun(out=Path(args.out).resolve(), quick=args.quick,   # the agents record absolute paths
                           config=dataclasses.replace(config, workers=cap_workers(config.workers)),
                           dataset=args.configs["dataset"], autoencoder=args.configs["autoencoder"],
-                          ddpg=args.configs["ddpg"], device=args.device, ae_threads=args.ae_threads or "all")
+                          ddpg=args.configs["ddpg"], device=args.device, ae_threads=args.ae_threads or "all",
+                          compile_step=args.compile_step)
     command = "singlib reproduce " + " ".join(sys.argv[2:])
     path = reproduce(run, command=command)
     print(path.read_text(encoding="utf-8"))
@@ -368,6 +371,15 @@ def _config(args):
 
 def _add_quiet(parser, what: str = "progress bars"):
     parser.add_argument("--quiet", action="store_true", help=f"no {what}")
+
+
+COMPILE_HELP = ("the agents' DDPG step written out by hand and compiled by torch.compile, once per process "
+                "(singlib.compiled_step): the same arithmetic to float rounding, 10-17 %% faster on the CPU, a first "
+                "compile of tens of seconds; needs a C++ compiler (default: off, the eager step)")
+
+
+def _add_compile(parser):
+    parser.add_argument("--compile", action="store_true", dest="compile_step", help=COMPILE_HELP)
 
 
 def _add_device(parser, what: str):
@@ -467,6 +479,7 @@ def _add_agent_options(parser):
                help="validation scenes that pick the best epoch; 0: keep the last (default: %(default)s)")
     add_config_options(parser, DDPGConfig, skip=("seed",))        # the seed is --seed / --seeds
     _add_device(parser, "the agents train")
+    _add_compile(parser)
     _add_quiet(parser)
 
 
@@ -531,6 +544,7 @@ def _add_run_commands(sub):
     add_config_options(rp, AutoencoderConfig, only=("images", "epochs"), prefix="ae-")
     add_config_options(rp, DDPGConfig, only=("epochs", "batch_size"), defaults=PRESETS[REPRODUCTION.preset])
     _add_device(rp, "the autoencoder and the agents train")
+    _add_compile(rp)
     add_ranged(rp, "--ae-threads", AE_THREADS_RANGE, type=int, default=0, help=AE_THREADS_HELP)
 
     sh = _add_command(sub, "ship", "copy a full run's autoencoder and seed-k actors into the package (float16)",

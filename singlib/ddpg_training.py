@@ -24,6 +24,7 @@ from tqdm.auto import tqdm
 from .config import DEFAULT_SIZES, DDPGConfig, NetworkSizes
 from .ddpg import (DATA_KEYS, IMITATION_KEY, STAT_NAMES, Actor, Batch, DDPGAgent, critic_view, ddpg_step,
                    make_optimizers, to_tensors, unused_stats)
+from .compiled_step import CompiledStep
 from .device import flushed_denormals, resolve_device, to_cpu
 from .files import (atomic_torch_save, atomic_write_csv, atomic_write_json, digest_path, load_torch_file, plain,
                     recorded_digest, replace_pair, sha256_file, verify_digest, write_digest)
@@ -310,19 +311,24 @@ class DivergedError(ValueError):
 class AgentLearner:
     """One agent as ``train_epochs`` trains it (a learner of K = 1 member): the agent, its two Adam optimisers and
     the training tensors on the device. ``singlib.ensemble.EnsembleLearner`` is the same interface for K agents.
+    compile_step: each step through ``singlib.compiled_step.CompiledStep`` (the same arithmetic, compiled).
     """
 
     members = 1
 
-    def __init__(self, config: DDPGConfig, train_data: dict, device="cpu"):
+    def __init__(self, config: DDPGConfig, train_data: dict, device="cpu", compile_step: bool = False):
         self.config, self.device, self.sizes = config, resolve_device(device), data_sizes(train_data)
         self.agent = DDPGAgent(config, self.sizes).to(self.device)
         self.actor_opt, self.critic_opt = make_optimizers(self.agent)
         self.data = to_tensors(critic_view(train_data, config), self.device)
+        self.compiled = (CompiledStep(self.agent, self.actor_opt, self.critic_opt, config, stacked=False)
+                         if compile_step else None)
 
     def step(self, idx: torch.Tensor) -> torch.Tensor:
         """One ``ddpg_step`` on the rows idx (1, B) -> statistics (1, 6), columns STAT_NAMES."""
         batch = Batch(*(None if t is None else t.index_select(0, idx[0]) for t in self.data))
+        if self.compiled is not None:
+            return self.compiled(batch)[None]
         return ddpg_step(self.agent, self.actor_opt, self.critic_opt, batch, self.config)[None]
 
     def member(self, k: int) -> DDPGAgent:
@@ -427,7 +433,7 @@ def train_epochs(learner, configs, n: int, until: int, *, validates, folders, fi
 
 def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
                validate: Callable[[DDPGAgent, int], float] | None = None, checkpoint_dir=None,
-               progress: bool = True, device="cpu"):
+               progress: bool = True, device="cpu", compile_step: bool = False):
     """Train an agent offline for config.epochs passes over train_data.
 
     train_data: dict of numpy arrays with N rows (see check_data / DATA_KEYS); done True only for
@@ -449,6 +455,8 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
 
     device: 'cpu' (default), 'cuda' or 'auto' (``singlib.device.resolve_device``). The weights are drawn on
     the CPU either way (the same initial agent on every device); the files always hold CPU tensors.
+    compile_step: the step compiled (``singlib.compiled_step``, ``--compile``): the same arithmetic to float
+    rounding, not the same bits; like the device, it is not recorded in the files.
 
     The epochs are ``train_epochs``'s, the step ``ddpg_step``'s: the same loop and update as the batched trainer
     (``singlib.ensemble``), here with one agent of ``nn.Linear`` layers.
@@ -457,7 +465,7 @@ def train_ddpg(train_data: dict, config: DDPGConfig = DDPGConfig(), *,
     dict of per-epoch lists with keys LOG_COLUMNS (validation NaN without a callback).
     """
     n = check_data(train_data, config)
-    learner = AgentLearner(config, train_data, device)
+    learner = AgentLearner(config, train_data, device, compile_step)
     folder = Path(checkpoint_dir) if checkpoint_dir is not None else None
     fingerprint = data_fingerprint(train_data) if folder is not None else None
     settle_checkpoints([folder])

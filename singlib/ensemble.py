@@ -43,6 +43,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .compiled_step import CompiledStep, check_compilable
 from .config import DDPGConfig, NetworkSizes
 from .ddpg import IMITATION_KEY, Batch, DDPGAgent, critic_view, ddpg_step, to_tensors
 from .ddpg_training import (
@@ -147,10 +148,12 @@ class EnsembleNetworks:
     configs: one DDPGConfig per member, equal except ``seed``; sizes: the data's widths (``data_sizes``). Member k
     starts from ``DDPGAgent(configs[k], sizes)``.
     ``agents[k]`` is a single-agent ``DDPGAgent`` of member k on the CPU, kept for files and validation:
-    ``sync_member(k)`` copies the stacked weights into it. ``update(batch)`` is ``ddpg.ddpg_step`` on them.
+    ``sync_member(k)`` copies the stacked weights into it. ``update(batch)`` is ``ddpg.ddpg_step`` on them, or with
+    ``compile_step`` the same step compiled (``singlib.compiled_step.CompiledStep``).
     """
 
-    def __init__(self, configs: Sequence[DDPGConfig], sizes: NetworkSizes, device="cpu", fused: bool | None = None):
+    def __init__(self, configs: Sequence[DDPGConfig], sizes: NetworkSizes, device="cpu", fused: bool | None = None,
+                 compile_step: bool = False):
         self.configs = list(configs)
         if not self.configs:
             raise ValueError("an ensemble needs at least one member")
@@ -180,6 +183,8 @@ class EnsembleNetworks:
         """(K,) lambda of every member (DDPG+BC); zeros without imitation."""
         self._loaded_steps: dict[int, tuple] = {}
         """member -> (actor, critic) Adam step of the checkpoint it was loaded from (``load_member``)."""
+        self.compiled = (CompiledStep(self, self.actor_opt, self.critic_opt, c, stacked=True)
+                         if compile_step else None)
 
     def update(self, batch: Batch) -> torch.Tensor:
         """One DDPG step of every member, each on its own rows: ``ddpg.ddpg_step`` on the stacked networks, with
@@ -189,6 +194,8 @@ class EnsembleNetworks:
         reward (K, B), done (K, B), next_* like the current ones, heuristic_action (K, B, 2) or None. Returns (K, 6)
         statistics (no gradient), columns ``ddpg.STAT_NAMES``, each what ``ddpg.update`` returns for that member.
         """
+        if self.compiled is not None:
+            return self.compiled(batch, self.imitation_weights)
         return ddpg_step(self, self.actor_opt, self.critic_opt, batch, self.config, self.imitation_weights)
 
     # --- members <-> single agents -----------------------------------------------------------
@@ -354,7 +361,7 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
                    validates: Sequence[Callable[[DDPGAgent, int], float] | None] | None = None,
                    checkpoint_dirs: Sequence | None = None, progress: bool = True, device="cpu",
                    fused: bool | None = None, until: Sequence[int] | None = None,
-                   heuristic_actions: Sequence[np.ndarray] | None = None):
+                   heuristic_actions: Sequence[np.ndarray] | None = None, compile_step: bool = False):
     """Train K agents together; member k is what ``train_ddpg(data_k, configs[k], validate=validates[k],
     checkpoint_dir=checkpoint_dirs[k])`` trains, with data_k = train_data with ``reward`` = rewards[k] (and
     ``heuristic_action`` = heuristic_actions[k]).
@@ -371,7 +378,8 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
     continue together (the weights then differ slightly from a run that trained them together throughout).
     until: optional, per member, the epoch to stop at (default
     ``configs[k].epochs``; a later call with the full schedule continues from there).
-    device: 'cpu', 'cuda' or 'auto'. fused: fused Adam (default True).
+    device: 'cpu', 'cuda' or 'auto'. fused: fused Adam (default True). compile_step: the step compiled
+    (``singlib.compiled_step``, ``--compile``; ValueError before any work where inductor cannot compile here).
 
     Returns [(agent, history)] per member, as ``train_ddpg`` returns them.
     """
@@ -380,6 +388,8 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
     if k_members == 0:
         raise ValueError("train_ensemble needs at least one config")
     check_compatible(configs)
+    if compile_step:
+        check_compilable()
     rewards = list(rewards) if rewards is not None else [train_data["reward"]] * k_members
     validates = list(validates) if validates is not None else [None] * k_members
     folders = [Path(d) if d is not None else None for d in (checkpoint_dirs or [None] * k_members)]
@@ -423,7 +433,7 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
         stop = min([*ahead, *(until[k] for k in group)])
         if stacked_data is None:
             stacked_data = StackedData(shared, rewards, configs[0], resolve_device(device), heuristic_actions)
-        nets = EnsembleNetworks([configs[k] for k in group], sizes, device, fused)
+        nets = EnsembleNetworks([configs[k] for k in group], sizes, device, fused, compile_step)
         learner = EnsembleLearner(nets, stacked_data.for_members(group))
         histories = train_epochs(learner, [configs[k] for k in group], n, stop,
                                  validates=[validates[k] for k in group], folders=[folders[k] for k in group],

@@ -30,6 +30,7 @@ from . import figures
 from .agents import LEARNED_POLICIES, make_policy, run_name, shipped_model
 from .ddpg_training import load_actor
 from .autoencoder import load_autoencoder
+from .compiled_step import check_compilable
 from .config import PRESETS, AutoencoderConfig, DatasetConfig, DDPGConfig, ReproductionConfig, __version__
 from .dataset import collect
 from .env import SingulationEnv
@@ -72,6 +73,8 @@ class ReproductionRun:
     """Where the autoencoder and the agents train: 'cpu', 'cuda' or 'auto' (``singlib.device``)."""
     ae_threads: int | str = "all"
     """Torch threads of the autoencoder stage: 'all' (every core: the stage runs alone) or a number."""
+    compile_step: bool = False
+    """The agents' DDPG step compiled (``singlib.compiled_step``, ``--compile``): the same arithmetic to rounding."""
     timings: dict = field(default_factory=dict)
 
     @property
@@ -438,6 +441,8 @@ def write_run_records(out: Path, command: str) -> Path:
 def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> Path:
     """Run every stage into settings.out; returns the path of results.md."""
     out = check_writable(settings.out, "reproduction", folder=True)
+    if settings.compile_step and not settings.quick:
+        check_compilable()                                # before the stages, not when the agents stage begins
     out.mkdir(parents=True, exist_ok=True)
     _load_timings(settings)
     if settings.quick:
@@ -470,7 +475,8 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
                                                       workers=settings.workers, progress=settings.progress,
                                                       ddpg=settings.ddpg,
                                                       validation_scenes=settings.config.validation_scenes,
-                                                      device=settings.device),
+                                                      device=settings.device,
+                                                      compile_step=settings.compile_step),
                f"train {len(LEARNED_POLICIES) * len(settings.seeds)} agents ({settings.ddpg.epochs} epochs each)")
         runs = {p: [agents / run_name(p, s) for s in settings.seeds] for p in LEARNED_POLICIES}  # one folder an agent
         models = {p: [run / "actor.pt" for run in folders] for p, folders in runs.items()}

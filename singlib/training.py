@@ -49,6 +49,7 @@ from .autoencoder import (
 )
 from .config import BACKENDS, ENSEMBLE_THREADS, REPRODUCTION, SingulationConfig
 from .dataset import load_dataset
+from .compiled_step import check_compilable
 from .ddpg import DDPGAgent, DDPGConfig
 from .ddpg_training import CHECKPOINT_FORMAT, load_agent, read_saved_config, save_actor, train_ddpg
 from .ensemble import train_ensemble
@@ -226,16 +227,19 @@ def save_last_actor(out_dir, report: dict, regenerate: str | None = None) -> Pat
 
 def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, config: DDPGConfig = DDPGConfig(),
                 validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True,
-                device="cpu") -> dict:
+                device="cpu", compile_step: bool = False) -> dict:
     """Train one agent (reward ``scheme``, seed ``config.seed``) and write out_dir/{last,best}.pt, log.csv,
     config.json, actor.pt, actor_last.pt, report.json.
 
     Resumes from out_dir/last.pt. Returns a report with the best epoch and its validation success. A config with
     ``method`` / ``imitation`` / ``imitation_weight`` trains an agent beyond the paper (behaviour cloning, DDPG+BC;
     ``singlib.agents.AGENT_KINDS``). The networks' widths are the data's (``singlib.ddpg_training.data_sizes``).
+    compile_step: the step compiled (``singlib.compiled_step``, ``--compile``).
     """
     _check_scheme(scheme)
     out_dir = check_writable(out_dir, "agent's checkpoints", folder=True)    # before the training, not after it
+    if compile_step:
+        check_compilable()
     start = time.perf_counter()
     actor_input = ActorInput(autoencoder_path)
     dataset = load_dataset(dataset_dir)
@@ -243,7 +247,7 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, config: DDP
                            progress=progress)
     validate = validation_callback(actor_input, validation_scenes) if validation_scenes else None
     _, history = train_ddpg(data, config, validate=validate, checkpoint_dir=Path(out_dir), progress=progress,
-                            device=device)
+                            device=device, compile_step=compile_step)
     return finish_agent(out_dir, scheme, config.seed, config, history, transitions=len(dataset),
                         dataset_dir=dataset_dir,
                         autoencoder_path=autoencoder_path, validation_scenes=validation_scenes,
@@ -290,7 +294,7 @@ class Member(NamedTuple):
 
 def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg: DDPGConfig = DDPGConfig(),
                 validation_scenes: int = REPRODUCTION.validation_scenes, progress: bool = True, device="cpu",
-                threads: int | None = 1, until: int | None = None) -> list[dict]:
+                threads: int | None = 1, until: int | None = None, compile_step: bool = False) -> list[dict]:
     """Train a slice of agents as one batched ensemble; members: [(reward scheme or trained policy, seed[, lambda])]
     (``Member.of``), all of one method (DDPG or behaviour cloning). ddpg: the config every member shares (its seed,
     method and imitation are each member's: ``Member.config``).
@@ -298,7 +302,8 @@ def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg: DDPGConfi
     Each agent goes to out_dir/<policy>_seed<seed>/ (``Member.folder_name``) with the files of ``train_agent`` and
     resumes from them.
     threads: torch threads for this call (restored after; None leaves them). until: stop every member after this
-    epoch (default: the schedule's last; a later call continues from there). Returns the reports of the members
+    epoch (default: the schedule's last; a later call continues from there). compile_step: the step compiled
+    (``singlib.compiled_step``, ``--compile``). Returns the reports of the members
     that reached the schedule's last epoch (actor.pt, actor_last.pt and report.json are written for those only),
     in member order.
     """
@@ -319,7 +324,7 @@ def train_slice(dataset_dir, autoencoder_path, out_dir, members, ddpg: DDPGConfi
         stop = epochs if until is None else min(int(until), epochs)
         results = train_ensemble(data, configs, rewards=[rewards[m.reward] for m in members],
                                  validates=[validate] * len(members), checkpoint_dirs=folders, progress=progress,
-                                 device=device, until=[stop] * len(members),
+                                 device=device, until=[stop] * len(members), compile_step=compile_step,
                                  heuristic_actions=[heuristic[c.imitation] for c in configs] if imitated else None)
     seconds = time.perf_counter() - start
     if stop < epochs:
@@ -497,7 +502,7 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
                workers: int = REPRODUCTION.workers, ddpg: DDPGConfig = DDPGConfig(),
                validation_scenes: int = REPRODUCTION.validation_scenes,
                progress: bool = True, backend: str = BACKENDS[0], address: str | None = None, device="cpu",
-               threads: int = ENSEMBLE_THREADS, members=None) -> list[dict]:
+               threads: int = ENSEMBLE_THREADS, members=None, compile_step: bool = False) -> list[dict]:
     """Train an agent for every (reward, seed) as batched ensembles on ``workers`` cores; each agent resumes from
     its folder.
 
@@ -514,7 +519,8 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
     members: instead of rewards x seeds, any list of agents, (policy or reward scheme, seed[, lambda]) each
     (``Member.of``), e.g. [('bc-es', 0), ('rl-bc-les', 0, 1.0)]: the agents beyond the paper. Members of different
     methods (DDPG, behaviour cloning) cannot stack: each method's members are planned and run in turn, in order of
-    first appearance.
+    first appearance. compile_step: every job's step compiled (``singlib.compiled_step``, ``--compile``; each
+    process compiles it once).
     Returns the reports in (reward, seed) order (``members``' order).
     """
     if backend not in BACKENDS:
@@ -522,6 +528,8 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
     if backend == "ray" and importlib.util.find_spec("ray") is None:
         raise ValueError("the ray backend needs Ray, which is not installed: pip install 'singlib[cluster]'")
     check_writable(out_dir, "agents", folder=True)
+    if compile_step:
+        check_compilable()                                    # here, not in each job after the data is read
     members = [Member.of(m) for m in (members if members is not None else [(r, s) for r in rewards for s in seeds])]
     configs = [m.config(ddpg) for m in members]                     # a bad combination fails here, before the work
     if len(set(members)) != len(members):
@@ -533,7 +541,7 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
     epochs = configs[0].epochs
     common = {"dataset_dir": str(dataset_dir), "autoencoder_path": str(autoencoder_path), "out_dir": str(out_dir),
               "ddpg": ddpg, "validation_scenes": validation_scenes, "device": str(device),
-              "threads": threads}
+              "threads": threads, "compile_step": bool(compile_step)}
     done = []
     for method in dict.fromkeys(c.method for c in configs):
         group = [tuple(m) for m, c in zip(members, configs, strict=True) if c.method == method]
