@@ -1,6 +1,7 @@
 """What the batched trainer and the autoencoder's threads buy: ms per agent-step, AE epoch, side by side.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_ensemble.py [--repeats 3] [--steps 120] [--ks 1 3 9] [--skip-ae]
+        [--skip-compiled]
 
 * DDPG at the paper's sizes (batch 32; actor 260 -> 512 -> 512 -> 512 -> 2, critic 146 -> 512 -> 512 -> 512 -> 1),
   one torch thread, each variant with its batch gather:
@@ -13,13 +14,18 @@
     the freshly written weights may still be in cache; the same numbers, bit for bit, since the two are
     independent);
   - ``K=k matmuls``: only the step's matrix multiplies (every ``bmm`` of the forward and backward passes, of the
-    same shapes, on preallocated tensors): the floor the rest of the step adds to.
+    same shapes, on preallocated tensors): the floor the rest of the step adds to;
+  - ``single agent compiled``, ``K=k compiled``: the same trainers' step compiled (``--compile``,
+    ``singlib.compiled_step``: the update written out by hand, compiled by torch.compile, fed to the same fused
+    Adam), compiled during the warm-up (not timed); printed beside its ratio to the step it replaces and to the
+    matmul floor (left out with ``--skip-compiled`` or where inductor cannot compile).
   Each variant runs about ``--steps`` agent-steps per repeat, the variants interleaved within every repeat so that
   the machine's load hits them alike; the best repeat counts (CPU time of this process). Printed: ms per step, ms
   per agent-step, the ratio to the matmul floor of the same K, and the projection to 50 epochs of 100 000
   transitions for 9 agents on 1 and 2 cores.
 * The equivalence at these sizes: the largest weight difference between K = 3 members and 3 single agents after
-  1 and ``--steps`` steps, beside what one ulp of difference in the critic's weights grows to.
+  1 and ``--steps`` steps, and between K = 3 members stepped by the compiled step and by ``ddpg_step``, beside what
+  one ulp of difference in the critic's weights grows to.
 * The autoencoder: one epoch of ``--ae-images`` synthetic scenes through ``train_autoencoder`` at 1 and 2
   threads, with and without fused Adam, projected to the reproduction's 21 535 training images.
 """
@@ -44,6 +50,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_learning import synthetic_codes, synthetic_transitions
 
 from singlib.autoencoder import AutoencoderConfig, train_autoencoder
+from singlib.compiled_step import compile_problem
 from singlib.ddpg import (
     DDPGConfig,
     actor_loss,
@@ -167,9 +174,11 @@ class MatmulRunner:
             torch.bmm(a, b, out=out)
 
 
-def runners_for(config: DDPGConfig, data: dict, ks) -> dict:
+def runners_for(config: DDPGConfig, data: dict, ks, compiled: bool = False) -> dict:
     n = len(data["reward"])
     out = {"single agent": (Runner(AgentLearner(config, data), [config], n), 1)}
+    if compiled:
+        out["single agent compiled"] = (Runner(AgentLearner(config, data, compile_step=True), [config], n), 1)
     for k in ks:
         configs = [replace(config, seed=s) for s in range(k)]
         rewards = member_rewards(data, k)
@@ -178,6 +187,10 @@ def runners_for(config: DDPGConfig, data: dict, ks) -> dict:
             learner = EnsembleLearner(EnsembleNetworks(configs, DEFAULT_SIZES),
                                       StackedData(data, rewards, config, "cpu"))
             out[f"K={k}{suffix}"] = (Runner(learner, configs, n, step), k)
+        if compiled:
+            learner = EnsembleLearner(EnsembleNetworks(configs, DEFAULT_SIZES, compile_step=True),
+                                      StackedData(data, rewards, config, "cpu"))
+            out[f"K={k} compiled"] = (Runner(learner, configs, n), k)
         out[f"K={k} matmuls"] = (MatmulRunner(config, k), k)
     return out
 
@@ -189,11 +202,11 @@ def member_rewards(data: dict, k: int) -> list:
     return [rewards[i % 3] for i in range(k)]
 
 
-def bench_ddpg(steps: int, repeats: int, ks) -> dict:
+def bench_ddpg(steps: int, repeats: int, ks, compiled: bool = False) -> dict:
     """{variant: (CPU ms a step, K)}, the best of ``repeats`` interleaved windows of about ``steps`` agent-steps."""
     config = DDPGConfig(batch_size=32)
     data = synthetic_transitions(32 * 200, DEFAULT_SIZES.actor_dim)
-    runners = runners_for(config, data, ks)
+    runners = runners_for(config, data, ks, compiled)
     with flushed_denormals():                         # as both trainers run
         for runner, _ in runners.values():            # warm-up
             for _ in range(10):
@@ -232,6 +245,27 @@ def equivalence(steps: int) -> tuple[float, float]:
         if step in (0, steps - 1):
             after.append(max(weight_difference(ensemble.learner.member(k), single.learner.member(0))
                              for k, single in enumerate(singles)))
+    return after[0], after[-1]
+
+
+def compiled_equivalence(steps: int) -> tuple[float, float]:
+    """Largest |weight difference| between 3 stacked members stepped by the compiled step and by ``ddpg_step``,
+    after 1 and ``steps`` steps."""
+    config = DDPGConfig(batch_size=32)
+    data = synthetic_transitions(32 * steps, DEFAULT_SIZES.actor_dim)
+    configs = [replace(config, seed=s) for s in range(3)]
+    rewards = member_rewards(data, 3)
+    n = len(data["reward"])
+    eager, compiled = (Runner(EnsembleLearner(EnsembleNetworks(configs, DEFAULT_SIZES, compile_step=flag),
+                                              StackedData(data, rewards, config, "cpu")), configs, n)
+                       for flag in (False, True))
+    after = []
+    for step in range(steps):
+        eager.step()
+        compiled.step()
+        if step in (0, steps - 1):
+            after.append(max(weight_difference(eager.learner.member(k), compiled.learner.member(k))
+                             for k in range(3)))
     return after[0], after[-1]
 
 
@@ -275,18 +309,24 @@ def main():
     parser.add_argument("--ae-images", type=int, default=256)
     parser.add_argument("--skip-ae", action="store_true")
     parser.add_argument("--skip-equivalence", action="store_true")
+    parser.add_argument("--skip-compiled", action="store_true", help="leave out the compiled step (--compile)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, {os.cpu_count()} cores, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}, "
           f"best of {args.repeats} x ~{args.steps} agent-steps, variants interleaved, CPU time of this process")
 
+    problem = None if args.skip_compiled else compile_problem()
+    compiled = not args.skip_compiled and problem is None
+    if problem is not None:
+        print(f"the compiled step is left out: inductor cannot compile here ({problem})")
     print("\n== DDPG, batch 32, 3 x 512 (actor 260 -> 2, critic 146 -> 1), one thread ==")
-    figures = bench_ddpg(args.steps, args.repeats, args.ks)
+    figures = bench_ddpg(args.steps, args.repeats, args.ks, compiled)
     steps = 50 * math.ceil(DATASET / 32)
     flops = MatmulRunner(DDPGConfig(batch_size=32), 1).flops
     for name, (ms, k) in figures.items():
         per_agent = ms / k
-        floor = figures.get(f"K={k} matmuls", (math.nan, k))[0] / k if name != "single agent" else math.nan
+        floor = (figures.get(f"K={k} matmuls", (math.nan, k))[0] / k if not name.startswith("single agent")
+                 else math.nan)
         minutes = AGENTS * steps * per_agent / 1000 / 60
         extra = (f", {flops / per_agent / 1e6:5.1f} GFLOP/s" if name.endswith("matmuls")
                  else f", {per_agent / floor:4.2f} x its matmuls" if not math.isnan(floor) else "")
@@ -295,10 +335,22 @@ def main():
     for k in args.ks:
         now, before, early = (figures[f"K={k}{suffix}"][0] for suffix in ("", " before", " targets early"))
         print(f"K={k}: ddpg_step / the step before: {now / before:4.2f}; targets early / ddpg_step: {early / now:4.2f}")
+    if compiled:
+        single, single_compiled = figures["single agent"][0], figures["single agent compiled"][0]
+        print(f"single agent: compiled {single_compiled:6.2f} ms an agent-step, {single_compiled / single:4.2f} x "
+              f"its ddpg_step ({single:6.2f})")
+        for k in args.ks:
+            now, fast, floor = (figures[f"K={k}{suffix}"][0] / k for suffix in ("", " compiled", " matmuls"))
+            print(f"K={k}: compiled {fast:6.2f} ms an agent-step, {fast / now:4.2f} x its ddpg_step ({now:6.2f}), "
+                  f"{fast / floor:4.2f} x its matmuls ({floor:6.2f}; ddpg_step {now / floor:4.2f} x)")
     if not args.skip_equivalence:
         one, many = equivalence(args.steps)
         print(f"equivalence, 3 members vs 3 single agents: max |weight difference| {one:.2e} after 1 step, "
               f"{many:.2e} after {args.steps}")
+        if compiled:
+            one, many = compiled_equivalence(args.steps)
+            print(f"equivalence, 3 members compiled vs ddpg_step: max |weight difference| {one:.2e} after 1 step, "
+                  f"{many:.2e} after {args.steps}")
         one, many = rounding_reference(args.steps)
         print(f"reference, a single agent vs itself with its critic weights one ulp apart: {one:.2e} after 1 step, "
               f"{many:.2e} after {args.steps} (Adam's normalised steps carry rounding differences far)")
