@@ -35,6 +35,7 @@ import torch
 
 from .config import DDPGConfig
 from .ddpg import Batch, soft_update
+from .device import resolve_device
 
 # ------------------------------------------------------------------------------------------------
 # The layers, written out: ``stacked`` is K members with weights (K, in, out) (``singlib.ensemble.StackedMLP``),
@@ -146,14 +147,14 @@ def actor_gradients(actor_w, actor_b, critic_w, critic_b, actor_obs, full_state,
 
 
 @functools.cache
-def compile_problem() -> str | None:
-    """None where ``torch.compile`` (inductor) compiles and runs a small function on the CPU in this process, else
-    why not, in one line (e.g. no C++ compiler). Tried once per process."""
+def compile_problem(device_type: str = "cpu") -> str | None:
+    """None where ``torch.compile`` (inductor) compiles and runs a small function on this device type ('cpu',
+    'cuda') in this process, else why not, in one line (e.g. no C++ compiler, no Triton). Tried once per process."""
     try:
         probe = torch.compile(lambda x: torch.relu(x * 2.0 + 1.0).sum(-1), backend="inductor", fullgraph=True,
                               dynamic=False)
         with torch.no_grad():
-            value = probe(torch.ones(2, 3))
+            value = probe(torch.ones(2, 3, device=device_type)).cpu()
         if not torch.equal(value, torch.full((2,), 9.0)):
             return f"a compiled test function gave {value.tolist()}, not [9.0, 9.0]"
     except Exception as error:                 # any failure (no compiler, a compiler that fails) means "cannot"
@@ -162,11 +163,13 @@ def compile_problem() -> str | None:
     return None
 
 
-def check_compilable() -> None:
-    """ValueError (one line) where the compiled step cannot run here (``compile_problem``)."""
-    problem = compile_problem()
+def check_compilable(device="cpu") -> None:
+    """ValueError (one line) where the compiled step cannot run on ``device`` ('cpu', 'cuda', 'auto', a
+    torch.device) here (``compile_problem``)."""
+    device_type = resolve_device(device).type
+    problem = compile_problem(device_type)
     if problem is not None:
-        raise ValueError(f"--compile needs torch.compile's inductor backend, which fails here "
+        raise ValueError(f"--compile needs torch.compile's inductor backend, which fails here on the {device_type} "
                          f"(torch {torch.__version__}): {problem}; train without --compile")
 
 
@@ -205,9 +208,9 @@ class CompiledStep:
     steps is seen. ValueError (one line) where inductor cannot compile here (``check_compilable``)."""
 
     def __init__(self, nets, actor_opt, critic_opt, config: DDPGConfig, stacked: bool):
-        check_compilable()
         self.nets, self.actor_opt, self.critic_opt = nets, actor_opt, critic_opt
         self.config, self.stacked = config, bool(stacked)
+        check_compilable(next(self._layers("actor").parameters()).device)
 
     def _layers(self, name: str):
         """The layers of network ``name`` (actor, critic, actor_target, critic_target): the stacked module, or the

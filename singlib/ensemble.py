@@ -389,7 +389,7 @@ def train_ensemble(train_data: dict, configs: Sequence[DDPGConfig], *, rewards: 
         raise ValueError("train_ensemble needs at least one config")
     check_compatible(configs)
     if compile_step:
-        check_compilable()
+        check_compilable(device)
     rewards = list(rewards) if rewards is not None else [train_data["reward"]] * k_members
     validates = list(validates) if validates is not None else [None] * k_members
     folders = [Path(d) if d is not None else None for d in (checkpoint_dirs or [None] * k_members)]

@@ -442,7 +442,7 @@ def reproduce(settings: ReproductionRun, command: str = "singlib reproduce") -> 
     """Run every stage into settings.out; returns the path of results.md."""
     out = check_writable(settings.out, "reproduction", folder=True)
     if settings.compile_step and not settings.quick:
-        check_compilable()                                # before the stages, not when the agents stage begins
+        check_compilable(settings.device)                 # before the stages, not when the agents stage begins
     out.mkdir(parents=True, exist_ok=True)
     _load_timings(settings)
     if settings.quick:

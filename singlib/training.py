@@ -239,7 +239,7 @@ def train_agent(dataset_dir, autoencoder_path, scheme: str, out_dir, config: DDP
     _check_scheme(scheme)
     out_dir = check_writable(out_dir, "agent's checkpoints", folder=True)    # before the training, not after it
     if compile_step:
-        check_compilable()
+        check_compilable(device)
     start = time.perf_counter()
     actor_input = ActorInput(autoencoder_path)
     dataset = load_dataset(dataset_dir)
@@ -529,7 +529,7 @@ def train_many(dataset_dir, autoencoder_path, out_dir, rewards=REWARD_SCHEMES, s
         raise ValueError("the ray backend needs Ray, which is not installed: pip install 'singlib[cluster]'")
     check_writable(out_dir, "agents", folder=True)
     if compile_step:
-        check_compilable()                                    # here, not in each job after the data is read
+        check_compilable(device)                              # here, not in each job after the data is read
     members = [Member.of(m) for m in (members if members is not None else [(r, s) for r in rewards for s in seeds])]
     configs = [m.config(ddpg) for m in members]                     # a bad combination fails here, before the work
     if len(set(members)) != len(members):
