@@ -374,8 +374,8 @@ def _add_quiet(parser, what: str = "progress bars"):
 
 
 COMPILE_HELP = ("the agents' DDPG step written out by hand and compiled by torch.compile, once per process "
-                "(singlib.compiled_step): the same arithmetic to float rounding, 10-17 %% faster on the CPU, a first "
-                "compile of tens of seconds; needs a C++ compiler (default: off, the eager step)")
+                "(singlib.compiled_step): the same arithmetic to float rounding, a few to ten per cent faster on the "
+                "CPU after a first compile of tens of seconds; needs a C++ compiler (default: off, the eager step)")
 
 
 def _add_compile(parser):

@@ -22,8 +22,15 @@ run chooses the same best epochs). Deterministic as the eager step is: the same 
 thread count give the same bits every run (the generated code and its order of sums are fixed by the shapes and
 the thread count at compile time).
 
-Why opt-in. It saves 10-17 % of a step on the CPU here (``benchmarks/bench_ensemble.py``, docs/performance.md),
-below the 15 % and the exact equality that would make it the default; a first compile costs tens of seconds.
+Why opt-in. It took 0.78-1.02 of ``ddpg_step``'s time on this project's busy 2-core CPU (0.94 at K = 5 and 9 in the
+longest run; ``benchmarks/bench_ensemble.py``, docs/performance.md): what is left above the matrix multiplies is
+mostly the fused Adam steps and the soft update, which it runs unchanged. That is below the 15 % and the exact
+equality that would make it the default, and a first compile costs tens of seconds to minutes a process.
+
+Shapes. Each shape compiles once a process (``dynamic=False``): the full batch and the epoch's last, shorter one, for
+each K. More than torch's recompile limit (8) of them in one process run the same functions uncompiled, with
+torch's warning. Devices: the CPU (needs a C++ compiler) is what is tested; on a GPU inductor needs Triton
+(``check_compilable`` tries the device first).
 """
 
 from __future__ import annotations

@@ -161,8 +161,12 @@ def test_an_ensemble_run_chooses_the_same_epochs_and_repeats_its_bits():
                    for x, y in zip(getattr(a, net).parameters(), getattr(b, net).parameters(), strict=True))
 
 
+def no_compiler(device_type: str) -> str:
+    return "InvalidCxxCompiler: No working C++ compiler found"
+
+
 def test_without_a_compiler_compile_fails_in_one_line(monkeypatch):
-    monkeypatch.setattr(compiled_step, "compile_problem", lambda device_type: "InvalidCxxCompiler: No working C++ compiler found")
+    monkeypatch.setattr(compiled_step, "compile_problem", no_compiler)
     with pytest.raises(ValueError, match=r"^--compile needs torch.compile's inductor backend") as error:
         check_compilable()
     assert "\n" not in str(error.value)
@@ -173,7 +177,7 @@ def test_without_a_compiler_compile_fails_in_one_line(monkeypatch):
 def test_the_command_refuses_compile_in_one_line_without_a_compiler(tmp_path, monkeypatch, capsys):
     from singlib.cli import main
 
-    monkeypatch.setattr(compiled_step, "compile_problem", lambda device_type: "InvalidCxxCompiler: No working C++ compiler found")
+    monkeypatch.setattr(compiled_step, "compile_problem", no_compiler)
     code = main(["train", "--reward", "es", "--dataset", str(tmp_path / "data"), "--autoencoder",
                  str(tmp_path / "ae.pt"), "--out", str(tmp_path / "agent"), "--compile", "--quiet"])
     err = capsys.readouterr().err
