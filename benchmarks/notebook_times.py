@@ -105,7 +105,10 @@ def time_fresh_clone() -> dict:
     """Seconds of ``bash run.sh`` in a fresh clone of HEAD: its set-up, then its quick reproduction."""
     with tempfile.TemporaryDirectory() as scratch:
         clone = Path(scratch) / "singlib"
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], check=True, capture_output=True,
+                              text=True).stdout.strip()
         subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
+        subprocess.run(["git", "-C", str(clone), "checkout", "--quiet", head], check=True)
         start = time.perf_counter()
         set_up = None
         process = subprocess.Popen(["bash", "run.sh"], cwd=clone, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
