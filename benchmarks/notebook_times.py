@@ -111,8 +111,10 @@ def time_fresh_clone() -> dict:
         subprocess.run(["git", "-C", str(clone), "checkout", "--quiet", head], check=True)
         start = time.perf_counter()
         set_up = None
+        # The clone's own venv and code, as a newcomer's shell has them: none of this process's Python settings.
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "SINGLIB_FAST", "VIRTUAL_ENV")}
         process = subprocess.Popen(["bash", "run.sh"], cwd=clone, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   text=True, encoding="utf-8", errors="replace")
+                                   text=True, encoding="utf-8", errors="replace", env=env)
         for line in process.stdout:
             if set_up is None and line.startswith("[run.sh] set up in"):
                 set_up = time.perf_counter() - start
@@ -135,8 +137,8 @@ def write_tables(record: dict) -> list[str]:
     for name, times in record["notebooks"].items():
         path = NOTEBOOKS / f"{name}.ipynb"
         text = path.read_text(encoding="utf-8")
-        new = HEADER.sub(lambda m: f"{m[1]}{stated(times['normal_s'])} ({stated(times['fast_s'])} in fast mode)",
-                         text, count=1)
+        row = f"{stated(times['normal_s'])} ({stated(times['fast_s'])} in fast mode)"
+        new = HEADER.sub(lambda m, row=row: m[1] + row, text, count=1)
         if new != text:
             path.write_text(new, encoding="utf-8", newline="\n")
             changed.append(path.name)
