@@ -54,10 +54,10 @@ def test_the_course_page_states_the_measured_times_and_that_a_busy_machine_multi
 
 def test_the_readme_states_the_measured_fresh_clone_times():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    match = re.search(r"set-up takes about (\d+) min and the quick run about (\d+) min", readme)
-    assert match, "README: no 'set-up takes about N min and the quick run about M min'"
+    match = re.search(r"set-up takes about (\d+ s) and the quick run about (\d+ s)", " ".join(readme.split()))
+    assert match, "README: no 'set-up takes about N s and the quick run about M s'"
     clone = RECORD["fresh_clone"]
-    assert (int(match[1]), int(match[2])) == (round(clone["setup_s"] / 60), round(clone["quick_run_s"] / 60))
+    assert (match[1], match[2]) == (notebook_times.stated(clone["setup_s"]), notebook_times.stated(clone["quick_run_s"]))
 
 
 def test_writing_the_tables_changes_nothing_when_they_agree(monkeypatch, tmp_path):
