@@ -22,6 +22,15 @@ def _median_ms(samples) -> float:
     return float(np.median(samples) * 1e3)
 
 
+def _raw_physics_step_s(env: SingulationEnv, steps: int = 240) -> float:
+    """The physics limit: seconds of one raw pymunk ``space.step`` on the env's current scene, with nothing else."""
+    space = env.sim.space
+    start = time.perf_counter()
+    for _ in range(steps):
+        space.step(env.config.time_step)
+    return (time.perf_counter() - start) / steps
+
+
 def run_benchmark(resets: int = 200, pushes: int = 500, seed: int = 0, progress: bool = True) -> dict:
     """Time resets, pushes, raw physics steps and the empty space map; returns the figures as a dict."""
     env = SingulationEnv()
@@ -48,15 +57,12 @@ def run_benchmark(resets: int = 200, pushes: int = 500, seed: int = 0, progress:
         esm_s.append(time.perf_counter() - start)
         bar.update()
         if terminated or truncated:
-            # The physics limit: raw space.step on this scene, with nothing else.
-            space = env.sim.space
-            start = time.perf_counter()
-            for _ in range(240):
-                space.step(env.config.time_step)
-            raw_step_s.append((time.perf_counter() - start) / 240)
+            raw_step_s.append(_raw_physics_step_s(env))
             episode += 1
             env.reset(seed=seed + 10_000 + episode)
     bar.close()
+    if not raw_step_s:                       # fewer pushes than one episode: the scene the pushes ended on
+        raw_step_s.append(_raw_physics_step_s(env))
     raw = float(np.median(raw_step_s))
     return {
         "reset_ms": _median_ms(reset_s),

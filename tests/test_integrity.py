@@ -286,6 +286,7 @@ def test_ctrl_c_between_the_two_renames_leaves_a_matching_pair(tmp_path, monkeyp
     """The file and its sidecar are renamed with Ctrl-C held back: an interrupt lands before or after both."""
     import os
     import signal
+    import threading
 
     from singlib import files
 
@@ -295,6 +296,9 @@ def test_ctrl_c_between_the_two_renames_leaves_a_matching_pair(tmp_path, monkeyp
 
     def replace_then_ctrl_c(source, target):
         real_replace(source, target)
+        # os.replace is patched for the whole process: only this write's renames count, not a thread's elsewhere
+        if threading.current_thread() is not threading.main_thread() or Path(target).parent != tmp_path:
+            return
         calls.append(target)
         if len(calls) == 1:
             os.kill(os.getpid(), signal.SIGINT)              # Ctrl-C right after the file, before its sidecar

@@ -57,7 +57,8 @@ def test_the_readme_states_the_measured_fresh_clone_times():
     match = re.search(r"set-up takes about (\d+ s) and the quick run about (\d+ s)", " ".join(readme.split()))
     assert match, "README: no 'set-up takes about N s and the quick run about M s'"
     clone = RECORD["fresh_clone"]
-    assert (match[1], match[2]) == (notebook_times.stated(clone["setup_s"]), notebook_times.stated(clone["quick_run_s"]))
+    stated = notebook_times.stated
+    assert (match[1], match[2]) == (stated(clone["setup_s"]), stated(clone["quick_run_s"]))
 
 
 def test_writing_the_tables_changes_nothing_when_they_agree(monkeypatch, tmp_path):
