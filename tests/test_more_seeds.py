@@ -22,22 +22,25 @@ def test_rl_and_rl_bc_es_train_first(more_seeds):
     assert more_seeds.COMMITTED_SEEDS == (0, 1, 2)
 
 
-def test_a_finished_agent_is_published_beside_the_committed_seeds(more_seeds, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    run, records = tmp_path / "runs" / "paper", tmp_path / "results" / "paper"
+def finished_agent(run, report: dict):
+    """A finished RL seed-3 agent in ``run``: its files (each with a digest), ``report`` and both evaluations."""
     agent = run / "agents" / "rl_seed3"
-    agent.mkdir(parents=True)
+    agent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(agent / "config.json", {"config": {"epochs": 50}}, digest=True)
     atomic_write_text(agent / "log.csv", "epoch,validation\n1,0.9\n", digest=True)
     for name in ("actor.pt", "actor_last.pt"):
         atomic_write_bytes(agent / name, name.encode(), digest=True)
-    atomic_write_text(agent / "report.json", json.dumps({"policy": "rl", "seed": 3, "dataset": str(run / "dataset"),
-                                                         "autoencoder_path": str(run / "autoencoder.pt")}),
-                      digest=True)
+    atomic_write_text(agent / "report.json", json.dumps({"policy": "rl", "seed": 3, **report}), digest=True)
     for suffix in ("", "_last"):
         evaluation = {"policy": "rl", "episodes": 2, "success_rate": 0.5, "records": [],
                       "model": f"runs/paper/agents/rl_seed3/actor{suffix}.pt"}
         save_results(evaluation, run / "evaluations" / f"rl_3{suffix}.json")
+
+
+def test_a_finished_agent_is_published_beside_the_committed_seeds(more_seeds, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    run, records = tmp_path / "runs" / "paper", tmp_path / "results" / "paper"
+    finished_agent(run, {"dataset": str(run / "dataset"), "autoencoder_path": str(run / "autoencoder.pt")})
     (records / "evaluations").mkdir(parents=True)
     seed_zero = {"policy": "rl", "episodes": 2, "success_rate": 1.0, "records": []}
     save_results(seed_zero, records / "evaluations" / "rl_0.json")
@@ -57,19 +60,9 @@ def test_a_finished_agent_is_published_beside_the_committed_seeds(more_seeds, tm
 def test_publishing_a_resumed_agent_again_keeps_the_training_calls_time(more_seeds, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     run, records = tmp_path / "runs" / "paper", tmp_path / "results" / "paper"
-    agent = run / "agents" / "rl_seed3"
-    agent.mkdir(parents=True)
-    atomic_write_json(agent / "config.json", {"config": {"epochs": 50}}, digest=True)
-    atomic_write_text(agent / "log.csv", "epoch,validation\n1,0.9\n", digest=True)
-    for name in ("actor.pt", "actor_last.pt"):
-        atomic_write_bytes(agent / name, name.encode(), digest=True)
-    for suffix in ("", "_last"):
-        save_results({"policy": "rl", "episodes": 2, "success_rate": 0.5, "records": []},
-                     run / "evaluations" / f"rl_3{suffix}.json")
 
     def publish_with(report: dict) -> dict:
-        atomic_write_text(agent / "report.json", json.dumps({"policy": "rl", "seed": 3, "dataset": "d",
-                                                             "autoencoder_path": "a", **report}), digest=True)
+        finished_agent(run, {"dataset": "d", "autoencoder_path": "a", **report})
         more_seeds.publish(run, records, [Member("rl", 3)], [0, 1, 2, 3, 4])
         return read_json(records / "agents" / "rl_seed3" / "report.json", "report")
 
