@@ -101,3 +101,10 @@ MAX_NOTEBOOK_BYTES = 1_500_000
 def test_each_notebook_stays_small(path):
     size = path.stat().st_size
     assert size < MAX_NOTEBOOK_BYTES, f"{path.name} is {size / 1e6:.2f} MB: show fewer frames or a smaller figure"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_no_cell_keeps_the_clock_times_it_was_run_at(path):
+    stamped = [i for i, cell in enumerate(cells(path)) if "execution" in cell.get("metadata", {})]
+    assert not stamped, (f"{path.name}: cells {stamped} record when they ran; execute with "
+                         "jupyter nbconvert ... --ExecutePreprocessor.record_timing=False (docs/maintaining.md)")
