@@ -19,6 +19,7 @@ from singlib.processes import TERMINATE_GRACE_S, worker_pool
 PACKAGE = Path(__file__).resolve().parents[1] / "singlib"
 START_TIMEOUT_S = 90          # spawning two workers that import singlib takes seconds on a loaded machine
 GONE_WITHIN_S = 5
+PARENT_EXIT_S = 30            # a signalled command stops its workers before it exits
 
 posix_signals = pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL, SIGTERM and process groups are POSIX")
 
@@ -114,7 +115,9 @@ def test_killing_a_command_ends_its_workers(tmp_path, command, sig):
         workers = workers_of(parent.pid, 2)
         wait_until_working(parent, folder)
         os.kill(parent.pid, sig)
-        parent.wait(timeout=10)
+        # SIGTERM: the parent stops its pool first (terminate, then up to TERMINATE_GRACE_S a worker); on a loaded
+        # machine that took over 10 s once. A hang still fails here; the claim under test is the workers' end.
+        parent.wait(timeout=PARENT_EXIT_S)
         took = seconds_until_gone(workers, GONE_WITHIN_S)
         print(f"{command}, signal {sig.name}: workers gone {took:.2f} s after the parent died")
         assert took <= GONE_WITHIN_S, f"workers of a {sig.name}-killed `singlib {command}` still alive"
