@@ -78,9 +78,10 @@ def run_notebook(name: str, fast: bool) -> float:
     from nbclient.exceptions import CellExecutionError
 
     notebook = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
-    saved = {k: os.environ.get(k) for k in ("SINGLIB_FAST", "MPLCONFIGDIR", "IPYTHONDIR", "JUPYTER_RUNTIME_DIR")}
+    scratch_folders = ("MPLCONFIGDIR", "IPYTHONDIR", "JUPYTER_RUNTIME_DIR")
+    saved = {k: os.environ.get(k) for k in ("SINGLIB_FAST", *scratch_folders)}
     with tempfile.TemporaryDirectory() as scratch:
-        os.environ.update({k: os.path.join(scratch, k.lower()) for k in list(saved)[1:]})
+        os.environ.update({k: os.path.join(scratch, k.lower()) for k in scratch_folders})
         if fast:
             os.environ["SINGLIB_FAST"] = "1"
         else:

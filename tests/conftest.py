@@ -47,12 +47,13 @@ def tiny_run(tmp_path_factory):
     return data, ae, agent
 
 
-def load_experiment(name: str):
-    """The module of ``experiments/<name>.py`` (the experiments are scripts, not a package)."""
+def load_experiment(name: str, folder: str = "experiments"):
+    """The module of ``<folder>/<name>.py``: an experiment's, or a benchmark's with ``folder="benchmarks"`` (scripts,
+    not a package)."""
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
+    path = Path(__file__).resolve().parents[1] / folder / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -1,17 +1,16 @@
 """The times a learner reads are the measured ones: notebooks/times.json (benchmarks/notebook_times.py), each
 notebook's opening table, docs/course.md's table and the README's set-up line all say the same."""
 
-import importlib.util
 import json
 import re
 from pathlib import Path
 
 import pytest
 
+from conftest import load_experiment
+
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("notebook_times", ROOT / "benchmarks" / "notebook_times.py")
-notebook_times = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(notebook_times)
+notebook_times = load_experiment("notebook_times", folder="benchmarks")
 
 RECORD = json.loads(notebook_times.TIMES_FILE.read_text(encoding="utf-8"))
 

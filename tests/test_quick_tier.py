@@ -4,6 +4,7 @@ three minutes, as measured in tests/durations.json (``pytest tests --record-dura
 from __future__ import annotations
 
 import ast
+import json
 import re
 from pathlib import Path
 
@@ -57,8 +58,6 @@ def test_the_recording_is_of_this_suite():
 
 
 def test_the_testing_page_states_the_measured_suite_times():
-    import json
-
     times = json.loads((ROOT / "tests" / "suite_times.json").read_text(encoding="utf-8"))
     page = " ".join((ROOT / "docs" / "testing.md").read_text(encoding="utf-8").split())
     minutes = {k: times[k]["seconds"] / 60 for k in ("ci_run_s", "ci_suite_s", "tests_s", "quick_s")}
