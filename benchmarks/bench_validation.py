@@ -40,12 +40,19 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 import torch
 
+import singlib
 from singlib.actor_input import ActorInput
 from singlib.agents import LEARNED_POLICIES, LearnedPolicy, shipped_model
-from singlib.ddpg_training import load_actor
 from singlib.env import SingulationEnv
 from singlib.rollout import run_episode, scene_seeds
 from singlib.training import Validator
+
+# A --baseline from before ddpg.py was split has load_actor in singlib.ddpg. The file is looked for, not imported:
+# an editable install would find this tree's module for a name the baseline's folder lacks.
+if (Path(singlib.__file__).parent / "ddpg_training.py").exists():
+    from singlib.ddpg_training import load_actor
+else:
+    from singlib.ddpg import load_actor
 
 AGENT_EPOCHS = 9 * 50
 """Agent-epochs of the reproduction's agents stage (9 agents, 50 epochs)."""

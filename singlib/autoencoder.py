@@ -327,6 +327,14 @@ def _as_batch(codes, model: ConvAutoencoder):
     return codes, single
 
 
+def _eval_mode(model: nn.Module) -> None:
+    """``model.eval()`` unless the model is in eval mode already: eval() walks every submodule (~0.1 ms, a
+    twentieth of encoding one image, which a policy does every push). train() and eval() set the whole tree, so
+    the top module's flag is the tree's (and the autoencoder has no layer that acts otherwise in training)."""
+    if model.training:
+        model.eval()
+
+
 def encode(model: ConvAutoencoder, codes, batch_size: int = 256) -> np.ndarray:
     """uint8 codes (N, s, s) -> float32 latents (N, latent_dim); a single (s, s) image -> (latent_dim,).
 
@@ -334,7 +342,7 @@ def encode(model: ConvAutoencoder, codes, batch_size: int = 256) -> np.ndarray:
     before giving it to the actor.
     """
     codes, single = _as_batch(codes, model)
-    model.eval()
+    _eval_mode(model)
     out = np.empty((len(codes), model.config.latent_dim), np.float32)
     device = _device_of(model)
     with torch.no_grad():
@@ -346,7 +354,7 @@ def encode(model: ConvAutoencoder, codes, batch_size: int = 256) -> np.ndarray:
 def reconstruct(model: ConvAutoencoder, codes, batch_size: int = 128) -> np.ndarray:
     """uint8 codes (N, s, s) -> uint8 codes (N, s, s): the argmax class of the decoder's logits."""
     codes, single = _as_batch(codes, model)
-    model.eval()
+    _eval_mode(model)
     out = np.empty(codes.shape, np.uint8)
     device = _device_of(model)
     with torch.no_grad():

@@ -23,7 +23,7 @@ from .config import SingulationConfig
 from .observation import observation_bounds, observe, visual_image
 from .push import finger_lands_on_object, plan_push
 from .render import FrameWindow, interactive_backend, no_window_message, render_frame, render_scene
-from .scene import explicit_scene, random_scene
+from .scene import explicit_scene, random_scene, record_random_scene, replay_scene
 from .shifts import applied_shifts, exact_sensor, make_sensor
 from .sim import FRAME_RATE
 from .terminal import terminal_reason
@@ -228,6 +228,7 @@ class SingulationEnv(gym.Env):
         self._episode_start = None   # (scene generator before the draw, explicit objects or None), for pickling
         self._actions = []           # the validated actions of this episode, for pickling
         self._unrendered = []        # Frames not yet returned by render() in "rgb_array_list" mode
+        self._scene_memory = None    # (config, {random state before the draw: (recipe, state after)}): remember_scenes
         applied_shifts(self.config)  # a bad sensing error fails here, in one line
         self._sensor = exact_sensor  # the camera: exact unless the config has sensing errors (singlib.shifts)
         self._exact_visual_state = None
@@ -325,14 +326,14 @@ class SingulationEnv(gym.Env):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         for derived in ("sim", "_views", "_exact_visual_state", "_sensor", "last_plan", "pushes", "terminal",
-                        "_window"):
+                        "_window", "_scene_memory"):
             del state[derived]
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self.sim, self._views, self.last_plan, self.pushes, self.terminal = None, None, None, 0, None
-        self._exact_visual_state, self._sensor = None, exact_sensor
+        self._exact_visual_state, self._sensor, self._scene_memory = None, exact_sensor, None
         self._window = self._open_window()
         if self._episode_start is not None:
             actions, unrendered = self._actions, self._unrendered
@@ -357,15 +358,47 @@ class SingulationEnv(gym.Env):
             _NO_WINDOW_SAID = True
             gym.logger.warn(no_window_message())
 
+    def remember_scenes(self) -> None:
+        """From now on keep how every random scene was built (``singlib.scene.SceneRecipe``, a few KB) and its
+        first observation (about 150 KB), keyed by the random state it was drawn from: a later reset from the
+        same state (the same seed) replays the kept physics instead of drawing, testing and settling the scene
+        again, and gives the same bodies and observation bit for bit and leaves the env's random stream where a
+        full reset leaves it (tests/test_env.py). For resets of the same scenes over and over, as validation
+        does every epoch: a kept scene's reset costs about half of a full one (docs/performance.md). The memory
+        is not pickled."""
+        if self._scene_memory is None:
+            self._scene_memory = (self.config, {})
+
+    def _random_scene(self, scene_rng: np.random.Generator) -> tuple:
+        """``random_scene`` and the exact views of its first state, from the scene memory when it holds this
+        random state (``remember_scenes``); the views are None where there is no memory."""
+        if self._scene_memory is None:
+            return (*random_scene(scene_rng, self.config), None)
+        config, memory = self._scene_memory
+        if config is not self.config:                # a recipe replays only under the config it was recorded with
+            memory.clear()
+            self._scene_memory = (self.config, memory)
+        key = repr(scene_rng.bit_generator.state)
+        kept = memory.get(key)
+        if kept is None:
+            sim, facts, recipe = record_random_scene(scene_rng, self.config)
+            exact = observe(sim.boxes(), self.config)
+            memory[key] = (recipe, scene_rng.bit_generator.state, {name: view.copy() for name, view in exact.items()})
+            return sim, facts, exact
+        recipe, state_after, kept_views = kept
+        scene_rng.bit_generator.state = state_after
+        return (*replay_scene(recipe, self.config), {name: view.copy() for name, view in kept_views.items()})
+
     def _start(self, objects, scene_rng: np.random.Generator) -> dict:
         """Build the scene (explicit objects, or drawn from scene_rng) and clear the episode; returns its facts."""
         self._sensor = make_sensor(self.config, scene_rng)   # draws nothing from scene_rng (a jumped copy)
+        exact = None
         if objects is not None:
             self.sim, facts = explicit_scene(objects, self.config)
         else:
-            self.sim, facts = random_scene(scene_rng, self.config)
+            self.sim, facts, exact = self._random_scene(scene_rng)
         self.pushes, self.terminal, self.last_plan, self._actions = 0, None, None, []
-        self._see(self.sim.boxes())
+        self._see(self.sim.boxes(), exact)
         return facts
 
     def _push(self, action: np.ndarray) -> tuple[float, dict]:
@@ -411,10 +444,10 @@ class SingulationEnv(gym.Env):
         elif frames:
             self._no_window()
 
-    def _see(self, boxes):
+    def _see(self, boxes, exact: dict | None = None):
         """The views of a state: what the policies see (through the sensor: the exact views unless the config
-        has sensing errors) and the exact V the rewards are defined on."""
-        exact = observe(boxes, self.config)
+        has sensing errors) and the exact V the rewards are defined on. exact: ``observe(boxes)`` if known."""
+        exact = observe(boxes, self.config) if exact is None else exact
         self._exact_visual_state, self._views = exact["visual_state"], self._sensor(exact)
 
     def _observation(self):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -148,18 +149,56 @@ def random_scene(rng: np.random.Generator, config: SingulationConfig = Singulati
     Returns the simulator and facts about the draw: attempts, hugged, settled, removed, singulated (False).
     Raises RuntimeError if max_scene_attempts draws were all singulated.
     """
+    sim, facts, _ = record_random_scene(rng, config)
+    return sim, facts
+
+
+@dataclass(frozen=True)
+class SceneRecipe:
+    """How a random scene was built, to build it again without drawing it (``replay_scene``).
+
+    boxes: the accepted draw (target first), before any physics. log: what was then done to the simulator
+    (``Simulator.stop_log``). time, steps, max_speed_seen: the simulator's clock, step counter and peak speed
+    after it. facts: ``random_scene``'s facts about the draw.
+    """
+
+    boxes: tuple[Box, ...]
+    log: tuple
+    time: float
+    steps: int
+    max_speed_seen: float
+    facts: dict
+
+
+def record_random_scene(rng: np.random.Generator, config: SingulationConfig = SingulationConfig()
+                        ) -> tuple[Simulator, dict, SceneRecipe]:
+    """``random_scene``, and the recipe that builds the same settled scene again (``replay_scene``)."""
     for attempt in range(1, config.max_scene_attempts + 1):
         boxes, hug = draw_scene(rng, config)
         sim = build_simulator(boxes, config)
+        sim.start_log()
         if hug:
             sim.hug(config.hug_force, config.hug_duration)
         settled = sim.settle()
         removed = clean_up(sim, config)
+        log = sim.stop_log()
         # A hug can shove the target off the table: such a scene is drawn again, like a singulated one.
         if not sim.target_fell() and not is_singulated(sim.boxes(), config.singulation_distance):
-            return sim, {"attempts": attempt, "hugged": hug, "settled": settled, "removed": len(removed),
-                         "singulated": False}
+            facts = {"attempts": attempt, "hugged": hug, "settled": settled, "removed": len(removed),
+                     "singulated": False}
+            return sim, facts, SceneRecipe(tuple(boxes), log, sim.time, sim.steps, sim.max_speed_seen, dict(facts))
     raise RuntimeError(f"no unsingulated scene in {config.max_scene_attempts} draws; check the scene config")
+
+
+def replay_scene(recipe: SceneRecipe, config: SingulationConfig = SingulationConfig()) -> tuple[Simulator, dict]:
+    """The settled scene of ``recipe`` built again: its boxes in a new simulator, then its log replayed
+    (``Simulator.replay``). The same bodies bit for bit as ``record_random_scene`` left, without the draw, the
+    rejected draws and the tests that decided the physics (tests/test_scene.py). ``config`` must be the one the
+    recipe was recorded with. Returns (simulator, facts) like ``random_scene``."""
+    sim = build_simulator(list(recipe.boxes), config)
+    sim.replay(recipe.log)
+    sim.time, sim.steps, sim.max_speed_seen = recipe.time, recipe.steps, recipe.max_speed_seen
+    return sim, dict(recipe.facts)
 
 
 SCENE_FIELDS = ("x", "y", "yaw", "half_extents")

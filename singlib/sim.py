@@ -142,6 +142,8 @@ class Simulator(FrameRecorder):
         """The frames of the recording in progress (``start_recording``), None when not recording."""
         self._frame_every = 1
         self._recorded_step = 0
+        self._log: list[tuple] | None = None
+        """The operations on the space since ``start_log`` (None when not logging): what ``replay`` repeats."""
 
     # --- building ------------------------------------------------------------------
     def add_box(self, box: Box) -> SimObject:
@@ -191,6 +193,8 @@ class Simulator(FrameRecorder):
         if obj.on_table:
             self.space.remove(obj.body, obj.shape, *obj.joints)
             obj.on_table = False
+            if self._log is not None:
+                self._log.append(("remove", index))
 
     # --- state -----------------------------------------------------------------------
     def boxes(self) -> list[Box]:
@@ -262,6 +266,8 @@ class Simulator(FrameRecorder):
     def step(self, n: int = 1):
         """Advance the physics by n steps of time_step (recording a frame on the interval when recording)."""
         dt, space_step, space = self.config.time_step, chipmunk.cpSpaceStep, self.space._space
+        if self._log is not None:
+            self._log.append(("step", n))
         if self.recording is None:
             for _ in range(n):
                 space_step(space, dt)
@@ -317,22 +323,69 @@ class Simulator(FrameRecorder):
         for L = 1 km); pymunk then applies it without a Python loop per step.
         """
         cfg = self.config
-        long = 1000.0 * MM
-        anchor = tuple(self.objects[0].body.position)
-        springs = []
-        for i in self.obstacle_indices():
-            spring = pymunk.DampedSpring(self.space.static_body, self.objects[i].body, anchor, (0, 0),
-                                         rest_length=-long, stiffness=force * MM / long, damping=0.0)
-            springs.append(spring)
-        self.space.add(*springs)
+        springs = self._hug_springs(force)
         try:
             steps = round(duration / cfg.time_step)
             for done in range(0, steps, cfg.settle_check_every):
                 self.step(min(cfg.settle_check_every, steps - done))
                 self.check()
         finally:
-            self.space.remove(*springs)
+            self._unhug(springs)
         self.remove_fallen()
+
+    def _hug_springs(self, force: float) -> list:
+        """Add the hug's springs (``hug``) on the obstacles now on the table; returns them."""
+        long = 1000.0 * MM
+        anchor = tuple(self.objects[0].body.position)
+        springs = [pymunk.DampedSpring(self.space.static_body, self.objects[i].body, anchor, (0, 0),
+                                       rest_length=-long, stiffness=force * MM / long, damping=0.0)
+                   for i in self.obstacle_indices()]
+        self.space.add(*springs)
+        if self._log is not None:
+            self._log.append(("hug", force))
+        return springs
+
+    def _unhug(self, springs: list) -> None:
+        self.space.remove(*springs)
+        if self._log is not None:
+            self._log.append(("unhug", None))
+
+    # --- logging and replaying what was done to the space -----------------------------
+    def start_log(self) -> None:
+        """Log from now on every operation that changes the space (physics steps, removals, the hug's springs);
+        for building a scene (``singlib.scene.record_random_scene``): a push is refused while logging."""
+        self._log = []
+
+    def stop_log(self) -> tuple:
+        """Stop logging; returns the log: ``("step", n)``, ``("remove", index)``, ``("hug", force)``,
+        ``("unhug", None)`` in the order they were done."""
+        if self._log is None:
+            raise RuntimeError("stop_log() without start_log()")
+        log, self._log = tuple(self._log), None
+        return log
+
+    def replay(self, log: tuple) -> None:
+        """Do to this simulator what ``log`` records (``stop_log``) and nothing else: no checks, no reads.
+
+        Chipmunk is deterministic: the same boxes built into a new space and the same operations in the same
+        order give the same bodies, bit for bit, as the run that was logged, so replaying a settled scene's log
+        skips every test that decided those operations (the settle tests, the overlap and fall checks). The
+        simulated time, the step counter and the peak speed are left to the caller (``replay_scene``).
+        """
+        dt, space_step, space = self.config.time_step, chipmunk.cpSpaceStep, self.space._space
+        springs = []
+        for operation, value in log:
+            if operation == "step":
+                for _ in range(value):
+                    space_step(space, dt)
+            elif operation == "remove":
+                self.remove(value)
+            elif operation == "hug":
+                springs = self._hug_springs(value)
+            elif operation == "unhug":
+                self._unhug(springs)
+            else:
+                raise ValueError(f"unknown operation {operation!r} in a simulator log")
 
     def push(self, p1, p2) -> int:
         """Drive the finger from p1 to p2 (metres) with a quintic time law at push_speed mean speed.
@@ -341,6 +394,8 @@ class Simulator(FrameRecorder):
         table only during the stroke. Returns the number of physics steps taken.
         """
         cfg = self.config
+        if self._log is not None:
+            raise RuntimeError("push() while logging: a simulator log records a scene's building, not pushes")
         p1 = np.asarray(p1, dtype=float) * MM
         p2 = np.asarray(p2, dtype=float) * MM
         stroke = p2 - p1

@@ -114,19 +114,26 @@ def train_autoencoder_on_dataset(dataset_dir, out_path, max_images: int | None =
 class Validator:
     """``validate(agent, epoch)``: the agent's success rate on ``scenes`` validation scenes (one process).
 
-    The first push of every scene is decided on the same observation for every agent and epoch, so the actor input
-    of each scene's first state (the encoded latent, standardised, and the edge distances) is computed once, on
-    first use, and kept: an episode then starts with the cached input instead of encoding its first image again.
-    The input is computed by the same call as ``LearnedPolicy.act`` (a batch of one), so every action, and hence
-    every score, is the one an uncached validation gives (tests/test_learning.py). What is not cached: the settled
-    scene itself -- a copied pymunk space loses its contact cache, and episodes from a copy differ from episodes
-    from a reset -- and the actor's forward, which a batch of several rows computes with other roundings.
+    Every agent and epoch is validated on the same scenes, so two things are kept (``cache``, the default):
+
+    * the scenes themselves: the env remembers how each was built (``SingulationEnv.remember_scenes``) and a
+      reset replays its physics instead of drawing, testing and settling it again -- the same bodies, bit for
+      bit (a copied pymunk space would lose the solver's contact cache, and its episodes would differ);
+    * the actor input of each scene's first state (the encoded latent, standardised, and the edge distances),
+      computed once on first use: an episode starts with it instead of encoding its first image again. It is
+      computed by the same call as ``LearnedPolicy.act`` (a batch of one), so every action is the one an
+      uncached validation takes.
+
+    So every score is the one an uncached validation gives (tests/test_learning.py). The actor's forward is not
+    shared between agents: a batch of several rows computes it with other roundings.
     """
 
     def __init__(self, actor_input: ActorInput, scenes: int = REPRODUCTION.validation_scenes,
                  seed: int = REPRODUCTION.evaluation_seed, config: SingulationConfig | None = None,
                  cache: bool = True):
         self.env = SingulationEnv(config or SingulationConfig())
+        if cache:
+            self.env.remember_scenes()
         self.seeds = scene_seeds("validation", scenes, seed)
         self.actor_input, self.cache = actor_input, bool(cache)
         self._first_inputs: np.ndarray | None = None

@@ -458,9 +458,10 @@ class Singulation3DEnv(SingulationEnv):
         self._see(self.sim.boxes())
         return facts
 
-    def _see(self, boxes):
+    def _see(self, boxes, exact: dict | None = None):
         """The views of a 3D state: H and M from the depth camera, V from them, the full state and the edge
-        distances from the footprints (through the sensor, as in 2D). The 2D draw's own look is skipped."""
+        distances from the footprints (through the sensor, as in 2D). The 2D draw's own look (and ``exact``,
+        the 2D views) is skipped."""
         if not isinstance(self.sim, World3D):
             return
         heights, mask = self.sim.camera()

@@ -159,6 +159,60 @@ def test_same_seed_same_scene_and_episode_in_two_other_processes():
     assert runs[0] == runs[1] == _episode_digest(7, ACTIONS)
 
 
+def _run_digest(env, seeds, actions=ACTIONS) -> str:
+    """A digest of every observation, info, reward and the env's random state of an episode per seed."""
+    h = hashlib.sha256()
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        h.update(repr(env.np_random.bit_generator.state).encode())
+        for action in actions:
+            h.update(obs["visual_state"].tobytes() + obs["edge_distances"].tobytes())
+            h.update(repr(sorted((k, v.tobytes() if isinstance(v, np.ndarray) else repr(v))
+                                 for k, v in info.items())).encode())
+            obs, reward, terminated, truncated, info = env.step(np.array(action, np.float32))
+            h.update(np.float64(reward).tobytes())
+            if terminated or truncated:
+                break
+        h.update(repr(env.reset()[1]["boxes"]).encode())      # a reset without a seed: the stream goes on alike
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("reward", ["sparse", "les"])
+def test_an_env_that_remembers_its_scenes_gives_every_episode_bit_for_bit(reward):
+    seeds = [3, 7, 11, 3, 19, 7]                           # seen again in the same pass, and again below
+    plain = _run_digest(SingulationEnv(reward=reward), seeds)
+    remembering = SingulationEnv(reward=reward)
+    remembering.remember_scenes()
+    assert _run_digest(remembering, seeds) == plain        # recording (and replaying the repeats)
+    assert _run_digest(remembering, seeds) == plain        # replaying every scene
+    # Four seeds, and the states the unseeded reset after each of them starts from (a repeated seed, the same).
+    assert len(remembering._scene_memory[1]) == 4 + 4
+
+
+def test_a_remembered_first_observation_cannot_be_changed_through_what_reset_returned():
+    env = SingulationEnv()
+    env.remember_scenes()
+    obs, info = env.reset(seed=4)
+    expected = info["visual_state"].copy()
+    obs["visual_state"][:] = 0
+    info["visual_state"][:] = 7
+    assert np.array_equal(env.reset(seed=4)[1]["visual_state"], expected)
+
+
+def test_the_scene_memory_forgets_when_the_config_changes_and_is_not_pickled():
+    env = SingulationEnv()
+    env.remember_scenes()
+    env.reset(seed=2)
+    env.config = SingulationConfig(n_obstacles_range=(3, 4))
+    _, info = env.reset(seed=2)
+    _, fresh = SingulationEnv(SingulationConfig(n_obstacles_range=(3, 4))).reset(seed=2)
+    assert info["boxes"] == fresh["boxes"]
+    copied = pickle.loads(pickle.dumps(env))
+    assert copied._scene_memory is None
+    assert copied.step(np.array([0.5, -0.5], np.float32))[4]["boxes"] == \
+        env.step(np.array([0.5, -0.5], np.float32))[4]["boxes"]
+
+
 def test_reset_without_seed_continues_the_stream():
     env = SingulationEnv()
     env.reset(seed=1)

@@ -8,7 +8,8 @@ import pytest
 from singlib import SingulationConfig
 from singlib.env import SingulationEnv
 from singlib.geometry import Box, penetration_depths, rectangles_of
-from singlib.scene import boxes_from_dicts, draw_scene, is_singulated, random_scene
+from singlib.scene import (boxes_from_dicts, draw_scene, is_singulated, random_scene, record_random_scene,
+                           replay_scene)
 
 CFG = SingulationConfig()
 
@@ -133,6 +134,48 @@ def test_random_scene_is_deterministic_per_seed():
     a, _ = random_scene(np.random.default_rng(11), CFG)
     b, _ = random_scene(np.random.default_rng(11), CFG)
     assert [x for x in a.boxes()] == [x for x in b.boxes()]
+
+
+def _bodies(sim) -> list:
+    """Every object's pose and velocities and whether it is on the table: the whole state a push starts from."""
+    return [(o.on_table, tuple(o.body.position), o.body.angle, tuple(o.body.velocity), o.body.angular_velocity)
+            for o in sim.objects]
+
+
+def test_a_replayed_scene_has_the_bodies_of_the_recorded_one_bit_for_bit():
+    hugged = removed = 0
+    for seed in range(40):
+        sim, facts, recipe = record_random_scene(np.random.default_rng(seed), CFG)
+        again, facts_again = replay_scene(recipe, CFG)
+        assert _bodies(again) == _bodies(sim), seed
+        assert (again.time, again.steps, again.max_speed_seen) == (sim.time, sim.steps, sim.max_speed_seen)
+        assert facts_again == facts
+        hugged += facts["hugged"]
+        removed += any(operation == "remove" for operation, _ in recipe.log)
+        # The push from the replayed scene is the push from the recorded one (the contact cache came along).
+        for world in (sim, again):
+            world.push((recipe.boxes[0].x - 0.1, recipe.boxes[0].y), (recipe.boxes[0].x + 0.05, recipe.boxes[0].y))
+            world.settle()
+        assert _bodies(again) == _bodies(sim), seed
+    assert hugged > 5 and removed > 0              # both kinds of logged operation were replayed
+
+
+def test_random_scene_is_the_recorded_scene():
+    sim, facts = random_scene(np.random.default_rng(5), CFG)
+    recorded, recorded_facts, _ = record_random_scene(np.random.default_rng(5), CFG)
+    assert _bodies(sim) == _bodies(recorded) and facts == recorded_facts
+
+
+def test_a_simulator_log_refuses_a_push_and_an_unknown_operation():
+    sim, _, _ = record_random_scene(np.random.default_rng(3), CFG)
+    sim.start_log()
+    with pytest.raises(RuntimeError, match=r"push\(\) while logging"):
+        sim.push((0.0, 0.0), (0.01, 0.0))
+    sim.stop_log()
+    with pytest.raises(RuntimeError, match=r"stop_log\(\) without start_log"):
+        sim.stop_log()
+    with pytest.raises(ValueError, match="unknown operation 'teleport'"):
+        sim.replay((("teleport", 1),))
 
 
 GOOD = {"x": 0.0, "y": 0.0, "yaw": 0.0, "half_extents": (0.02, 0.01, 0.01)}
