@@ -38,7 +38,7 @@ from singlib.ddpg_training import data_fingerprint
 from singlib.evaluation import evaluate, load_results, save_results
 from singlib.beyond import write_beyond_records
 from singlib.files import atomic_copy, atomic_write_text, json_text, read_json, seal
-from singlib.reproduce import evaluation_file, write_run_records
+from singlib.reproduce import RUN_FIGURES, evaluation_file, redraw_run_figures, write_run_records
 from singlib.training import Member, train_autoencoder_on_dataset, train_many
 
 COMMITTED_SEEDS = REPRODUCTION.seeds
@@ -135,23 +135,28 @@ def publish(base: Path, records: Path, members: list, seed_list: list[int]) -> N
     print(f"[more_seeds] published {[m.folder_name() for m in members]} into {records}", flush=True)
 
 
-def write_records(records: Path) -> None:
+def write_records(records: Path, figures_out: Path) -> None:
     """results/paper's and results/beyond's aggregates, tests and results.md, from their evaluations; then both
     folders sealed again (``singlib.files.seal``: the sidecars of what was just written folded into each folder's
-    SHA256SUMS)."""
+    SHA256SUMS); then the paper run's figures that its seeds decide drawn again into ``figures_out``
+    (``singlib.reproduce.redraw_run_figures``)."""
     write_run_records(records / "paper", "singlib reproduce --out runs/paper; python experiments/more_seeds.py "
                                          "--run runs/paper")
     write_beyond_records(records / "beyond", records / "paper", "singlib reproduce --out runs/paper --beyond; "
                          "python experiments/more_seeds.py --run runs/paper")
     seal(records / "paper")
     seal(records / "beyond")
-    print(f"[more_seeds] rewrote the records of {records / 'paper'} and {records / 'beyond'}", flush=True)
+    redraw_run_figures(records / "paper", figures_out)
+    print(f"[more_seeds] rewrote the records of {records / 'paper'} and {records / 'beyond'}, and {figures_out}'s "
+          f"{', '.join(RUN_FIGURES)}", flush=True)
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", type=Path, required=True, help="the run's folder (its dataset and autoencoder)")
     parser.add_argument("--records", type=Path, default=Path("results"), help="the committed records")
+    parser.add_argument("--figures", type=Path, default=Path("figures"),
+                        help="where the run's figures are drawn again (the README's and docs' figures)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[3, 4])
     parser.add_argument("--workers", type=int, default=REPRODUCTION.workers)
     parser.add_argument("--steps", type=int, default=len(AGENTS), help="stop after this many training steps")
@@ -169,7 +174,7 @@ def main(argv=None) -> None:
                 publish(base, args.records / where, members, seed_list)
                 done.append(where)
         if done:
-            write_records(args.records)
+            write_records(args.records, args.figures)
         return
     start = time.perf_counter()
     make_data(args.run, args.workers)
@@ -185,7 +190,7 @@ def main(argv=None) -> None:
             evaluate_agent(base / "agents" / m.folder_name(), base / "evaluations", m.policy,
                            seed_list.index(m.seed), args.workers)
         publish(base, args.records / where, members, seed_list)
-        write_records(args.records)
+        write_records(args.records, args.figures)
         print(f"[more_seeds] {json.dumps([m.folder_name() for m in members])} done after "
               f"{(time.perf_counter() - start) / 60:.0f} min", flush=True)
 

@@ -393,6 +393,37 @@ def make_figures(out: Path, results: dict, errors: dict, autoencoder_path=None, 
     return list(makers)
 
 
+RUN_FIGURES = ("success", "error_distribution", "validation_curves")
+"""The figures of a run that its evaluations and its agents' logs decide (the others draw the world and the
+heuristics, the same for every run)."""
+
+
+def redraw_run_figures(out: Path, figures_out: Path) -> list[Path]:
+    """The ``RUN_FIGURES`` of a finished full run drawn again from its records into ``figures_out`` (PNG and PDF),
+    as its figures stage draws them: the evaluations of every seed (out/evaluations), the decision errors of its
+    similarity analysis and each agent's validation log (out/agents/<policy>_seed<k>/log.csv). For seeds added
+    after the run ended (``experiments/more_seeds.py``). Returns the files written."""
+    out = Path(out)
+    best = load_evaluations(out / "evaluations", "best")
+    _, errors = similarity_analysis(best)
+    logs = {policy: [out / "agents" / run_name(policy, seed) / "log.csv" for seed in trained_seeds(best[policy])]
+            for policy in LEARNED_POLICIES}
+    report = read_json(out / "agents" / run_name("rl", trained_seeds(best["rl"])[0]) / "report.json",
+                       "agent report")
+    makers = {
+        "success": lambda: figures.success_figure([r for runs in best.values() for r in runs],
+                                                  paper={k: (v[0], v[1]) for k, v in PAPER.items()}),
+        "error_distribution": lambda: figures.error_distribution_figure(errors),
+        "validation_curves": lambda: figures.validation_curves_figure(logs, report["validation_scenes"]),
+    }
+    written = []
+    for name in RUN_FIGURES:
+        fig = makers[name]()
+        written += figures.save_figure(fig, name, figures_out)
+        plt.close(fig)
+    return written
+
+
 def trained_seeds(runs: list[dict]) -> list[int]:
     """The training seed of each evaluation of one policy, read from its model's folder name (``..._seed3/``)."""
     seeds = []

@@ -17,7 +17,7 @@ import torch
 from singlib.actor_input import HEURISTIC_INDEX, heuristic_actions, heuristic_actions_per_state
 from singlib.agents import AGENT_KINDS, BEYOND_POLICIES, make_policy, parse_run_name, policy_of, recorded_policy
 from singlib.beyond import write_beyond_records
-from singlib.reproduce import write_run_records
+from singlib.reproduce import RUN_FIGURES, redraw_run_figures, write_run_records
 from singlib.config import DDPGConfig, NetworkSizes
 from singlib.dataset import load_dataset
 from singlib.ddpg import IMITATION_KEY, Actor, Critic, DDPGAgent, actor_loss, imitation_distance, imitation_loss
@@ -325,7 +325,7 @@ def tiny_reproduction(tmp_path_factory):
     return run, run_beyond(run)
 
 
-def test_the_beyond_stage_trains_evaluates_and_reports_every_new_agent(tiny_reproduction):
+def test_the_beyond_stage_trains_evaluates_and_reports_every_new_agent(tiny_reproduction, tmp_path):
     run, path = tiny_reproduction
     folder = path.parent
     results = json.loads((folder / "results.json").read_text(encoding="utf-8"))
@@ -381,6 +381,11 @@ def test_the_beyond_stage_trains_evaluates_and_reports_every_new_agent(tiny_repr
     assert {name: (run.out / name).read_bytes() for name in paper_records} == before
     again = (run.out / "results.md").read_text(encoding="utf-8").splitlines()
     assert shaping and [line for line in again if " − RL = " in line] == shaping
+    # the run's figures drawn again from its records are its figures stage's, byte for byte
+    redrawn = redraw_run_figures(run.out, tmp_path / "figures")
+    assert sorted(p.name for p in redrawn) == sorted(f"{name}.{fmt}" for name in RUN_FIGURES for fmt in ("png", "pdf"))
+    for figure in redrawn:
+        assert figure.read_bytes() == (run.out / "figures" / figure.name).read_bytes(), figure.name
 
 
 def test_the_beyond_stage_resumes_without_training_again(tiny_reproduction):
