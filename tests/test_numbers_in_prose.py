@@ -124,13 +124,14 @@ def paper_run(folder: str = "paper") -> set[str]:
     return found
 
 
-def shaping_tests(rl_seeds: int | None = None) -> set[str]:
-    """The shaping comparisons of results/paper's evaluations, over every seed, or over RL's first ``rl_seeds``."""
+def shaping_tests(seeds: int | None = None) -> set[str]:
+    """The shaping comparisons of results/paper's evaluations, over every seed, or over the first ``seeds`` of
+    each policy (what the records said before seeds 3-4)."""
     found = set()
     for checkpoint in ("best", "last"):
         runs = load_evaluations(RESULTS / "paper" / "evaluations", checkpoint, ("rl", "rl-es", "rl-les"))
         for shaped in ("rl-es", "rl-les"):
-            found |= comparison_numbers(compare_methods(runs[shaped], runs["rl"][:rl_seeds]))
+            found |= comparison_numbers(compare_methods(runs[shaped][:seeds], runs["rl"][:seeds]))
     return found
 
 
@@ -232,9 +233,21 @@ def twin_record() -> set[str]:
     return found
 
 
+def calibration_record() -> set[str]:
+    """results/evidence/calibration.json (benchmarks/seed_tests_calibration.py): every row's seed spread, seeds, true
+    gap and rates, in points as docs/evidence.md prints them, and its comparisons and scenes a seed."""
+    calibration = read_json(RESULTS / "evidence" / "calibration.json", "calibration")
+    found = set()
+    for row in calibration["rows"]:
+        found |= rate(row["seed_sd"]) | rate(row["gap"]) | {str(row["seeds"]), str(row["trials"])}
+        for key in ("coverage", "welch_rejects", "permutation_rejects", "pooled_rejects"):
+            found |= rate(row[key])
+    return found
+
+
 PASSAGES = {
     "README Results": (lambda: section(ROOT / "README.md", "## Results", "## Beyond the paper"),
-                       lambda: paper_run() | shaping_tests() | shaping_tests(rl_seeds=3) | SEED_NAMES),
+                       lambda: paper_run() | shaping_tests() | calibration_record() | SEED_NAMES),
     "README Beyond the paper": (lambda: section(ROOT / "README.md", "## Beyond the paper", "## Read more"),
                                 lambda: beyond_record() | offline_record() | shift_record()
                                 | beyond_against_first_rl_seeds() | twin_record() | SEED_NAMES),
@@ -244,19 +257,24 @@ PASSAGES = {
                                lambda: paper_run() | paper_run("cpu-budget") | shift_record()),
     "docs/results.md shaping": (lambda: section(ROOT / "docs" / "results.md", "Every p below is over training seeds",
                                                 "Our plain RL"),
-                                lambda: paper_run() | shaping_tests() | shaping_tests(rl_seeds=3) | SEED_NAMES
-                                | {"1.8", "4.1", "80", "5", "6", "10"}),
+                                lambda: paper_run() | shaping_tests() | shaping_tests(seeds=3) | SEED_NAMES
+                                | calibration_record()),
     "docs/beyond.md results": (lambda: section(ROOT / "docs" / "beyond.md", "## Results", "\nCost:"),
                                lambda: beyond_record() | paper_run() | {"0", "1", "10", "2.5", "3", "4", "600"}
                                | similarity_numbers() | {"2"} | beyond_against_first_rl_seeds() | SEED_NAMES),
+    "docs/evidence.md calibration": (lambda: section(ROOT / "docs" / "evidence.md",
+                                                     "`python benchmarks/seed_tests_calibration.py",
+                                                     "## Five seeds where the answer hinges on it"),
+                                     lambda: calibration_record() | paper_constants()
+                                     | {"0.1", "2", "20", "0.008", "10"}),
     "docs/offline-rl.md tables": (lambda: tables_after(ROOT / "docs" / "offline-rl.md", "### Results", "| "),
                                   lambda: offline_record() | paper_run() | beyond_record()),
 }
 """Each checked passage: (its text, the numbers its records give). The few constants beside the records are the
 paper's facts (paper_constants) and, per passage, the numbers of its prose that are not records: in
-docs/results.md's shaping bullets the pooled seed spread 1.8 and the detectable 4.1 points (docs/evidence.md's
-power, from previous-run.md), 80 % power, 5 % level, "6 runs out of 10"; in docs/beyond.md the λ grid 0.1-10, "2.5
-points", "3 points", "4 more seeds", 600 pairs and the /2 of the angle error's formula."""
+docs/results.md's shaping bullets none (the power is calibration.json's); in docs/beyond.md the λ grid 0.1-10, "2.5
+points", "3 points", "4 more seeds", 600 pairs and the /2 of the angle error's formula; in docs/evidence.md the exact
+permutation test's floors (p = 0.1 with 3 a side, "2 of the 20 splits"; 0.008 with 5) and "10 distinct sets"."""
 
 
 def similarity_numbers() -> set[str]:
