@@ -284,9 +284,14 @@ def against_2d(results: dict, flat: dict, path: Path) -> dict:
 
 
 def committed_check(flat: dict, name: str, spec: dict, folder: Path) -> dict | None:
-    """Whether the committed 2D evaluation of this policy (``folder``) played the same episodes as this 2D run:
-    its file, the model it names, the scenes whose ending or pushes differ. None where there is none."""
+    """Whether the committed 2D evaluation of this policy played the same episodes as this 2D run: its file, the
+    model it names, the scenes whose ending or pushes differ. None where there is none. The evaluation is looked
+    for beside a committed actor's records (``results/<run>/evaluations`` for ``results/<run>/agents/...``: the
+    agents beyond the paper have theirs in results/beyond), else in ``folder``."""
     stem = spec["policy"] if spec["model"] is None else f"{spec['policy']}_{spec['seed']}"
+    model = Path(spec["model"]) if spec["model"] else None
+    if model is not None and len(model.parts) > 3 and model.parts[-3] == "agents":
+        folder = ROOT / model.parent.parent.parent / "evaluations"
     path = folder / f"{stem}.json"
     if not path.exists():
         return None
@@ -598,9 +603,9 @@ def report_markdown(report: dict) -> str:
                      "(p ≥ 0.05), so its place in the order is not established.")
     lines += ["", "## Does shaping's null effect hold?", ""]
     if report["shaping"]:
-        lines.append("The shaped agents' committed actors are the shipped seed-0 ones only (RL-ES, RL-LES): a single "
-                     "actor each, so this compares those actors on the same scenes (McNemar, unit: scenes) and makes "
-                     "no claim about the methods.")
+        lines.append("Single actors first: the shipped seed-0 actors (float16, of the first paper-schedule run) of "
+                     "RL-ES and RL-LES against RL's, on the same scenes (McNemar, unit: scenes): a claim about these "
+                     "actors, not about the methods (those are compared over training seeds below).")
         lines.append("")
         for s in report["shaping"]:
             a, b = rows[s["a"]], rows[s["b"]]
@@ -755,6 +760,10 @@ def run_policy(name: str, spec: dict, args, config: SingulationConfig, twin: Twi
         if all(kept.get(k) == v for k, v in identity(name, spec, "2d", args.episodes, config, twin).items()):
             flat = kept
             print(f"{name} (2d): kept {relative(path2)}")
+            if flat.get("committed_2d") is None:             # kept from before its committed record was found
+                flat["committed_2d"] = committed_check(flat, name, spec, args.against)
+                if flat["committed_2d"] is not None:
+                    save_results(flat, path2)
     if flat is None:
         print(f"{name}: {args.episodes} episodes in the 2D world", flush=True)
         flat = evaluate_in("2d", name, spec, args.episodes, config, twin)
@@ -792,7 +801,8 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=REPRODUCTION.episodes)
     parser.add_argument("--out", type=Path, default=Path("results/twin/evaluations"))
     parser.add_argument("--against", type=Path, default=Path("results/paper/evaluations"),
-                        help="the folder of the committed 2D evaluations to check the 2D side with")
+                        help="the committed 2D evaluations to check the 2D side with (a committed actor is checked "
+                             "against the evaluations beside its own records)")
     parser.add_argument("--report", type=Path, default=Path("results/twin"),
                         help="where results.json and results.md go (from every record in --out)")
     parser.add_argument("--report-only", action="store_true", help="write the report from the records, play nothing")
