@@ -619,7 +619,9 @@ def report_markdown(report: dict) -> str:
                        "this is about these actors, not shaping.")]
     if report["method_tests"]:
         lines += ["", "Method comparisons over training seeds (Welch's t over the seeds' success rates; unit: "
-                  "training seeds):", ""]
+                  "training seeds). The seeds are those with an actor file to play (the shipped seed-0 actors and "
+                  "the committed ones), not every seed of the runs: in 2D, the answer over all of a run's seeds is "
+                  "that run's own (results/paper/results.md, results/beyond/results.md).", ""]
         for t in report["method_tests"]:
             lines.append(f"- {POLICY_LABELS[t['a']]} (seeds {', '.join(map(str, t['seeds_a']))}) − "
                          f"{POLICY_LABELS[t['b']]} (seeds {', '.join(map(str, t['seeds_b']))}): " + ", ".join(
