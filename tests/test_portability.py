@@ -141,18 +141,47 @@ def test_the_course_is_refused_inside_the_installed_package():
     assert not inside.exists()
 
 
+def copy_of_the_checkout(target: Path) -> Path:
+    """The checkout's files copied into ``target``, so that a build's own folders (build/, *.egg-info) never touch the
+    checkout: git's tracked and untracked-but-not-ignored files in a git checkout (what a fresh clone holds, as
+    .ci/wheel_lab.py copies; not a venv or a cache that .gitignore names), else every file but the build litter."""
+    if not IN_A_GIT_CHECKOUT:
+        shutil.copytree(REPOSITORY, target, ignore=shutil.ignore_patterns(
+            ".git", ".venv*", "build", "dist", "out", "runs", "*.egg-info", "__pycache__", ".ipynb_checkpoints"))
+        return target
+    listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=REPOSITORY,
+                            capture_output=True, check=True).stdout.decode("utf-8").split("\0")
+    for name in filter(None, listed):
+        if (REPOSITORY / name).is_file():          # a tracked file deleted in the working tree is left out
+            (target / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPOSITORY / name, target / name)
+    return target
+
+
 @pytest.fixture(scope="module")
-def installed_wheel(tmp_path_factory):
+def built_distributions(tmp_path_factory):
+    """singlib's sdist and wheel, both built from one copy of the checkout, once for the module's tests:
+    ``(sdist or None, wheel)``. With the ``build`` package, one ``python -m build --sdist --wheel`` (which builds each
+    from the source folder, the wheel not from the sdist); without it the wheel alone, by pip, and no sdist."""
+    work = tmp_path_factory.mktemp("dist")
+    source = copy_of_the_checkout(work / "source")
+    dist = work / "dist"
+    try:
+        import build  # noqa: F401  (only whether it is there)
+    except ImportError:
+        subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", str(source),
+                        "-w", str(dist)], check=True, capture_output=True)
+        return None, next(dist.glob("singlib-*.whl"))
+    subprocess.run([sys.executable, "-m", "build", "--sdist", "--wheel", "--no-isolation", "-o", str(dist),
+                    str(source)], check=True, capture_output=True)
+    return next(dist.glob("singlib-*.tar.gz")), next(dist.glob("singlib-*.whl"))
+
+
+@pytest.fixture(scope="module")
+def installed_wheel(built_distributions, tmp_path_factory):
     """singlib built as a wheel (as `pip install` would) and unpacked into a folder outside the checkout."""
-    work = tmp_path_factory.mktemp("wheel")
-    # A copy of the checkout, so that the build's own folders (build/, *.egg-info) never touch the checkout.
-    source = work / "source"
-    shutil.copytree(REPOSITORY, source, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "build", "dist", "out", "runs", "*.egg-info", "__pycache__", ".ipynb_checkpoints"))
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", str(source),
-                    "-w", str(work / "dist")], check=True, capture_output=True)
-    wheel = next((work / "dist").glob("singlib-*.whl"))
-    site = work / "site"
+    wheel = built_distributions[1]
+    site = tmp_path_factory.mktemp("wheel") / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site), str(wheel)],
                    check=True, capture_output=True)
     return wheel, site
@@ -238,17 +267,11 @@ def test_notebook_08_runs_from_a_course_folder_of_an_installed_wheel(installed_w
     assert str(site) in printed, printed
 
 
-def test_the_sdist_holds_what_its_tests_and_the_wheel_need(tmp_path):
-    build = pytest.importorskip("build")
+def test_the_sdist_holds_what_its_tests_and_the_wheel_need(built_distributions):
+    pytest.importorskip("build")
     if not IN_A_GIT_CHECKOUT:
         pytest.skip("needs the git checkout to list the files the sdist must hold")
-    source = tmp_path / "source"
-    shutil.copytree(REPOSITORY, source, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "build", "dist", "out", "runs", "*.egg-info", "__pycache__", ".ipynb_checkpoints"))
-    subprocess.run([sys.executable, "-m", "build", "--sdist", "--no-isolation", "-o", str(tmp_path / "dist"),
-                    str(source)], check=True, capture_output=True)
-    assert build is not None
-    sdist = next((tmp_path / "dist").glob("singlib-*.tar.gz"))
+    sdist = built_distributions[0]
     with tarfile.open(sdist) as archive:
         members = {name.split("/", 1)[1] for name in archive.getnames() if "/" in name}
     needed = git_tracked("tests", "notebooks", "results", "LICENSE", "setup.py", "pyproject.toml")
