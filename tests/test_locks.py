@@ -414,7 +414,8 @@ CONTENDER = textwrap.dedent("""
     from pathlib import Path
     from singlib import files
     files.LOCK_METHOD = "exclusive-file"
-    folder, go, winners = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])
+    folder, go, winners, ready = Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[5])
+    ready.touch()
     while not go.exists():
         pass
     try:
@@ -434,9 +435,14 @@ def test_of_several_processes_taking_over_one_stale_lock_file_one_wins(tmp_path)
     for round_ in range(4):
         (folder / ".singlib.lock").write_text("999999999 -\n", encoding="utf-8")
         go, winners = tmp_path / f"go{round_}", tmp_path / f"winners{round_}"
-        contenders = [subprocess.Popen([sys.executable, "-c", CONTENDER, str(folder), str(go), str(winners), str(i)])
-                      for i in range(3)]
-        time.sleep(3)                                      # all started and spinning on GO
+        ready = [tmp_path / f"ready{round_}_{i}" for i in range(3)]
+        contenders = [subprocess.Popen([sys.executable, "-c", CONTENDER, str(folder), str(go), str(winners), str(i),
+                                        str(ready[i])]) for i in range(3)]
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not all(path.exists() for path in ready):     # all started and spinning on GO
+            assert time.monotonic() < deadline, "the contenders did not start"
+            assert all(contender.poll() is None for contender in contenders), "a contender ended before GO"
+            time.sleep(0.05)
         go.touch()
         for contender in contenders:
             assert contender.wait(timeout=START_TIMEOUT_S) == 0
