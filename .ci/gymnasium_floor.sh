@@ -22,7 +22,8 @@ setup() {  # VENV PYTHON
   mapfile -t deps < <(python3 -c '
 import tomllib
 project = tomllib.load(open("pyproject.toml", "rb"))["project"]
-for dep in project["dependencies"] + project["optional-dependencies"]["video"] + project["optional-dependencies"]["sb3"]:
+extras = project["optional-dependencies"]
+for dep in project["dependencies"] + extras["video"] + extras["sb3"]:
     if not dep.startswith("torch"):
         print(dep)')
   "$python" -m venv "$venv"
