@@ -35,6 +35,7 @@ in the twin (the same episodes, checked push by push; its timing is the original
 from __future__ import annotations
 
 import argparse
+import functools
 import itertools
 import math
 import os
@@ -48,7 +49,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from singlib.agents import POLICY_LABELS, TRAINED_POLICIES, make_policy, shipped_model
+from singlib.agents import POLICY_LABELS, RECORDS_AUTOENCODER, TRAINED_POLICIES, make_policy, shipped_model
 from singlib.config import REPRODUCTION, SingulationConfig
 from singlib.env import SingulationEnv
 from singlib.evaluation import load_results, paired_runs, save_results, summarize
@@ -363,6 +364,23 @@ def sign_test(differences) -> float:
     return min(1.0, 2 * tail)
 
 
+@functools.cache
+def committed_copy(digest: str | None) -> str | None:
+    """A committed run's autoencoder (``results/<run>/autoencoder.pt``) with this short digest, relative; else None."""
+    for path in sorted((ROOT / "results").glob(f"*/{RECORDS_AUTOENCODER}")):
+        if digest and file_digest(path) == digest:
+            return relative(path)
+    return None
+
+
+def played_autoencoder(path: str | None, digest: str | None) -> dict:
+    """The autoencoder an actor was played behind, as the report names it: the file its evaluation records, or,
+    where that one is not committed (a run's folder), the committed copy with the same digest (the same bytes)."""
+    if path is not None and not committed_file(path) and committed_copy(digest) is not None:
+        path = committed_copy(digest)
+    return {"autoencoder": path, "autoencoder_digest": digest, "autoencoder_committed": committed_file(path)}
+
+
 def committed_file(path: str | None) -> bool | None:
     """Whether a file (relative to the repository) is committed there (git knows it); None for no file or no git."""
     if path is None:
@@ -399,8 +417,7 @@ def build_report(folder: Path, specs: dict[str, dict], committed: Path) -> dict:
         pair = paired_runs([twin], [flat], "3D twin", "2D world")
         row = {"name": name, "policy": spec["policy"], "label": POLICY_LABELS[spec["policy"]], "seed": spec["seed"],
                "model": spec["model"], "model_digest": twin.get("model_digest"), "note": spec["note"],
-               "autoencoder": twin.get("autoencoder"), "autoencoder_digest": twin.get("autoencoder_digest"),
-               "autoencoder_committed": committed_file(twin.get("autoencoder")),
+               **played_autoencoder(twin.get("autoencoder"), twin.get("autoencoder_digest")),
                "episodes": n, "file_3d": relative(path3), "file_2d": relative(path2)}
         for world, res in (("2d", flat), ("3d", twin)):
             wins = res["terminal_counts"]["singulated"]

@@ -131,7 +131,7 @@ class LearnedPolicy(Policy):
         actor.to(resolve_device(device))
         recorded = extra.get("autoencoder_path")
         if autoencoder_path is None:
-            autoencoder_path = recorded if recorded and Path(recorded).exists() else shipped_model("autoencoder")
+            autoencoder_path = default_autoencoder(actor_path, extra)
         actor_input = ActorInput(autoencoder_path, device)
         expected = extra.get("autoencoder_digest")
         if expected and expected != file_digest(autoencoder_path):
@@ -146,6 +146,28 @@ class LearnedPolicy(Policy):
         codes = codes_from_visual_state(visual_state)[None]
         obs = self.actor_input(codes, np.asarray(info["edge_distances"])[None])
         return self.actor.act(obs[0])
+
+
+RECORDS_AUTOENCODER = "autoencoder.pt"
+"""The autoencoder of a committed run, beside its records: ``results/paper/autoencoder.pt`` for the actors of
+``results/paper/agents/`` and of ``results/beyond/agents/`` (trained on the paper run's data); the run folder an
+actor records is not in a clone."""
+
+
+def default_autoencoder(actor_path, extra: dict) -> Path:
+    """The autoencoder an actor is played behind when none is given: the one it records if that file is there;
+    else a committed run's (``RECORDS_AUTOENCODER`` in a folder beside the actor's run folder, its own first) with
+    the digest the actor records; else the shipped one. ``extra``: the actor file's extras (``load_actor``)."""
+    recorded = extra.get("autoencoder_path")
+    if recorded and Path(recorded).exists():
+        return Path(recorded)
+    expected = extra.get("autoencoder_digest")
+    run = Path(actor_path).resolve().parent.parent.parent          # results/<run>/agents/<agent>/actor.pt
+    candidates = [run / RECORDS_AUTOENCODER, *sorted(run.parent.glob(f"*/{RECORDS_AUTOENCODER}"))]
+    for candidate in candidates:
+        if expected and candidate.is_file() and file_digest(candidate) == expected:
+            return candidate
+    return shipped_model("autoencoder")
 
 
 def recorded_policy(actor_path) -> str | None:

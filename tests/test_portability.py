@@ -207,7 +207,9 @@ def test_the_wheel_carries_the_course_the_results_and_the_licence(installed_whee
     assert list(site.glob("singlib-*.dist-info/licenses/LICENSE"))
     megabytes = wheel.stat().st_size / 1e6
     print(f"wheel: {megabytes:.1f} MB")
-    assert megabytes < 20                                  # the models (~13 MB) + course and results (~3 MB zipped)
+    # The models (~13 MB, float16) + the course and the results (~7.5 MB zipped: every seed's episode records, which
+    # notebooks 08-13 read); a wheel far above that carries something it should not (an actor, a run's files).
+    assert megabytes < 25
 
 
 def test_the_wheel_declares_the_course_extra_the_readme_installs(installed_wheel):
