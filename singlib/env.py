@@ -228,7 +228,7 @@ class SingulationEnv(gym.Env):
         self._episode_start = None   # (scene generator before the draw, explicit objects or None), for pickling
         self._actions = []           # the validated actions of this episode, for pickling
         self._unrendered = []        # Frames not yet returned by render() in "rgb_array_list" mode
-        self._scene_memory = None    # (config, {random state before the draw: (recipe, state after)}): remember_scenes
+        self._scene_memory = None    # (config, {state before the draw: (recipe, state after, views)}): remember_scenes
         applied_shifts(self.config)  # a bad sensing error fails here, in one line
         self._sensor = exact_sensor  # the camera: exact unless the config has sensing errors (singlib.shifts)
         self._exact_visual_state = None
