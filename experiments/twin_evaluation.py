@@ -49,7 +49,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from singlib.agents import POLICY_LABELS, RECORDS_AUTOENCODER, TRAINED_POLICIES, make_policy, shipped_model
+from singlib.agents import POLICY_LABELS, TRAINED_POLICIES, committed_autoencoder, make_policy, shipped_model
 from singlib.config import REPRODUCTION, SingulationConfig
 from singlib.env import SingulationEnv
 from singlib.evaluation import load_results, paired_runs, save_results, summarize
@@ -366,11 +366,10 @@ def sign_test(differences) -> float:
 
 @functools.cache
 def committed_copy(digest: str | None) -> str | None:
-    """A committed run's autoencoder (``results/<run>/autoencoder.pt``) with this short digest, relative; else None."""
-    for path in sorted((ROOT / "results").glob(f"*/{RECORDS_AUTOENCODER}")):
-        if digest and file_digest(path) == digest:
-            return relative(path)
-    return None
+    """A committed run's autoencoder with this short digest (``singlib.agents.committed_autoencoder``), relative;
+    else None."""
+    found = committed_autoencoder(digest, ROOT / "results")
+    return relative(found) if found is not None else None
 
 
 def played_autoencoder(path: str | None, digest: str | None) -> dict:

@@ -154,20 +154,27 @@ RECORDS_AUTOENCODER = "autoencoder.pt"
 actor records is not in a clone."""
 
 
+def committed_autoencoder(digest: str | None, results) -> Path | None:
+    """A committed run's autoencoder (``results/<run>/autoencoder.pt``) whose short digest (``file_digest``) is
+    ``digest``, or None. Two files of one digest are the same bytes, so which one is found does not matter."""
+    if not digest:
+        return None
+    for candidate in sorted(Path(results).glob(f"*/{RECORDS_AUTOENCODER}")):
+        if file_digest(candidate) == digest:
+            return candidate
+    return None
+
+
 def default_autoencoder(actor_path, extra: dict) -> Path:
     """The autoencoder an actor is played behind when none is given: the one it records if that file is there;
-    else a committed run's (``RECORDS_AUTOENCODER`` in a folder beside the actor's run folder, its own first) with
-    the digest the actor records; else the shipped one. ``extra``: the actor file's extras (``load_actor``)."""
+    else the committed run's with the digest the actor records (``committed_autoencoder`` in the folder of the
+    actor's run folder: ``results/`` for ``results/<run>/agents/<agent>/actor.pt``); else the shipped one.
+    ``extra``: the actor file's extras (``load_actor``)."""
     recorded = extra.get("autoencoder_path")
     if recorded and Path(recorded).exists():
         return Path(recorded)
-    expected = extra.get("autoencoder_digest")
-    run = Path(actor_path).resolve().parent.parent.parent          # results/<run>/agents/<agent>/actor.pt
-    candidates = [run / RECORDS_AUTOENCODER, *sorted(run.parent.glob(f"*/{RECORDS_AUTOENCODER}"))]
-    for candidate in candidates:
-        if expected and candidate.is_file() and file_digest(candidate) == expected:
-            return candidate
-    return shipped_model("autoencoder")
+    results = Path(actor_path).resolve().parents[3]
+    return committed_autoencoder(extra.get("autoencoder_digest"), results) or shipped_model("autoencoder")
 
 
 def recorded_policy(actor_path) -> str | None:
