@@ -158,14 +158,12 @@ class SceneRecipe:
     """How a random scene was built, to build it again without drawing it (``replay_scene``).
 
     boxes: the accepted draw (target first), before any physics. log: what was then done to the simulator
-    (``Simulator.stop_log``). time, steps, max_speed_seen: the simulator's clock, step counter and peak speed
-    after it. facts: ``random_scene``'s facts about the draw.
+    (``Simulator.stop_log``). max_speed_seen: the simulator's peak speed after it (recorded by the tests the replay
+    skips). facts: ``random_scene``'s facts about the draw.
     """
 
     boxes: tuple[Box, ...]
     log: tuple
-    time: float
-    steps: int
     max_speed_seen: float
     facts: dict
 
@@ -186,7 +184,7 @@ def record_random_scene(rng: np.random.Generator, config: SingulationConfig = Si
         if not sim.target_fell() and not is_singulated(sim.boxes(), config.singulation_distance):
             facts = {"attempts": attempt, "hugged": hug, "settled": settled, "removed": len(removed),
                      "singulated": False}
-            return sim, facts, SceneRecipe(tuple(boxes), log, sim.time, sim.steps, sim.max_speed_seen, dict(facts))
+            return sim, facts, SceneRecipe(tuple(boxes), log, sim.max_speed_seen, dict(facts))
     raise RuntimeError(f"no unsingulated scene in {config.max_scene_attempts} draws; check the scene config")
 
 
@@ -197,7 +195,7 @@ def replay_scene(recipe: SceneRecipe, config: SingulationConfig = SingulationCon
     recipe was recorded with. Returns (simulator, facts) like ``random_scene``."""
     sim = build_simulator(list(recipe.boxes), config)
     sim.replay(recipe.log)
-    sim.time, sim.steps, sim.max_speed_seen = recipe.time, recipe.steps, recipe.max_speed_seen
+    sim.max_speed_seen = recipe.max_speed_seen
     return sim, dict(recipe.facts)
 
 

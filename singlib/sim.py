@@ -369,15 +369,14 @@ class Simulator(FrameRecorder):
 
         Chipmunk is deterministic: the same boxes built into a new space and the same operations in the same
         order give the same bodies, bit for bit, as the run that was logged, so replaying a settled scene's log
-        skips every test that decided those operations (the settle tests, the overlap and fall checks). The
-        simulated time, the step counter and the peak speed are left to the caller (``replay_scene``).
+        skips every test that decided those operations (the settle tests, the overlap and fall checks). The steps
+        go through ``step`` in the logged chunks, so the simulated time and the step counter come out as the
+        logged run's; the peak speed, which only those tests record, is left to the caller (``replay_scene``).
         """
-        dt, space_step, space = self.config.time_step, chipmunk.cpSpaceStep, self.space._space
         springs = []
         for operation, value in log:
             if operation == "step":
-                for _ in range(value):
-                    space_step(space, dt)
+                self.step(value)
             elif operation == "remove":
                 self.remove(value)
             elif operation == "hug":
