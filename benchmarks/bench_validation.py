@@ -11,8 +11,9 @@ epochs x 9 agents, the one-off cost of filling the cache, and whether both gave 
 
 Then why the rest is not cached, measured on the rl-les actor: where an episode's time goes (reset, the policy's
 act, the env's step); how many of ``--copies`` episodes repeat exactly when they start from a deep copy of the
-reset environment instead of a reset (a copied pymunk space has no contact cache); and the largest difference
-between the first actions of all scenes computed in one batched forward and one row at a time.
+reset environment instead of a reset (a copied pymunk space has no contact cache); the largest difference
+between the first actions of all scenes computed in one batched forward and one row at a time; and a reset's CPU
+cost, drawn and settled against replayed from the scene memory (``SingulationEnv.remember_scenes``).
 
     OMP_NUM_THREADS=1 python benchmarks/bench_validation.py --baseline main [--scenes 40] [--repeats 3] [--rounds 3]
 
@@ -98,6 +99,26 @@ def main():
     print(f"scores uncached {scores['uncached']}, cached {scores['cached']}: "
           f"{'the same' if scores['uncached'] == scores['cached'] else 'DIFFERENT'}")
     anatomy(actor_input, actors[-1], cached, args.copies)
+    reset_cost(args.scenes, args.repeats)
+
+
+def reset_cost(scenes: int, repeats: int) -> None:
+    """CPU ms of one reset of a validation scene: drawn and settled (a plain env) and replayed (an env that
+    remembers its scenes, after one pass that records them), interleaved, best of ``repeats``."""
+    seeds = scene_seeds("validation", scenes)
+    plain, remembering = SingulationEnv(), SingulationEnv()
+    remembering.remember_scenes()
+    for scene_seed in seeds:
+        remembering.reset(seed=scene_seed)
+    best = {"drawn": math.inf, "replayed": math.inf}
+    for _ in range(repeats):
+        for name, env in (("drawn", plain), ("replayed", remembering)):
+            start = time.process_time()
+            for scene_seed in seeds:
+                env.reset(seed=scene_seed)
+            best[name] = min(best[name], (time.process_time() - start) / len(seeds) * 1000)
+    print(f"a reset: drawn {best['drawn']:.1f} ms, replayed {best['replayed']:.1f} ms "
+          f"({best['replayed'] / best['drawn']:.2f})")
 
 
 def validation_cost(scenes: int, repeats: int) -> dict:
